@@ -1,0 +1,53 @@
+"""Small input-checking helpers shared by the package (not public API)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fnftsm.errors import NonFiniteError, ParameterError, ShapeError
+
+
+def as_vector(name: str, value: Any, size: int, *, finite: bool = True) -> NDArray[np.float64]:
+    """Return ``value`` as a float64 vector of shape (size,), or raise a named error."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != (size,):
+        raise ShapeError(name, (size,), arr.shape)
+    if finite and not np.all(np.isfinite(arr)):
+        raise NonFiniteError(name, arr)
+    return arr
+
+
+def per_joint(
+    name: str, value: Any, size: int, *, positive: bool = False, nonnegative: bool = False, rule: str = ""
+) -> NDArray[np.float64]:
+    """Broadcast a scalar or per-joint parameter to shape (size,), checking its sign."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0:
+        arr = np.full(size, float(arr))
+    if arr.shape != (size,):
+        raise ShapeError(name, (size,), arr.shape, "pass a scalar or one value per joint")
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteError(name, arr)
+    if positive and np.any(arr <= 0):
+        raise ParameterError(
+            f"{name} = {arr.tolist()} must be > 0{' (' + rule + ')' if rule else ''}; pass positive values"
+        )
+    if nonnegative and np.any(arr < 0):
+        raise ParameterError(
+            f"{name} = {arr.tolist()} must be >= 0{' (' + rule + ')' if rule else ''}; pass non-negative values"
+        )
+    return arr
+
+
+def positive_scalar(name: str, value: Any, unit: str = "") -> float:
+    """Return ``value`` as a positive finite float, or raise a named error."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"{name} = {value!r} must be a number") from exc
+    if not np.isfinite(x) or x <= 0:
+        raise ParameterError(f"{name} = {value!r}{' ' + unit if unit else ''} must be a positive finite number")
+    return x

@@ -1,0 +1,122 @@
+"""Exceptions and warnings of fnftsm.
+
+Every exception the library raises on purpose derives from :class:`FnftsmError`;
+each leaf also subclasses the matching built-in, so ``except ValueError`` keeps
+working for callers that do not know fnftsm. Messages give the value, the rule and
+the fix.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class FnftsmError(Exception):
+    """Root of every exception raised by fnftsm."""
+
+
+class ParameterError(FnftsmError, ValueError):
+    """A parameter violates a rule (range, sign, type, consistency)."""
+
+
+class ShapeError(FnftsmError, ValueError):
+    """An array has the wrong shape.
+
+    Attributes:
+        name: name of the argument.
+        expected: the expected shape.
+        received: the received shape.
+    """
+
+    def __init__(self, name: str, expected: tuple[int, ...], received: tuple[int, ...], hint: str = "") -> None:
+        self.name = name
+        self.expected = tuple(expected)
+        self.received = tuple(received)
+        msg = f"{name} must have shape {self.expected}, got shape {self.received}"
+        if hint:
+            msg += f"; {hint}"
+        super().__init__(msg)
+
+
+class NonFiniteError(FnftsmError, ValueError):
+    """An input holds NaN or inf where it would silently propagate."""
+
+    def __init__(self, name: str, value: Any) -> None:
+        self.name = name
+        self.value = value
+        super().__init__(
+            f"{name} contains NaN or inf ({value!r}); pass finite values "
+            "(check the state or reference that produced it)"
+        )
+
+
+class RobotNotFoundError(FnftsmError, KeyError):
+    """A robot name is neither built in, nor in example-robot-data, nor a file."""
+
+    def __init__(self, name: str, valid: list[str]) -> None:
+        self.name = name
+        self.valid = list(valid)
+        super().__init__(name)
+
+    def __str__(self) -> str:
+        return (
+            f"unknown robot {self.name!r}: not a built-in robot, not an example-robot-data name, "
+            f"and not an existing URDF file. Valid names: {', '.join(self.valid)}"
+        )
+
+
+class URDFError(FnftsmError, ValueError):
+    """A URDF file is missing or cannot be parsed."""
+
+    def __init__(self, path: str, complaint: str) -> None:
+        self.path = path
+        self.complaint = complaint
+        super().__init__(f"cannot load URDF {path!r}: {complaint}")
+
+
+class UnsupportedModelError(FnftsmError, ValueError):
+    """A model has a structure fnftsm does not support (floating base, joint type, no actuated joint)."""
+
+
+class StabilityError(FnftsmError, ValueError):
+    """A controller configuration cannot be stable at its control period."""
+
+
+class SimulationDiverged(FnftsmError, RuntimeError):
+    """A simulation left its admissible region; the part computed so far is kept.
+
+    Attributes:
+        time: simulated time at which the check tripped [s].
+        check: which check tripped.
+        q: configuration at that time.
+        v: velocity at that time.
+        result: the partial :class:`fnftsm.Result` up to that time, or None.
+    """
+
+    def __init__(self, time: float, check: str, q: Any, v: Any, result: Any = None) -> None:
+        self.time = float(time)
+        self.check = check
+        self.q = q
+        self.v = v
+        self.result = result
+        super().__init__(
+            f"simulation diverged at t = {self.time:.6g} s: {check}; q = {q!r}, v = {v!r}. "
+            "The partial result up to this time is in the exception's .result attribute. "
+            "Lower the gains, use a band-limited fractional operator or a faster control rate."
+        )
+
+
+class FnftsmWarning(UserWarning):
+    """Base class of fnftsm's warnings."""
+
+
+class HorizonWarning(FnftsmWarning):
+    """A constant-memory fractional operator ran past its design horizon."""
+
+
+class StabilityOverrideWarning(FnftsmWarning):
+    """A configuration that fails the stability check runs because the user overrode it."""
+
+
+class FnftsmDeprecationWarning(FnftsmWarning, DeprecationWarning):
+    """A deprecated fnftsm feature is used."""

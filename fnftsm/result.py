@@ -1,0 +1,450 @@
+"""The simulation result: time-major arrays plus JSON metadata, saved to one ``.npz`` file.
+
+All time series are time-major: row ``k`` is sample ``k`` at time ``t[k]``, shape (N, nq)
+for configurations and (N, nv) for everything in the tangent space. The tracking error follows
+the paper's sign, ``e = q_ref ⊖ q`` (eq. 9), computed by the simulator in the tangent space.
+
+A :class:`Result` never plots; metrics (:mod:`fnftsm.metrics`), plots and replays read it, so a
+saved run can be re-analysed without re-simulating.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib.metadata
+import json
+import os
+import platform
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fnftsm.errors import ParameterError, ShapeError
+
+__all__ = ["ARRAY_NAMES", "Result", "package_versions"]
+
+FloatArray = NDArray[np.float64]
+
+#: Names of the arrays of a :class:`Result`, in order; each is saved under this name.
+ARRAY_NAMES: tuple[str, ...] = (
+    "t",
+    "q",
+    "v",
+    "tau",
+    "tau_cmd",
+    "q_ref",
+    "v_ref",
+    "a_ref",
+    "e",
+    "tau_dist",
+    "tau_hat",
+    "s",
+)
+_NQ_ARRAYS = ("q", "q_ref")
+_SIGNAL_PREFIX = "signal:"
+_METADATA_KEY = "metadata"
+_FORMAT_KEY = "fnftsm_result_format"
+_FORMAT_VERSION = 1
+
+_R = TypeVar("_R", bound="Result")
+
+
+def package_versions() -> dict[str, str | None]:
+    """Return the versions of fnftsm, numpy, scipy and pin (Pinocchio), and Python's.
+
+    Versions come from installed distribution metadata, so nothing is imported; a package that
+    is not installed maps to None.
+
+    Returns:
+        ``{"fnftsm": ..., "numpy": ..., "scipy": ..., "pin": ..., "python": ...}``.
+    """
+    versions: dict[str, str | None] = {}
+    for dist in ("fnftsm", "numpy", "scipy", "pin"):
+        try:
+            versions[dist] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            versions[dist] = None
+    versions["python"] = platform.python_version()
+    return versions
+
+
+def _to_jsonable(obj: Any) -> Any:
+    """Convert numpy scalars and arrays (and tuples, sets) for :func:`json.dumps`."""
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, (tuple, set, frozenset)):
+        return list(obj)
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
+    raise TypeError(f"object of type {type(obj).__name__} is not JSON serializable")
+
+
+def _normalize_metadata(metadata: Any) -> dict[str, Any]:
+    """Return ``metadata`` as plain JSON types (what a save/load round trip gives)."""
+    if not isinstance(metadata, dict):
+        raise ParameterError(
+            f"metadata must be a dict, got {type(metadata).__name__}; pass a JSON-serializable dict"
+        )
+    try:
+        text = json.dumps(metadata, default=_to_jsonable)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(
+            f"metadata must be JSON-serializable ({exc}); store numbers, strings, lists and dicts "
+            "(numpy scalars and arrays are converted)"
+        ) from exc
+    normalized: dict[str, Any] = json.loads(text)
+    return normalized
+
+
+@dataclass(eq=False)
+class Result:
+    """Arrays and metadata of one simulation run.
+
+    Arrays are float64 and time-major; N is the number of samples (N >= 1), nq the
+    configuration size and nv the velocity size (nq > nv with continuous joints).
+    Units are for revolute joints; prismatic joints use [m], [m/s], [N].
+
+    Attributes:
+        t: sample times [s], shape (N,), strictly increasing.
+        q: configuration [rad], shape (N, nq).
+        v: velocity [rad/s], shape (N, nv).
+        tau: applied joint torque after saturation [N·m], shape (N, nv).
+        tau_cmd: torque requested by the controller before saturation [N·m], shape (N, nv).
+        q_ref: reference configuration [rad], shape (N, nq).
+        v_ref: reference velocity [rad/s], shape (N, nv).
+        a_ref: reference acceleration [rad/s²], shape (N, nv).
+        e: tracking error ``q_ref ⊖ q`` in the tangent space [rad], shape (N, nv) (paper eq. 9).
+        tau_dist: true external disturbance torque [N·m], shape (N, nv).
+        tau_hat: observer estimate of the disturbance [N·m], shape (N, nv); zeros if none.
+        s: sliding variable, shape (N, nv); zeros if the controller has none.
+        signals: extra logged controller signals by name; each array has N rows (first axis is
+            time) and any trailing shape and numeric or boolean dtype.
+        metadata: JSON-serializable run description (robot spec, nq, nv, joint names,
+            controller name and parameters, mode, dt, seed, package versions, status
+            "complete" or "diverged", divergence info...). It is normalized to plain JSON types
+            at construction (tuples become lists, numpy scalars Python numbers), so it compares
+            equal after a save/load round trip.
+
+    Raises:
+        ShapeError: an array has the wrong shape; the message names it.
+        ParameterError: ``t`` is not strictly increasing, a signal has an unsupported dtype,
+            or the metadata is not JSON-serializable.
+    """
+
+    t: FloatArray
+    q: FloatArray
+    v: FloatArray
+    tau: FloatArray
+    tau_cmd: FloatArray
+    q_ref: FloatArray
+    v_ref: FloatArray
+    a_ref: FloatArray
+    e: FloatArray
+    tau_dist: FloatArray
+    tau_hat: FloatArray
+    s: FloatArray
+    signals: dict[str, NDArray[Any]] = field(default_factory=dict)
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t, dtype=np.float64)
+        if t.ndim != 1 or t.size < 1:
+            raise ShapeError("t", (-1,), t.shape, "pass the sample times as a non-empty 1-D array [s]")
+        n = t.size
+        if n > 1 and not np.all(np.diff(t) > 0):
+            k = int(np.flatnonzero(~(np.diff(t) > 0))[0])
+            raise ParameterError(
+                f"t must be strictly increasing, but t[{k}] = {t[k]!r} s and t[{k + 1}] = {t[k + 1]!r} s; "
+                "log each sample once, in time order"
+            )
+        self.t = t
+        q = np.asarray(self.q, dtype=np.float64)
+        v = np.asarray(self.v, dtype=np.float64)
+        if q.ndim != 2 or q.shape[0] != n:
+            raise ShapeError("q", (n, -1), q.shape, "q must be time-major (N, nq) with N = len(t)")
+        if v.ndim != 2 or v.shape[0] != n:
+            raise ShapeError("v", (n, -1), v.shape, "v must be time-major (N, nv) with N = len(t)")
+        nq, nv = q.shape[1], v.shape[1]
+        if nq < nv:
+            raise ShapeError("q", (n, nv), q.shape, f"nq = {nq} must be >= nv = {nv}")
+        for name in ARRAY_NAMES[1:]:
+            arr = np.asarray(getattr(self, name), dtype=np.float64)
+            width = nq if name in _NQ_ARRAYS else nv
+            if arr.shape != (n, width):
+                raise ShapeError(
+                    name,
+                    (n, width),
+                    arr.shape,
+                    f"{name} must be time-major (N, {'nq' if name in _NQ_ARRAYS else 'nv'})"
+                    f" with N = len(t) = {n}, nq = {nq}, nv = {nv}",
+                )
+            setattr(self, name, arr)
+        if not isinstance(self.signals, dict):
+            raise ParameterError(f"signals must be a dict of arrays, got {type(self.signals).__name__}")
+        signals: dict[str, NDArray[Any]] = {}
+        for key, value in self.signals.items():
+            if not isinstance(key, str) or not key:
+                raise ParameterError(f"signal names must be non-empty strings, got {key!r}")
+            arr = np.asarray(value)
+            if arr.dtype.kind not in "biuf":
+                raise ParameterError(
+                    f"signal {key!r} has dtype {arr.dtype}; signals must be numeric or boolean arrays"
+                )
+            if arr.ndim < 1 or arr.shape[0] != n:
+                raise ShapeError(
+                    f"signals[{key!r}]", (n,), arr.shape, f"a signal must have one row per sample, N = {n}"
+                )
+            signals[key] = arr
+        self.signals = signals
+        self.metadata = _normalize_metadata(self.metadata)
+
+    # ----------------------------------------------------------------- construction helpers
+
+    @classmethod
+    def from_arrays(
+        cls: type[_R],
+        t: ArrayLike,
+        q: ArrayLike,
+        v: ArrayLike,
+        *,
+        tau: ArrayLike | None = None,
+        tau_cmd: ArrayLike | None = None,
+        q_ref: ArrayLike | None = None,
+        v_ref: ArrayLike | None = None,
+        a_ref: ArrayLike | None = None,
+        e: ArrayLike | None = None,
+        tau_dist: ArrayLike | None = None,
+        tau_hat: ArrayLike | None = None,
+        s: ArrayLike | None = None,
+        signals: dict[str, ArrayLike] | None = None,
+        metadata: dict[str, Any] | None = None,
+    ) -> _R:
+        """Build a result, filling omitted arrays with defaults (handy for tests and imports).
+
+        Defaults: ``tau``, ``v_ref``, ``a_ref``, ``tau_dist``, ``tau_hat``, ``s`` are zeros;
+        ``tau_cmd`` equals ``tau`` (no saturation); ``q_ref`` equals ``q``; ``e`` is
+        ``q_ref - q``, which is right only when nq == nv (otherwise pass ``e``).
+
+        Args:
+            t: sample times [s], shape (N,).
+            q: configurations, shape (N, nq).
+            v: velocities, shape (N, nv).
+            tau: applied torque [N·m], shape (N, nv).
+            tau_cmd: requested torque [N·m], shape (N, nv).
+            q_ref: reference configuration, shape (N, nq).
+            v_ref: reference velocity, shape (N, nv).
+            a_ref: reference acceleration, shape (N, nv).
+            e: tracking error, shape (N, nv).
+            tau_dist: disturbance torque [N·m], shape (N, nv).
+            tau_hat: disturbance estimate [N·m], shape (N, nv).
+            s: sliding variable, shape (N, nv).
+            signals: extra signals, each with N rows.
+            metadata: JSON-serializable metadata.
+
+        Returns:
+            The validated result.
+
+        Raises:
+            ParameterError: ``e`` is omitted while nq != nv.
+            ShapeError: an array has a wrong shape.
+        """
+        q_arr = np.asarray(q, dtype=np.float64)
+        v_arr = np.asarray(v, dtype=np.float64)
+        if v_arr.ndim != 2:
+            raise ShapeError("v", (-1, -1), v_arr.shape, "v must be time-major (N, nv)")
+
+        def _or_zeros(x: ArrayLike | None) -> FloatArray:
+            return np.zeros(v_arr.shape) if x is None else np.asarray(x, dtype=np.float64)
+
+        tau_arr = _or_zeros(tau)
+        q_ref_arr = q_arr.copy() if q_ref is None else np.asarray(q_ref, dtype=np.float64)
+        if e is None:
+            if q_arr.shape != v_arr.shape or q_ref_arr.shape != q_arr.shape:
+                raise ParameterError(
+                    f"e cannot default to q_ref - q: q has shape {q_arr.shape}, q_ref {q_ref_arr.shape} "
+                    f"and v {v_arr.shape} (nq != nv); pass e (tangent-space error, shape (N, nv))"
+                )
+            e_arr = q_ref_arr - q_arr
+        else:
+            e_arr = np.asarray(e, dtype=np.float64)
+        return cls(
+            t=np.asarray(t, dtype=np.float64),
+            q=q_arr,
+            v=v_arr,
+            tau=tau_arr,
+            tau_cmd=tau_arr.copy() if tau_cmd is None else np.asarray(tau_cmd, dtype=np.float64),
+            q_ref=q_ref_arr,
+            v_ref=_or_zeros(v_ref),
+            a_ref=_or_zeros(a_ref),
+            e=e_arr,
+            tau_dist=_or_zeros(tau_dist),
+            tau_hat=_or_zeros(tau_hat),
+            s=_or_zeros(s),
+            signals={k: np.asarray(x) for k, x in (signals or {}).items()},
+            metadata=dict(metadata or {}),
+        )
+
+    # ----------------------------------------------------------------------------- sizes
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples N."""
+        return int(self.t.size)
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+    @property
+    def nq(self) -> int:
+        """Configuration size."""
+        return int(self.q.shape[1])
+
+    @property
+    def nv(self) -> int:
+        """Velocity (tangent-space) size."""
+        return int(self.v.shape[1])
+
+    @property
+    def duration(self) -> float:
+        """Time span ``t[-1] - t[0]`` [s] (0 for a single sample)."""
+        return float(self.t[-1] - self.t[0])
+
+    # --------------------------------------------------------------------------- slicing
+
+    def _take(self: _R, index: slice | NDArray[np.intp]) -> _R:
+        arrays = {name: np.array(getattr(self, name)[index]) for name in ARRAY_NAMES}
+        signals = {k: np.array(x[index]) for k, x in self.signals.items()}
+        return type(self)(**arrays, signals=signals, metadata=copy.deepcopy(self.metadata))
+
+    def truncated(self: _R, n: int) -> _R:
+        """Return a copy holding the first ``n`` samples (metadata copied unchanged).
+
+        Args:
+            n: number of samples to keep, 1 <= n <= N.
+
+        Raises:
+            ParameterError: ``n`` is out of range.
+        """
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= self.n_samples:
+            raise ParameterError(
+                f"n = {n!r} must be an integer with 1 <= n <= N = {self.n_samples}; "
+                "pass the number of samples to keep"
+            )
+        return self._take(slice(0, int(n)))
+
+    def slice_time(self: _R, t0: float, t1: float) -> _R:
+        """Return a copy holding the samples with ``t0 <= t <= t1`` (metadata copied unchanged).
+
+        Args:
+            t0: start time [s], inclusive.
+            t1: end time [s], inclusive, >= t0.
+
+        Raises:
+            ParameterError: ``t1 < t0``, a bound is not finite, or no sample lies in the window.
+        """
+        t0f, t1f = float(t0), float(t1)
+        if np.isnan(t0f) or np.isnan(t1f) or t1f < t0f:
+            raise ParameterError(
+                f"time window [{t0!r}, {t1!r}] s must satisfy t0 <= t1; swap or fix the bounds"
+            )
+        index = np.flatnonzero((self.t >= t0f) & (self.t <= t1f))
+        if index.size == 0:
+            raise ParameterError(
+                f"no sample in [{t0f!r}, {t1f!r}] s; the run covers [{self.t[0]!r}, {self.t[-1]!r}] s"
+            )
+        return self._take(slice(int(index[0]), int(index[-1]) + 1))
+
+    # ------------------------------------------------------------------------------ I/O
+
+    def save(self, path: str | os.PathLike[str], *, compress: bool = True) -> Path:
+        """Save to one ``.npz`` file.
+
+        Arrays are stored under their attribute names (``t``, ``q``, ..., ``s``), each signal
+        under ``"signal:NAME"``, the metadata as a 0-d string array holding JSON under
+        ``"metadata"``, plus a format marker ``"fnftsm_result_format"``. No pickling.
+
+        Args:
+            path: file path; ``.npz`` is appended if the name does not end with it.
+            compress: use zip deflate compression (lossless).
+
+        Returns:
+            The path written.
+        """
+        p = Path(path)
+        if p.suffix != ".npz":
+            p = p.with_name(p.name + ".npz")
+        payload: dict[str, Any] = {name: getattr(self, name) for name in ARRAY_NAMES}
+        for key, value in self.signals.items():
+            payload[_SIGNAL_PREFIX + key] = value
+        payload[_METADATA_KEY] = np.array(json.dumps(_normalize_metadata(self.metadata)))
+        payload[_FORMAT_KEY] = np.array(_FORMAT_VERSION)
+        saver = np.savez_compressed if compress else np.savez
+        with open(p, "wb") as fh:
+            saver(fh, **payload)
+        return p
+
+    @classmethod
+    def load(cls: type[_R], path: str | os.PathLike[str]) -> _R:
+        """Load a result saved by :meth:`save`; the round trip is exact.
+
+        Args:
+            path: path of the ``.npz`` file.
+
+        Returns:
+            The result.
+
+        Raises:
+            FileNotFoundError: ``path`` does not exist.
+            ParameterError: the file is not an ``.npz`` archive, is not a saved Result
+                (missing arrays or metadata), or has invalid metadata.
+        """
+        p = Path(path)
+        if not p.exists():
+            raise FileNotFoundError(f"no result file at {os.fspath(p)!r}")
+        try:
+            data = np.load(p, allow_pickle=False)
+            if not hasattr(data, "files"):
+                raise ParameterError(
+                    f"{os.fspath(p)!r} holds a single array, not a saved Result (.npz archive); "
+                    "load files written by Result.save"
+                )
+            with data:
+                contents = {key: data[key] for key in data.files}
+        except ParameterError:
+            raise
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+            raise ParameterError(
+                f"cannot read {os.fspath(p)!r} as a saved Result (.npz archive): {exc}; "
+                "load files written by Result.save"
+            ) from exc
+        missing = [name for name in (*ARRAY_NAMES, _METADATA_KEY) if name not in contents]
+        if missing:
+            raise ParameterError(
+                f"{os.fspath(p)!r} is not a saved Result: missing {', '.join(missing)}; "
+                "load files written by Result.save"
+            )
+        try:
+            metadata = json.loads(str(contents[_METADATA_KEY][()]))
+        except (json.JSONDecodeError, TypeError, IndexError) as exc:
+            raise ParameterError(f"{os.fspath(p)!r}: the 'metadata' entry is not valid JSON ({exc})") from exc
+        if not isinstance(metadata, dict):
+            raise ParameterError(f"{os.fspath(p)!r}: the 'metadata' entry must hold a JSON object")
+        signals = {
+            key[len(_SIGNAL_PREFIX) :]: value
+            for key, value in contents.items()
+            if key.startswith(_SIGNAL_PREFIX)
+        }
+        return cls(**{name: contents[name] for name in ARRAY_NAMES}, signals=signals, metadata=metadata)
+
+    def __repr__(self) -> str:
+        status = self.metadata.get("status", "?")
+        return (
+            f"Result(N={self.n_samples}, t=[{self.t[0]:.6g}, {self.t[-1]:.6g}] s, nq={self.nq}, "
+            f"nv={self.nv}, signals={sorted(self.signals)}, status={status!r})"
+        )
