@@ -1,0 +1,32 @@
+"""Controllers: sliding surfaces, reaching laws, observers, the paper's methods and baselines."""
+
+from fnftsm.control.baselines import ComputedTorque, boundary_layer_smc
+from fnftsm.control.controller import Controller, SlidingModeController
+from fnftsm.control.methods import FOMCON_BAND, make_observer, method1, method2, method3, stable_upper_corner
+from fnftsm.control.observers import DisturbanceObserver, InverseInertiaObserver, MomentumObserver, NullObserver
+from fnftsm.control.reaching import BoundaryLayer, ReachingLaw, SuperTwisting
+from fnftsm.control.surfaces import FractionalNFTSMSurface, LinearSurface, NFTSMSurface, SlidingSurface
+
+__all__ = [
+    "FOMCON_BAND",
+    "BoundaryLayer",
+    "ComputedTorque",
+    "Controller",
+    "DisturbanceObserver",
+    "FractionalNFTSMSurface",
+    "InverseInertiaObserver",
+    "LinearSurface",
+    "MomentumObserver",
+    "NFTSMSurface",
+    "NullObserver",
+    "ReachingLaw",
+    "SlidingModeController",
+    "SlidingSurface",
+    "SuperTwisting",
+    "boundary_layer_smc",
+    "make_observer",
+    "method1",
+    "method2",
+    "method3",
+    "stable_upper_corner",
+]

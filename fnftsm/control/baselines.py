@@ -1,0 +1,150 @@
+"""Baselines on the same nominal model: computed-torque PD and PID, boundary-layer sliding mode."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fnftsm._validation import per_joint
+from fnftsm.control.controller import Controller, Ref, SlidingModeController
+from fnftsm.control.observers import DisturbanceObserver, NullObserver
+from fnftsm.control.reaching import BoundaryLayer
+from fnftsm.control.surfaces import LinearSurface
+from fnftsm.dynamics import RobotModel
+
+FloatArray = NDArray[np.float64]
+
+
+class ComputedTorque(Controller):
+    """Computed-torque PD / PID: ``tau = M0 (a_ref + Kp e + Kd de + Ki ∫e) + C0 v + G0 - tau_hat``.
+
+    With ``ki = 0`` (default) it is the PD law. The defaults place both closed-loop poles of
+    each joint's error dynamics at ``-omega`` (``kp = omega^2``, ``kd = 2 omega``, omega = 20 rad/s).
+
+    Args:
+        robot: nominal model.
+        dt: control period [s] or None (continuous time only).
+        kp: proportional gain [1/s^2], > 0.
+        kd: derivative gain [1/s], > 0.
+        ki: integral gain [1/s^3], >= 0 (PID when > 0).
+        observer: optional disturbance observer.
+        torque_limit: effort limit [N m] or None.
+        allow_unstable: run even if dt * kd >= 2 (expert override, with a warning).
+        name: display name.
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        dt: float | None = None,
+        *,
+        kp: ArrayLike = 400.0,
+        kd: ArrayLike = 40.0,
+        ki: ArrayLike = 0.0,
+        observer: DisturbanceObserver | None = None,
+        torque_limit: ArrayLike | None = None,
+        allow_unstable: bool = False,
+        name: str | None = None,
+    ) -> None:
+        super().__init__(robot, dt, torque_limit)
+        nv = robot.nv
+        self.kp = per_joint("kp", kp, nv, positive=True)
+        self.kd = per_joint("kd", kd, nv, positive=True)
+        self.ki = per_joint("ki", ki, nv, nonnegative=True)
+        self.observer = observer if observer is not None else NullObserver(nv)
+        self.name = name or ("ctc_pid" if np.any(self.ki > 0) else "ctc_pd")
+        self._integral = np.zeros(nv)
+        self.allow_unstable = bool(allow_unstable)
+        self.check_stability()
+
+    def velocity_gain(self) -> float:
+        """Kd: the sampled loop needs dt * Kd < 2."""
+        return float(np.max(self.kd))
+
+    def _terms(self, q: FloatArray, v: FloatArray, ref: Ref, integral: FloatArray, tau_hat_fn: Any) -> Any:
+        q_ref, v_ref, a_ref = ref
+        e = self.robot.difference_unchecked(q, q_ref)
+        de = v_ref - v
+        r = self.robot
+        M0 = r.mass_matrix_unchecked(q)
+        C0 = np.array(r.coriolis_matrix_unchecked(q, v))
+        G0 = np.array(r.gravity_unchecked(q))
+        u = self.kp * e + self.kd * de + self.ki * integral
+        tau_hat = tau_hat_fn(M0, v)
+        tau = self._saturate(M0 @ (a_ref + u) + C0 @ v + G0 - tau_hat)
+        return e, M0, C0, G0, u, tau_hat, tau
+
+    def _reset(self, t0: float, q0: FloatArray, v0: FloatArray, ref0: Ref) -> None:
+        self._integral = np.zeros(self.nv)
+        self.observer.reset(self.robot.mass_matrix_unchecked(q0), v0)
+
+    def _step(self, t: float, q: FloatArray, v: FloatArray, ref: Ref) -> FloatArray:
+        e, M0, C0, G0, u, tau_hat, tau = self._terms(q, v, ref, self._integral, self.observer.estimate)
+        dt = self.dt
+        assert dt is not None
+        self.observer.update(M0, C0, G0, v, tau, dt)
+        self._integral = self._integral + dt * e
+        self.signals = {"tau_hat": tau_hat, "u": u, "e": e, "s": np.zeros(self.nv)}
+        return tau  # type: ignore[no-any-return]
+
+    @property
+    def n_states(self) -> int:
+        """Error integral plus observer states."""
+        return self.nv * (1 + self.observer.n_states)
+
+    def _cont_init(self, t0: float, q0: FloatArray, v0: FloatArray, ref0: Ref) -> FloatArray:
+        xo = self.observer.cont_init(self.robot.mass_matrix_unchecked(q0), v0)
+        return np.concatenate([np.zeros(self.nv), xo])
+
+    def cont_step(self, t: float, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref) -> tuple[FloatArray, FloatArray]:
+        """Effort and state derivative (error integral, observer)."""
+        nv = self.nv
+        xi, xo = x[:nv], x[nv:]
+        e, M0, C0, G0, u, tau_hat, tau = self._terms(
+            q, v, ref, xi, lambda M0, v: self.observer.cont_estimate(xo, M0, v)
+        )
+        dx = np.concatenate([e, self.observer.cont_derivative(xo, M0, C0, G0, v, tau)])
+        self.signals = {"tau_hat": tau_hat, "u": u, "e": e, "s": np.zeros(nv)}
+        return tau, dx
+
+    def params(self) -> dict[str, Any]:
+        """Gains, period, observer."""
+        return {
+            "name": self.name,
+            "dt": self.dt,
+            "kp": self.kp.tolist(),
+            "kd": self.kd.tolist(),
+            "ki": self.ki.tolist(),
+            "torque_limit": None if self.torque_limit is None else self.torque_limit.tolist(),
+            **self.observer.params(),
+        }
+
+
+def boundary_layer_smc(
+    robot: RobotModel,
+    dt: float | None = None,
+    *,
+    lam: ArrayLike = 20.0,
+    k: ArrayLike = 5.0,
+    phi: ArrayLike = 0.05,
+    eta: ArrayLike = 20.0,
+    observer: DisturbanceObserver | None = None,
+    torque_limit: ArrayLike | None = None,
+) -> SlidingModeController:
+    """Classic sliding mode control with a boundary layer (Slotine's sat(s / phi)).
+
+    ``s = de + lam e``, ``u = lam de + k sat(s / phi) + eta s``: inside the layer the error
+    dynamics are linear with poles at ``-lam`` and ``-(eta + k / phi)``.
+    """
+    nv = robot.nv
+    return SlidingModeController(
+        robot,
+        LinearSurface(nv, lam),
+        BoundaryLayer(nv, k=k, phi=phi, eta=eta),
+        observer,
+        dt=dt,
+        torque_limit=torque_limit,
+        name="bl_smc",
+    )

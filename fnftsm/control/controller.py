@@ -1,0 +1,345 @@
+"""Controllers: the common interface and the sliding-mode controller composed from parts.
+
+Sampled data (one call per control period, as a ros2_control effort controller does)::
+
+    ctrl.reset(t0, q0, v0, ref0)
+    tau = ctrl.step(t, q, v, ref)          # ref = (q_ref [nq], v_ref [nv], a_ref [nv])
+    ctrl.signals["s"], ctrl.signals["tau_hat"], ...
+
+Continuous time (controller states integrated together with the plant)::
+
+    x = ctrl.cont_init(t0, q0, v0, ref0)
+    tau, dx = ctrl.cont_step(t, x, q, v, ref)
+"""
+
+from __future__ import annotations
+
+import warnings
+from abc import ABC, abstractmethod
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fnftsm._validation import as_vector, per_joint
+from fnftsm.control.observers import DisturbanceObserver, NullObserver
+from fnftsm.control.reaching import ReachingLaw
+from fnftsm.control.surfaces import FractionalNFTSMSurface, LinearSurface, SlidingSurface
+from fnftsm.dynamics import RobotModel
+from fnftsm.errors import ParameterError, StabilityError, StabilityOverrideWarning
+
+FloatArray = NDArray[np.float64]
+Ref = tuple[FloatArray, FloatArray, FloatArray]
+
+#: A sampled loop whose per-step velocity factor reaches this value cannot be stable.
+STABILITY_LIMIT = 2.0
+
+
+class Controller(ABC):
+    """Abstract joint-effort controller on a nominal robot model.
+
+    Args:
+        robot: the nominal model (M0, C0, G0 come from it).
+        dt: control period [s], or None for a controller used only in continuous time.
+        torque_limit: symmetric effort limit [N m] (scalar or per joint), or None. The
+            controller saturates its own output, so that its observer sees the applied torque.
+        name: display name.
+    """
+
+    name = "controller"
+
+    def __init__(self, robot: RobotModel, dt: float | None, torque_limit: ArrayLike | None = None) -> None:
+        if not isinstance(robot, RobotModel):
+            raise ParameterError(f"robot must be a fnftsm.RobotModel (from fnftsm.load_robot), got {type(robot)!r}")
+        self.robot = robot
+        self.nv = robot.nv
+        if dt is not None:
+            dt = float(dt)
+            if not np.isfinite(dt) or dt <= 0:
+                raise ParameterError(f"dt = {dt!r} [s] must be a positive control period, or None (continuous)")
+        self.dt = dt
+        self.torque_limit: FloatArray | None = None
+        self.set_torque_limit(torque_limit)
+        self.signals: dict[str, FloatArray] = {}
+
+    def set_torque_limit(self, limit: ArrayLike | None) -> None:
+        """Set the actuator limit [N m] the controller saturates to (None: no limit)."""
+        self.torque_limit = None if limit is None else per_joint("torque_limit", limit, self.nv, positive=True)
+
+    def _saturate(self, tau: FloatArray) -> FloatArray:
+        if self.torque_limit is None:
+            return tau
+        return np.clip(tau, -self.torque_limit, self.torque_limit)
+
+    def _check_state(self, q: ArrayLike, v: ArrayLike, ref: Any) -> tuple[FloatArray, FloatArray, Ref]:
+        r = self.robot
+        if not isinstance(ref, tuple | list) or len(ref) != 3:
+            raise ParameterError("ref must be a tuple (q_ref [nq], v_ref [nv], a_ref [nv])")
+        return (
+            as_vector("q", q, r.nq),
+            as_vector("v", v, r.nv),
+            (as_vector("q_ref", ref[0], r.nq), as_vector("v_ref", ref[1], r.nv), as_vector("a_ref", ref[2], r.nv)),
+        )
+
+    def _require_dt(self) -> float:
+        if self.dt is None:
+            raise ParameterError(
+                f"{self.name} was built for continuous time (dt=None); give it a control period dt to use step()"
+            )
+        return self.dt
+
+    # -- sampled data
+    def reset(self, t0: float, q0: ArrayLike, v0: ArrayLike, ref0: Any) -> None:
+        """Clear the state before a run starting at (t0, q0, v0) with reference ``ref0``."""
+        q, v, ref = self._check_state(q0, v0, ref0)
+        self._reset(float(t0), q, v, ref)
+
+    def step(self, t: float, q: ArrayLike, v: ArrayLike, ref: Any) -> FloatArray:
+        """One control period: read the state, return the (saturated) effort [N m], shape (nv,)."""
+        self._require_dt()
+        qq, vv, rr = self._check_state(q, v, ref)
+        return self._step(float(t), qq, vv, rr)
+
+    @abstractmethod
+    def _reset(self, t0: float, q0: FloatArray, v0: FloatArray, ref0: Ref) -> None: ...
+
+    @abstractmethod
+    def _step(self, t: float, q: FloatArray, v: FloatArray, ref: Ref) -> FloatArray: ...
+
+    # -- continuous time
+    @property
+    def n_states(self) -> int:
+        """Size of the continuous-time controller state."""
+        return 0
+
+    def cont_init(self, t0: float, q0: ArrayLike, v0: ArrayLike, ref0: Any) -> FloatArray:
+        """Initial continuous-time controller state, shape (n_states,)."""
+        q, v, ref = self._check_state(q0, v0, ref0)
+        return self._cont_init(float(t0), q, v, ref)
+
+    def _cont_init(self, t0: float, q0: FloatArray, v0: FloatArray, ref0: Ref) -> FloatArray:
+        return np.zeros(0)
+
+    def cont_step(self, t: float, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref) -> tuple[FloatArray, FloatArray]:
+        """Effort and state derivative ``(tau, dx/dt)`` at time t (no input checks: simulator hot path)."""
+        raise ParameterError(f"{self.name} has no continuous-time form; use sampled-data simulation (mode='sampled')")
+
+    # -- stability
+    def velocity_gain(self) -> float:
+        """Largest linear gain from the velocity error to the acceleration correction [1/s] (0: none)."""
+        return 0.0
+
+    def per_step_factor(self) -> float:
+        """``dt * velocity_gain()``: the sampled loop diverges when it reaches 2 (numerics §3)."""
+        return 0.0 if self.dt is None else self.dt * self.velocity_gain()
+
+    allow_unstable: bool = False
+
+    def check_stability(self) -> None:
+        """Raise :class:`StabilityError` when the sampled loop's per-step factor reaches 2."""
+        rho = self.per_step_factor()
+        if self.dt is None or rho < STABILITY_LIMIT:
+            return
+        gain = self.velocity_gain()
+        self._unstable(
+            f"{self.name}: the sampled loop cannot be stable at dt = {self.dt:g} s: the per-step velocity factor "
+            f"dt * gain = {self.dt:g} * {gain:.4g} = {rho:.3g} is >= {STABILITY_LIMIT:g}. Lower the velocity gains or "
+            f"use dt < {STABILITY_LIMIT / gain:.3g} s; allow_unstable=True runs it anyway."
+        )
+
+    def _unstable(self, msg: str) -> None:
+        if not self.allow_unstable:
+            raise StabilityError(msg)
+        warnings.warn(msg, StabilityOverrideWarning, stacklevel=4)
+
+    @abstractmethod
+    def params(self) -> dict[str, Any]:
+        """JSON-friendly parameters (for result metadata)."""
+
+
+class SlidingModeController(Controller):
+    """Sliding-mode controller composed of a surface, a reaching law and an observer.
+
+    ``tau = M0(q) (a_ref + u) + C0(q, v) v + G0(q) - tau_hat`` (paper eq. 28 in general form),
+    where ``u`` is the surface's correction for the reaching-law output ``R(s)``. M0, C0, G0
+    come from the nominal ``robot``.
+
+    On construction with a period ``dt`` the sampled-data stability condition of
+    ``numerics.md`` §3 is checked: the loop's per-step velocity factor
+    ``dt * a * g`` (g: weight of the newest sample in the D^(1-alpha) operator) must be below 2.
+    Otherwise :class:`StabilityError` explains what would make it stable; ``allow_unstable=True``
+    runs it anyway, with a :class:`StabilityOverrideWarning`.
+
+    Args:
+        robot: the nominal model.
+        surface: a :class:`SlidingSurface`.
+        reaching: a :class:`ReachingLaw`.
+        observer: a :class:`DisturbanceObserver` (default: none).
+        dt: control period [s] or None (continuous time only).
+        torque_limit: effort limit [N m] or None.
+        allow_unstable: run a configuration that fails the stability check (expert override).
+        name: display name.
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        surface: SlidingSurface,
+        reaching: ReachingLaw,
+        observer: DisturbanceObserver | None = None,
+        *,
+        dt: float | None = None,
+        torque_limit: ArrayLike | None = None,
+        allow_unstable: bool = False,
+        name: str = "smc",
+    ) -> None:
+        super().__init__(robot, dt, torque_limit)
+        self.surface = surface
+        self.reaching = reaching
+        self.observer = observer if observer is not None else NullObserver(robot.nv)
+        for part, what in ((surface, "surface"), (reaching, "reaching law"), (self.observer, "observer")):
+            if part.nv != robot.nv:
+                raise ParameterError(f"the {what} is built for {part.nv} joints; the robot has nv = {robot.nv}")
+        self.name = name
+        self.allow_unstable = bool(allow_unstable)
+        self.check_stability()
+
+    # -- stability
+    def velocity_gain(self) -> float:
+        """Linear gain from the velocity error to u at the sliding manifold [1/s].
+
+        Fractional surface: ``max(a) * g`` (g weights the newest sample of D^(1-alpha));
+        linear surface: ``Lambda + dR/ds``; the NFTSM surface has no linear gain (0).
+        """
+        s = self.surface
+        if isinstance(s, FractionalNFTSMSurface):
+            return float(np.max(s.a) * s.d_1ma.gain) if self.dt is not None else 0.0
+        if isinstance(s, LinearSurface):
+            slope = self.reaching.slope()
+            return float(np.max(s.lam + slope)) if np.all(np.isfinite(slope)) else 0.0
+        return 0.0
+
+    def check_stability(self) -> None:
+        """Raise :class:`StabilityError` when the sampled loop cannot be stable (numerics §3)."""
+        if self.dt is None:
+            return
+        rho = self.per_step_factor()
+        if rho < STABILITY_LIMIT:
+            return
+        s = self.surface
+        if not isinstance(s, FractionalNFTSMSurface):
+            super().check_stability()
+            return
+        a = float(np.max(s.a))
+        one_minus_alpha = 1.0 - s.alpha
+        w_h = (1.0 / (self.dt * a)) ** (1.0 / one_minus_alpha)
+        dt_max = STABILITY_LIMIT / (a * s.d_1ma.gain)
+        msg = (
+            f"{self.name}: the sampled loop cannot be stable at dt = {self.dt:g} s: the D^{one_minus_alpha:g} operator "
+            f"({getattr(s.d_1ma, 'scheme', type(s.d_1ma).__name__)}) weighs the newest sample by g = "
+            f"{s.d_1ma.gain:.4g}, so the per-step velocity factor dt * a * g = {self.dt:g} * {a:g} * "
+            f"{s.d_1ma.gain:.4g} = {rho:.3g} is >= {STABILITY_LIMIT:g} (numerics §3: the term a e' inside "
+            f"D^(1-alpha) is a velocity feedback of gain a g). To make it stable, use a band-limited operator, "
+            f"scheme='oustaloup' with upper corner w_h <= {w_h:.3g} rad/s (per-step factor 1 at this dt), or a "
+            f"control period dt < {dt_max:.3g} s with this operator, or lower a; allow_unstable=True runs it anyway."
+        )
+        self._unstable(msg)
+
+    # -- sampled data
+    def _dynamics(self, q: FloatArray, v: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        r = self.robot
+        M0 = r.mass_matrix_unchecked(q)
+        C0 = np.array(r.coriolis_matrix_unchecked(q, v))
+        G0 = np.array(r.gravity_unchecked(q))
+        return M0, C0, G0
+
+    def _reset(self, t0: float, q0: FloatArray, v0: FloatArray, ref0: Ref) -> None:
+        e0 = self.robot.difference_unchecked(q0, ref0[0])
+        de0 = ref0[1] - v0
+        self.surface.reset(e0, de0)
+        self.reaching.reset()
+        self.observer.reset(self.robot.mass_matrix_unchecked(q0), v0)
+        self.signals = {}
+
+    def _step(self, t: float, q: FloatArray, v: FloatArray, ref: Ref) -> FloatArray:
+        q_ref, v_ref, a_ref = ref
+        e = self.robot.difference_unchecked(q, q_ref)
+        de = v_ref - v
+        M0, C0, G0 = self._dynamics(q, v)
+        s = self.surface.value(e, de)
+        reach = self.reaching.value(s)
+        u = self.surface.control(e, de, reach)
+        tau_hat = self.observer.estimate(M0, v)
+        tau = self._saturate(M0 @ (a_ref + u) + C0 @ v + G0 - tau_hat)
+        dt = self.dt
+        assert dt is not None  # step() checked
+        self.observer.update(M0, C0, G0, v, tau, dt)
+        self.reaching.advance(s, dt)
+        self.signals = {"s": s, "tau_hat": tau_hat, "u": u, "e": e}
+        if isinstance(self.surface, FractionalNFTSMSurface):
+            self.signals["dalpha_e"] = self.surface.last_dalpha_e
+            self.signals["bracket"] = self.surface.last_bracket
+        return tau
+
+    # -- continuous time: x = [surface states, reaching states, observer states]
+    @property
+    def n_states(self) -> int:
+        """Surface, reaching-law and observer states."""
+        nv = self.nv
+        return nv * (self.surface.n_states + self.reaching.n_states + self.observer.n_states)
+
+    def _slices(self) -> tuple[slice, slice, slice]:
+        a = self.nv * self.surface.n_states
+        b = a + self.nv * self.reaching.n_states
+        return slice(0, a), slice(a, b), slice(b, self.n_states)
+
+    def _cont_init(self, t0: float, q0: FloatArray, v0: FloatArray, ref0: Ref) -> FloatArray:
+        e0 = self.robot.difference_unchecked(q0, ref0[0])
+        de0 = ref0[1] - v0
+        xs = self.surface.cont_init(e0, de0)
+        xr = np.zeros(self.nv * self.reaching.n_states)
+        M0 = self.robot.mass_matrix_unchecked(q0)
+        xo = self.observer.cont_init(M0, v0)
+        x = np.concatenate([xs, xr, xo])
+        if isinstance(self.surface, FractionalNFTSMSurface) and self.surface.caputo:
+            s0 = self.surface.cont_value(xs, e0, de0)
+            self.surface.cont_set_bracket0(self.surface._bracket_of(e0, de0, self.reaching.cont_value(xr, s0)))
+        return x
+
+    def cont_step(self, t: float, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref) -> tuple[FloatArray, FloatArray]:
+        """Effort and controller-state derivative at time t."""
+        q_ref, v_ref, a_ref = ref
+        e = self.robot.difference_unchecked(q, q_ref)
+        de = v_ref - v
+        M0, C0, G0 = self._dynamics(q, v)
+        ss, sr, so = self._slices()
+        xs, xr, xo = x[ss], x[sr], x[so]
+        s = self.surface.cont_value(xs, e, de)
+        reach = self.reaching.cont_value(xr, s)
+        u = self.surface.cont_control(xs, e, de, reach)
+        tau_hat = self.observer.cont_estimate(xo, M0, v)
+        tau = self._saturate(M0 @ (a_ref + u) + C0 @ v + G0 - tau_hat)
+        dx = np.concatenate(
+            [
+                self.surface.cont_derivative(xs, e, de, reach),
+                self.reaching.cont_derivative(xr, s),
+                self.observer.cont_derivative(xo, M0, C0, G0, v, tau),
+            ]
+        )
+        self.signals = {"s": s, "tau_hat": tau_hat, "u": u, "e": e}
+        if isinstance(self.surface, FractionalNFTSMSurface):
+            self.signals["dalpha_e"] = self.surface.last_dalpha_e
+            self.signals["bracket"] = self.surface.last_bracket
+        return tau, dx
+
+    def params(self) -> dict[str, Any]:
+        """Surface, reaching-law and observer parameters, period, limit."""
+        return {
+            "name": self.name,
+            "dt": self.dt,
+            "torque_limit": None if self.torque_limit is None else self.torque_limit.tolist(),
+            **self.surface.params(),
+            **self.reaching.params(),
+            **self.observer.params(),
+            **getattr(self, "operator_params", {}),
+        }

@@ -1,0 +1,246 @@
+"""The paper's three methods (eqs. 31-33) as factory functions that assemble parts.
+
+Every quantity the paper leaves open is an explicit parameter with a documented default:
+
+- observer gain ``c = 50`` [1/s] (momentum form; the paper gives no value),
+- fractional operators: ``scheme="oustaloup"`` (the paper used FOMCON), order ``N = 5``,
+  Riemann–Liouville semantics (what FOMCON's filters started at rest compute; numerics §4),
+- band of the D^(1-alpha) operator: FOMCON's default ``(1e-3, 1e3)`` rad/s in continuous time
+  (``dt=None``); in sampled data the widest band whose per-step factor ``dt a w_h^(1-alpha)`` is 1,
+  i.e. ``w_h = (1 / (dt a))^(1 / (1 - alpha))`` (22.7 rad/s at 1 kHz with a = 60), because a wider
+  one cannot be stable (numerics §3),
+- band of the D^alpha operator (in s, no stability issue): ``(1e-3, 1e3)`` rad/s, limited to
+  0.9 of the Nyquist frequency.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from fnftsm._validation import positive_scalar
+from fnftsm.control.controller import SlidingModeController
+from fnftsm.control.observers import DisturbanceObserver, InverseInertiaObserver, MomentumObserver, NullObserver
+from fnftsm.control.reaching import SuperTwisting
+from fnftsm.control.surfaces import FractionalNFTSMSurface, NFTSMSurface
+from fnftsm.dynamics import RobotModel
+from fnftsm.errors import ParameterError
+
+#: FOMCON's default Oustaloup band [rad/s].
+FOMCON_BAND = (1e-3, 1e3)
+
+
+def make_observer(kind: str | DisturbanceObserver, nv: int, c: ArrayLike) -> DisturbanceObserver:
+    """Observer by name: ``"momentum"`` (exact, default), ``"inverse_inertia"`` (L = c M0^-1), ``"none"``."""
+    if isinstance(kind, DisturbanceObserver):
+        return kind
+    if kind == "momentum":
+        return MomentumObserver(nv, c)
+    if kind == "inverse_inertia":
+        return InverseInertiaObserver(nv, c)
+    if kind == "none":
+        return NullObserver(nv)
+    raise ParameterError(f"observer = {kind!r} is unknown; use 'momentum', 'inverse_inertia' or 'none'")
+
+
+def stable_upper_corner(dt: float, a: float, alpha: float, factor: float = 1.0) -> float:
+    """Upper corner w_h [rad/s] at which the per-step factor ``dt a w_h^(1-alpha)`` equals ``factor``."""
+    return float((factor / (dt * a)) ** (1.0 / (1.0 - alpha)))
+
+
+def _operators(
+    nv: int,
+    alpha: float,
+    dt: float | None,
+    a_max: float,
+    scheme: str,
+    semantics: str,
+    band: tuple[float, float] | None,
+    surface_band: tuple[float, float] | None,
+    oustaloup_order: int,
+    refined: bool,
+    scheme_options: dict[str, Any],
+) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
+    from fnftsm.fractional import OustaloupFilter, derivative
+
+    if semantics not in {"rl", "caputo"}:
+        raise ParameterError(f"semantics = {semantics!r} must be 'rl' (Riemann–Liouville) or 'caputo'")
+    one = 1.0 - alpha
+    if dt is None:
+        band_1ma = FOMCON_BAND if band is None else band
+        band_a = FOMCON_BAND if surface_band is None else surface_band
+    else:
+        nyquist = np.pi / dt
+        band_1ma = band or (FOMCON_BAND[0], min(stable_upper_corner(dt, a_max, alpha), 0.9 * nyquist))
+        band_a = surface_band or (FOMCON_BAND[0], min(FOMCON_BAND[1], 0.9 * nyquist))
+    info: dict[str, Any] = {"fractional_scheme": scheme, "semantics": semantics}
+    cont_a = cont_1ma = None
+    if scheme == "oustaloup":
+        cont_a = OustaloupFilter(alpha, band=band_a, N=oustaloup_order, refined=refined)
+        cont_1ma = OustaloupFilter(one, band=band_1ma, N=oustaloup_order, refined=refined)
+        info.update(
+            oustaloup_band_rad_s=list(band_1ma), surface_band_rad_s=list(band_a), oustaloup_order=oustaloup_order,
+            refined=refined,
+        )
+    elif dt is None:
+        raise ParameterError(
+            f"scheme = {scheme!r} has no continuous-time form; continuous-time simulation needs scheme='oustaloup' "
+            "(or give a control period dt for sampled-data control)"
+        )
+    d_a = d_1ma = None
+    if dt is not None:
+        opts: dict[str, Any] = dict(scheme_options)
+        opts_a: dict[str, Any] = dict(scheme_options)
+        if scheme == "oustaloup":
+            opts.update(band=band_1ma, N=oustaloup_order, refined=refined)
+            opts_a.update(band=band_a, N=oustaloup_order, refined=refined)
+        d_a = derivative(alpha, dt, scheme=scheme, semantics=semantics, channels=nv, **opts_a)
+        d_1ma = derivative(one, dt, scheme=scheme, semantics=semantics, channels=nv, **opts)
+        info["operator_gain_1ma"] = float(d_1ma.gain)
+    return d_a, d_1ma, cont_a, cont_1ma, info
+
+
+class _ContinuousOnly:
+    """Stand-in operator for a continuous-time-only surface (dt=None): stepping it is an error."""
+
+    def __init__(self, order: float, channels: int) -> None:
+        self.order = order
+        self.channels = channels
+        self.gain = 0.0
+        self.scheme = "continuous-only"
+
+    def reset(self) -> None:
+        """Nothing to reset."""
+
+    def step_unchecked(self, x: Any) -> Any:
+        """Refuse: there is no control period."""
+        raise ParameterError("this controller was built with dt=None (continuous time); build it with dt to step it")
+
+
+def method1(
+    robot: RobotModel,
+    dt: float | None = None,
+    *,
+    a: ArrayLike = 60.0,
+    b: ArrayLike = 5.0,
+    p: int = 3,
+    q: int = 5,
+    alpha: float = 0.1,
+    k1: ArrayLike = 15.0,
+    k2: ArrayLike = 30.0,
+    k3: ArrayLike = 3.0,
+    eps: float = 1.0,
+    c: ArrayLike = 50.0,
+    observer: str | DisturbanceObserver = "momentum",
+    scheme: str = "oustaloup",
+    semantics: str = "rl",
+    band: tuple[float, float] | None = None,
+    surface_band: tuple[float, float] | None = None,
+    oustaloup_order: int = 5,
+    refined: bool = False,
+    paper_literal: bool = False,
+    torque_limit: ArrayLike | None = None,
+    allow_unstable: bool = False,
+    name: str = "method1",
+    **scheme_options: Any,
+) -> SlidingModeController:
+    """The paper's method 1, eq. (31): fractional NFTSM surface (12) + tanh super-twisting (16) + NDO (18).
+
+    Args:
+        robot: nominal model.
+        dt: control period [s]; None builds the continuous-time form only.
+        a, b, p, q, alpha: surface parameters of eq. (12) (paper: 60, 5, 3, 5, 0.1).
+        k1, k2, k3: reaching-law gains of eq. (16) (paper: 15, 30, 3).
+        eps: tanh boundary-layer width (paper: 1, i.e. tanh(s)).
+        c: observer gain [1/s] (not in the paper; default 50).
+        observer: ``"momentum"``, ``"inverse_inertia"``, ``"none"`` or an observer object.
+        scheme: fractional operator realization for sampled data: ``"oustaloup"``, ``"soe"``,
+            ``"l1"`` or ``"gl"`` (continuous time always uses Oustaloup filters).
+        semantics: ``"rl"`` or ``"caputo"`` initial-value semantics (numerics §4).
+        band: Oustaloup band of D^(1-alpha) [rad/s] (default: see the module docstring).
+        surface_band: Oustaloup band of D^alpha [rad/s].
+        oustaloup_order: Oustaloup order N (2N + 1 poles and zeros).
+        refined: use FOMCON's refined Oustaloup filter.
+        paper_literal: keep the paper's extra sign(e) factor (numerics §6); default: correct derivative.
+        torque_limit: effort limit [N m] or None.
+        allow_unstable: override the sampled-data stability check.
+        name: display name.
+        **scheme_options: further options of :func:`fnftsm.fractional.derivative` (e.g. ``variant``).
+    """
+    nv = robot.nv
+    if dt is not None:
+        dt = positive_scalar("dt", dt, "[s]")
+    if not 0.0 < float(alpha) < 1.0:
+        raise ParameterError(f"alpha = {alpha!r} must satisfy 0 < alpha < 1 (paper eq. 12); the paper uses 0.1")
+    a_max = float(np.max(np.asarray(a, dtype=float)))
+    d_a, d_1ma, cont_a, cont_1ma, info = _operators(
+        nv, float(alpha), dt, a_max, scheme, semantics, band, surface_band, oustaloup_order, refined, scheme_options
+    )
+    if d_a is None:
+        d_a, d_1ma = _ContinuousOnly(float(alpha), nv), _ContinuousOnly(1.0 - float(alpha), nv)
+    surface = FractionalNFTSMSurface(
+        nv, d_a, d_1ma, a=a, b=b, p=p, q=q, paper_literal=paper_literal, cont_alpha=cont_a,
+        cont_one_minus_alpha=cont_1ma, caputo=(semantics == "caputo"),
+    )
+    reaching = SuperTwisting(nv, k1, k2, k3, eps=eps)
+    ctrl = SlidingModeController(
+        robot, surface, reaching, make_observer(observer, nv, c), dt=dt, torque_limit=torque_limit,
+        allow_unstable=allow_unstable, name=name,
+    )
+    ctrl.operator_params = info  # type: ignore[attr-defined]
+    return ctrl
+
+
+def method3(robot: RobotModel, dt: float | None = None, **kwargs: Any) -> SlidingModeController:
+    """The paper's method 3, eq. (33): method 1 without the ``k3 s`` term (the reaching law of [13]).
+
+    Accepts every argument of :func:`method1` except ``k3``.
+    """
+    if "k3" in kwargs:
+        raise ParameterError("method3 has no k3 (eq. 33 drops the k3 s term); use method1(k3=...) instead")
+    kwargs.setdefault("name", "method3")
+    return method1(robot, dt, k3=0.0, **kwargs)
+
+
+def method2(
+    robot: RobotModel,
+    dt: float | None = None,
+    *,
+    lam: ArrayLike = 0.8,
+    gamma: float = 1.5,
+    k1: ArrayLike = 15.0,
+    k2: ArrayLike = 30.0,
+    k3: ArrayLike = 3.0,
+    eps: float = 1.0,
+    c: ArrayLike = 50.0,
+    observer: str | DisturbanceObserver = "momentum",
+    torque_limit: ArrayLike | None = None,
+    name: str = "method2",
+) -> SlidingModeController:
+    """The paper's method 2, eq. (32): NFTSM surface (11) + tanh super-twisting (16) + NDO (18).
+
+    Args:
+        robot: nominal model.
+        dt: control period [s] or None (continuous time).
+        lam, gamma: surface parameters of eq. (11) (paper: 0.8, 1.5).
+        k1, k2, k3: reaching-law gains (paper: 15, 30, 3).
+        eps: tanh boundary-layer width (paper: 1).
+        c: observer gain [1/s] (default 50).
+        observer: ``"momentum"``, ``"inverse_inertia"``, ``"none"`` or an observer object.
+        torque_limit: effort limit [N m] or None.
+        name: display name.
+    """
+    nv = robot.nv
+    if dt is not None:
+        dt = positive_scalar("dt", dt, "[s]")
+    return SlidingModeController(
+        robot,
+        NFTSMSurface(nv, lam, gamma),
+        SuperTwisting(nv, k1, k2, k3, eps=eps),
+        make_observer(observer, nv, c),
+        dt=dt,
+        torque_limit=torque_limit,
+        name=name,
+    )

@@ -1,0 +1,166 @@
+"""Reaching laws: the desired ``-ds/dt`` as a function of the sliding variable.
+
+A reaching law returns ``R`` with ``ds/dt = -R``. The super-twisting laws carry the integral
+``∫ k2 phi(s) dt`` as their state: sampled-data laws accumulate it with the control period,
+continuous-time use exposes it as a state for the simulator's integrator.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fnftsm._validation import per_joint, positive_scalar
+
+FloatArray = NDArray[np.float64]
+
+
+class ReachingLaw(ABC):
+    """Abstract reaching law for ``nv`` joints."""
+
+    n_states: int = 0
+
+    def __init__(self, nv: int) -> None:
+        self.nv = int(nv)
+
+    def reset(self) -> None:  # noqa: B027 - stateless laws need nothing
+        """Clear the state."""
+
+    @abstractmethod
+    def value(self, s: FloatArray) -> FloatArray:
+        """R(s) at this control step (sampled data)."""
+
+    def advance(self, s: FloatArray, dt: float) -> None:  # noqa: B027 - stateless laws need nothing
+        """Advance the internal state over one control period after ``value``."""
+
+    def cont_value(self, x: FloatArray, s: FloatArray) -> FloatArray:
+        """R from the continuous-time state."""
+        return self.value(s)
+
+    def cont_derivative(self, x: FloatArray, s: FloatArray) -> FloatArray:
+        """Time derivative of the continuous-time state."""
+        return np.zeros(0)
+
+    @property
+    def integral(self) -> FloatArray:
+        """The integral term (zero for laws without one)."""
+        return np.zeros(self.nv)
+
+    def slope(self) -> FloatArray:
+        """dR/ds at s = 0 [1/s] (for the sampled-data stability check)."""
+        return np.zeros(self.nv)
+
+    @abstractmethod
+    def params(self) -> dict[str, Any]:
+        """JSON-friendly parameters."""
+
+
+class SuperTwisting(ReachingLaw):
+    """Super-twisting reaching law, paper eq. (16) (tanh) or eq. (14) (sign).
+
+    ``ds/dt = -k1 |s|^(1/2) phi(s) - ∫ k2 phi(s) dt - k3 s``, with ``phi(s) = tanh(s / eps)``
+    (eq. 16 for eps = 1, the paper's form) or ``phi = sign`` (eq. 14, ``smooth=False``).
+    ``k3 = 0`` gives method 3's law.
+
+    Args:
+        nv: number of joints.
+        k1: gain [s^-1 (unit of s)^(1/2)], > 0 (paper: 15).
+        k2: integral gain, > 0 (paper: 30).
+        k3: linear gain, >= 0 (paper: 3; 0 for method 3).
+        eps: boundary-layer width of tanh(s / eps), > 0 (paper: 1).
+        smooth: True for tanh (eq. 16), False for sign (eq. 14).
+    """
+
+    def __init__(
+        self,
+        nv: int,
+        k1: ArrayLike = 15.0,
+        k2: ArrayLike = 30.0,
+        k3: ArrayLike = 3.0,
+        *,
+        eps: float = 1.0,
+        smooth: bool = True,
+    ) -> None:
+        super().__init__(nv)
+        self.k1 = per_joint("k1", k1, nv, positive=True, rule="super-twisting gains are positive (eq. 16)")
+        self.k2 = per_joint("k2", k2, nv, positive=True, rule="super-twisting gains are positive (eq. 16)")
+        self.k3 = per_joint("k3", k3, nv, nonnegative=True, rule="k3 = 0 is method 3's law")
+        self.eps = positive_scalar("eps", eps)
+        self.smooth = bool(smooth)
+        self.n_states = 1
+        self._integral = np.zeros(nv)
+
+    def _phi(self, s: FloatArray) -> FloatArray:
+        return np.tanh(s / self.eps) if self.smooth else np.sign(s)
+
+    def reset(self) -> None:
+        """Zero the integral (``∫_0^0 = 0``)."""
+        self._integral = np.zeros(self.nv)
+
+    def value(self, s: FloatArray) -> FloatArray:
+        """R = k1 |s|^(1/2) phi(s) + ∫ k2 phi(s) dt + k3 s."""
+        return self.k1 * np.sqrt(np.abs(s)) * self._phi(s) + self._integral + self.k3 * s
+
+    def advance(self, s: FloatArray, dt: float) -> None:
+        """Accumulate the integral over one period (rectangle rule, s held by the zero-order hold)."""
+        self._integral = self._integral + dt * self.k2 * self._phi(s)
+
+    @property
+    def integral(self) -> FloatArray:
+        """The integral term ``∫ k2 phi(s) dt``."""
+        return self._integral
+
+    def slope(self) -> FloatArray:
+        """dR/ds at s = 0: k3 (the k1 term is flat there for tanh, infinite for sign)."""
+        return self.k3.copy() if self.smooth else np.full(self.nv, np.inf)
+
+    def cont_value(self, x: FloatArray, s: FloatArray) -> FloatArray:
+        """R with the integral taken from the state x (shape (nv,))."""
+        self._integral = x
+        return self.k1 * np.sqrt(np.abs(s)) * self._phi(s) + x + self.k3 * s
+
+    def cont_derivative(self, x: FloatArray, s: FloatArray) -> FloatArray:
+        """d/dt ∫ k2 phi(s) dt = k2 phi(s)."""
+        return self.k2 * self._phi(s)
+
+    def params(self) -> dict[str, Any]:
+        """Parameters."""
+        return {
+            "reaching": "super_twisting_tanh" if self.smooth else "super_twisting_sign",
+            "k1": self.k1.tolist(),
+            "k2": self.k2.tolist(),
+            "k3": self.k3.tolist(),
+            "eps": self.eps,
+        }
+
+
+class BoundaryLayer(ReachingLaw):
+    """Classic boundary-layer switching law ``R = k sat(s / phi) + eta s``.
+
+    Args:
+        nv: number of joints.
+        k: switching gain, > 0.
+        phi: boundary-layer width [unit of s], > 0.
+        eta: proportional gain [1/s], >= 0.
+    """
+
+    def __init__(self, nv: int, k: ArrayLike = 5.0, phi: ArrayLike = 0.05, eta: ArrayLike = 10.0) -> None:
+        super().__init__(nv)
+        self.k = per_joint("k", k, nv, positive=True)
+        self.phi = per_joint("phi", phi, nv, positive=True, rule="a boundary layer has positive width")
+        self.eta = per_joint("eta", eta, nv, nonnegative=True)
+
+    def slope(self) -> FloatArray:
+        """dR/ds at s = 0: k / phi + eta."""
+        return self.k / self.phi + self.eta
+
+    def value(self, s: FloatArray) -> FloatArray:
+        """R = k sat(s / phi) + eta s."""
+        return self.k * np.clip(s / self.phi, -1.0, 1.0) + self.eta * s
+
+    def params(self) -> dict[str, Any]:
+        """Parameters."""
+        return {"reaching": "boundary_layer", "k": self.k.tolist(), "phi": self.phi.tolist(), "eta": self.eta.tolist()}

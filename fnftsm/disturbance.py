@@ -1,0 +1,130 @@
+"""External disturbances ``tau_d(t, q, v)`` acting on the plant (eq. 8) and measurement noise."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fnftsm._validation import per_joint
+from fnftsm.errors import ParameterError
+
+FloatArray = NDArray[np.float64]
+
+
+class Disturbance:
+    """Base class: a callable ``tau_d(t, q, v)`` [N m] of shape (nv,) with a JSON description."""
+
+    def __call__(self, t: float, q: FloatArray, v: FloatArray) -> FloatArray:
+        """Disturbance torque at time t [s] and state (q, v)."""
+        raise NotImplementedError
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-friendly description for metadata."""
+        return {"type": type(self).__name__}
+
+
+class NoDisturbance(Disturbance):
+    """tau_d = 0."""
+
+    def __init__(self, nv: int) -> None:
+        self._zero = np.zeros(nv)
+
+    def __call__(self, t: float, q: FloatArray, v: FloatArray) -> FloatArray:
+        """Zero."""
+        return self._zero
+
+
+class SinusoidalDisturbance(Disturbance):
+    """``tau_d = amplitude sin(2 pi frequency t + phase)`` per joint.
+
+    The paper's ``tau_d = 3 sin(2 pi t)`` is a scalar; fnftsm applies it to each joint
+    (numerics §6): ``SinusoidalDisturbance(nv, 3.0, 1.0)``.
+
+    Args:
+        nv: number of joints.
+        amplitude: [N m], scalar or per joint.
+        frequency: [Hz], scalar or per joint, >= 0.
+        phase: [rad], scalar or per joint.
+    """
+
+    def __init__(self, nv: int, amplitude: ArrayLike = 3.0, frequency: ArrayLike = 1.0, phase: ArrayLike = 0.0):
+        self.amplitude = per_joint("amplitude", amplitude, nv)
+        self.frequency = per_joint("frequency", frequency, nv, nonnegative=True)
+        self.phase = per_joint("phase", phase, nv)
+        self._w = 2 * np.pi * self.frequency
+
+    def __call__(self, t: float, q: FloatArray, v: FloatArray) -> FloatArray:
+        """A sin(2 pi f t + phase)."""
+        return self.amplitude * np.sin(self._w * t + self.phase)  # type: ignore[no-any-return]
+
+    def to_dict(self) -> dict[str, Any]:
+        """Description."""
+        return {
+            "type": "sinusoidal",
+            "amplitude_Nm": self.amplitude.tolist(),
+            "frequency_hz": self.frequency.tolist(),
+            "phase_rad": self.phase.tolist(),
+        }
+
+
+class ConstantDisturbance(Disturbance):
+    """A constant torque [N m] per joint, optionally starting at ``t_on`` [s] (a step)."""
+
+    def __init__(self, nv: int, value: ArrayLike, t_on: float = 0.0) -> None:
+        self.value = per_joint("value", value, nv)
+        self.t_on = float(t_on)
+        self._zero = np.zeros(nv)
+
+    def __call__(self, t: float, q: FloatArray, v: FloatArray) -> FloatArray:
+        """Value after t_on, zero before."""
+        return self.value if t >= self.t_on else self._zero
+
+    def to_dict(self) -> dict[str, Any]:
+        """Description."""
+        return {"type": "constant", "value_Nm": self.value.tolist(), "t_on_s": self.t_on}
+
+
+class FunctionDisturbance(Disturbance):
+    """Wrap a user function ``f(t, q, v) -> (nv,)``."""
+
+    def __init__(self, func: Any, description: str = "") -> None:
+        if not callable(func):
+            raise ParameterError(f"disturbance {func!r} must be callable as f(t, q, v) -> tau_d of shape (nv,)")
+        self.func = func
+        self.description = description or getattr(func, "__name__", "function")
+
+    def __call__(self, t: float, q: FloatArray, v: FloatArray) -> FloatArray:
+        """Call the function."""
+        return np.asarray(self.func(t, q, v), dtype=float)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Description."""
+        return {"type": "function", "description": self.description}
+
+
+@dataclass(frozen=True)
+class MeasurementNoise:
+    """Seeded white Gaussian noise on the measured q and v (sampled-data mode).
+
+    Args:
+        q_std: standard deviation on each joint coordinate [rad or m].
+        v_std: standard deviation on each velocity [rad/s or m/s].
+        seed: seed of ``numpy.random.default_rng``.
+    """
+
+    q_std: float = 0.0
+    v_std: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("q_std", "v_std"):
+            val = getattr(self, name)
+            if not np.isfinite(val) or val < 0:
+                raise ParameterError(f"MeasurementNoise.{name} = {val!r} must be >= 0")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Description."""
+        return asdict(self)

@@ -1,0 +1,479 @@
+"""Closed-loop simulation: sampled-data (zero-order hold, RK4 plant) and continuous time (solve_ivp).
+
+``simulate`` returns a :class:`~fnftsm.result.Result` and never plots. A run that leaves the
+admissible region raises :class:`~fnftsm.errors.SimulationDiverged` carrying the partial result.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fnftsm._validation import as_vector, per_joint, positive_scalar
+from fnftsm.control.controller import Controller
+from fnftsm.disturbance import Disturbance, FunctionDisturbance, MeasurementNoise, NoDisturbance
+from fnftsm.dynamics import RobotModel
+from fnftsm.errors import ParameterError, SimulationDiverged
+from fnftsm.reference import Reference
+from fnftsm.result import Result, package_versions
+
+FloatArray = NDArray[np.float64]
+
+#: Default divergence bounds: joint speed [rad/s] and joint coordinate [rad] beyond which a run is stopped.
+MAX_SPEED = 1e3
+MAX_COORDINATE = 1e3
+
+
+def _limit(torque_limit: Any, plant: RobotModel) -> FloatArray | None:
+    if torque_limit is None:
+        return None
+    if isinstance(torque_limit, str):
+        if torque_limit != "urdf":
+            raise ParameterError(f"torque_limit = {torque_limit!r}: use None, 'urdf' or a value [N m] per joint")
+        lim = plant.effort_limit
+        if np.any(lim <= 0):
+            raise ParameterError(
+                f"torque_limit='urdf' but the URDF's effort limits are {lim.tolist()}; give explicit limits [N m]"
+            )
+        return lim
+    return per_joint("torque_limit", torque_limit, plant.nv, positive=True)
+
+
+def _disturbance(disturbance: Any, nv: int) -> Disturbance:
+    if disturbance is None:
+        return NoDisturbance(nv)
+    if isinstance(disturbance, Disturbance):
+        return disturbance
+    return FunctionDisturbance(disturbance)
+
+
+class _Progress:
+    """Progress report for long runs (tqdm when installed, else a plain line every 10 %)."""
+
+    def __init__(self, total: int, enabled: bool, desc: str) -> None:
+        self.enabled = enabled
+        self.total = total
+        self.bar: Any = None
+        self.next_pct = 10
+        self.desc = desc
+        if enabled:
+            try:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=total, desc=desc, unit="step", mininterval=0.5)
+            except ImportError:
+                self.bar = None
+
+    def update(self, k: int) -> None:
+        if not self.enabled:
+            return
+        if self.bar is not None:
+            self.bar.n = k
+            self.bar.refresh()
+        elif 100 * k >= self.next_pct * self.total:
+            print(f"{self.desc}: {self.next_pct} %", flush=True)
+            self.next_pct += 10
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def simulate(
+    plant: RobotModel,
+    controller: Controller,
+    reference: Reference,
+    *,
+    duration: float,
+    q0: ArrayLike | None = None,
+    v0: ArrayLike | None = None,
+    t0: float = 0.0,
+    mode: str = "sampled",
+    dt: float | None = None,
+    substeps: int = 1,
+    disturbance: Disturbance | Callable[[float, FloatArray, FloatArray], ArrayLike] | None = None,
+    torque_limit: ArrayLike | str | None = None,
+    noise: MeasurementNoise | None = None,
+    delay: int = 0,
+    log_dt: float | None = None,
+    method: str = "BDF",
+    rtol: float = 1e-6,
+    atol: float = 1e-8,
+    max_speed: float = MAX_SPEED,
+    progress: bool = False,
+    metadata: dict[str, Any] | None = None,
+) -> Result:
+    """Simulate ``controller`` on ``plant`` tracking ``reference``.
+
+    Args:
+        plant: the "true" robot (possibly a perturbed copy of the controller's nominal model).
+        controller: a :class:`~fnftsm.control.Controller` on the nominal model.
+        reference: joint-coordinate reference (mapped to configurations for continuous joints).
+        duration: simulated time [s].
+        q0: initial configuration, shape (nq,) (default: the reference at t0).
+        v0: initial velocity, shape (nv,) (default: zero).
+        t0: initial time [s].
+        mode: ``"sampled"`` (controller at period dt, zero-order hold, RK4 plant) or
+            ``"continuous"`` (controller states integrated with the plant by ``solve_ivp``).
+        dt: control period [s] (default: the controller's).
+        substeps: RK4 plant steps per control period (sampled mode).
+        disturbance: ``tau_d(t, q, v)`` added to the applied torque (paper eq. 8), or None.
+        torque_limit: None, ``"urdf"`` (the plant's effort limits) or limits [N m]; the
+            controller is told the same limit so that its observer sees the applied torque.
+        noise: Gaussian measurement noise on q and v (sampled mode only).
+        delay: measurement delay in whole control periods (sampled mode only).
+        log_dt: logging period [s] (continuous mode; default 1e-3 s).
+        method: ``solve_ivp`` method (continuous mode). Default BDF: the Oustaloup filters (poles
+            up to ~1e3 rad/s) and method 1's velocity gain (a w_h^0.9 ~ 3e4 1/s) make the paper
+            case stiff; on it BDF needs ~2e4 right-hand sides per 10 s where RK45 needs ~6e5 and
+            LSODA ~1.3e5, for the same Table 1 numbers (0.3 % apart at rtol 1e-6).
+        rtol: relative tolerance (continuous mode).
+        atol: absolute tolerance (continuous mode).
+        max_speed: divergence bound on |v| [rad/s].
+        progress: show progress (tqdm when installed).
+        metadata: extra metadata merged into the result's.
+
+    Returns:
+        The :class:`Result`, time-major, one row per control period (sampled) or per ``log_dt``.
+
+    Raises:
+        SimulationDiverged: non-finite values, |v| > max_speed or |coordinate| > 1e3; its
+            ``result`` holds the run up to that time.
+    """
+    if not isinstance(plant, RobotModel):
+        raise ParameterError(f"plant must be a fnftsm.RobotModel, got {type(plant)!r}")
+    if plant.nv != controller.nv or plant.nq != controller.robot.nq:
+        raise ParameterError(
+            f"plant has nq={plant.nq}, nv={plant.nv} but the controller's model has nq={controller.robot.nq}, "
+            f"nv={controller.nv}; build both from the same robot"
+        )
+    if reference.nv != plant.nv:
+        raise ParameterError(f"reference has nv={reference.nv} but the robot has nv={plant.nv}")
+    duration = positive_scalar("duration", duration, "[s]")
+    t0 = float(t0)
+    ref0 = reference.evaluate(t0)
+    q_init = plant.configuration(ref0[0]) if q0 is None else as_vector("q0", q0, plant.nq)
+    v_init = np.zeros(plant.nv) if v0 is None else as_vector("v0", v0, plant.nv)
+    dist = _disturbance(disturbance, plant.nv)
+    lim = _limit(torque_limit, plant)
+    if lim is not None:
+        controller.set_torque_limit(lim)
+    meta: dict[str, Any] = {
+        "robot": plant.name,
+        "robot_spec": controller.robot.spec,
+        "plant_spec": plant.spec,
+        "plant_perturbation": plant.perturbation,
+        "controller": controller.name,
+        "controller_params": controller.params(),
+        "reference": reference.to_dict(),
+        "disturbance": dist.to_dict(),
+        "mode": mode,
+        "duration_s": duration,
+        "t0_s": t0,
+        "q0": q_init.tolist(),
+        "v0": v_init.tolist(),
+        "torque_limit_Nm": None if lim is None else lim.tolist(),
+        "joint_names": plant.joint_names,
+        "versions": package_versions(),
+        "status": "complete",
+    }
+    if mode == "sampled":
+        h = controller.dt if dt is None else positive_scalar("dt", dt, "[s]")
+        if h is None:
+            raise ParameterError("sampled-data simulation needs a control period: pass dt= or build the controller with dt")
+        if controller.dt is not None and abs(h - controller.dt) > 1e-15 * h:
+            raise ParameterError(
+                f"dt = {h!r} differs from the controller's period {controller.dt!r}; the controller's operators are "
+                "built for its own period: rebuild it with this dt"
+            )
+        if int(substeps) != substeps or substeps < 1:
+            raise ParameterError(f"substeps = {substeps!r} must be a positive integer")
+        if int(delay) != delay or delay < 0:
+            raise ParameterError(f"delay = {delay!r} must be a non-negative integer number of control periods")
+        meta.update(dt_s=h, substeps=int(substeps), delay_samples=int(delay),
+                    noise=None if noise is None else noise.to_dict(), integrator="rk4")
+        if metadata:
+            meta.update(metadata)
+        return _simulate_sampled(plant, controller, reference, duration, t0, q_init, v_init, h, int(substeps), dist,
+                                 lim, noise, int(delay), max_speed, progress, meta)
+    if mode == "continuous":
+        if noise is not None or delay:
+            raise ParameterError("noise and delay are sampled-data effects; use mode='sampled' for them")
+        ld = 1e-3 if log_dt is None else positive_scalar("log_dt", log_dt, "[s]")
+        meta.update(log_dt_s=ld, integrator=method, rtol=rtol, atol=atol)
+        if metadata:
+            meta.update(metadata)
+        return _simulate_continuous(plant, controller, reference, duration, t0, q_init, v_init, ld, dist, lim,
+                                    method, rtol, atol, max_speed, progress, meta)
+    raise ParameterError(f"mode = {mode!r} must be 'sampled' or 'continuous'")
+
+
+def _diverged(q: FloatArray, v: FloatArray, tau: FloatArray, max_speed: float, robot: RobotModel) -> str | None:
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        return "the state became non-finite (NaN or inf)"
+    if not np.all(np.isfinite(tau)):
+        return "the controller returned a non-finite torque"
+    speed = float(np.max(np.abs(v)))
+    if speed > max_speed:
+        return f"|v| = {speed:.4g} exceeds max_speed = {max_speed:g}"
+    if robot.is_euclidean and float(np.max(np.abs(q))) > MAX_COORDINATE:
+        return f"|q| = {float(np.max(np.abs(q))):.4g} exceeds {MAX_COORDINATE:g}"
+    return None
+
+
+def _simulate_sampled(
+    plant: RobotModel,
+    ctrl: Controller,
+    reference: Reference,
+    duration: float,
+    t0: float,
+    q: FloatArray,
+    v: FloatArray,
+    h: float,
+    substeps: int,
+    dist: Disturbance,
+    lim: FloatArray | None,
+    noise: MeasurementNoise | None,
+    delay: int,
+    max_speed: float,
+    progress: bool,
+    meta: dict[str, Any],
+) -> Result:
+    n = int(round(duration / h)) + 1
+    nq, nv = plant.nq, plant.nv
+    T = t0 + h * np.arange(n)
+    Q = np.full((n, nq), np.nan)
+    V = np.full((n, nv), np.nan)
+    TAU = np.zeros((n, nv))
+    TAUC = np.zeros((n, nv))
+    QR = np.zeros((n, nq))
+    VR = np.zeros((n, nv))
+    AR = np.zeros((n, nv))
+    E = np.zeros((n, nv))
+    TD = np.zeros((n, nv))
+    TH = np.zeros((n, nv))
+    S = np.zeros((n, nv))
+    extra: dict[str, FloatArray] = {}
+
+    euclid = plant.is_euclidean
+    cfg = plant.configuration
+    fd = plant.forward_dynamics_unchecked
+    integ = plant.integrate_unchecked
+    diff = plant.difference_unchecked
+    hs = h / substeps
+    rng = np.random.default_rng(noise.seed) if noise is not None else None
+    q_std = noise.q_std if noise is not None else 0.0
+    v_std = noise.v_std if noise is not None else 0.0
+    buffer: deque[tuple[FloatArray, FloatArray]] = deque(maxlen=delay + 1)
+
+    def measure(qk: FloatArray, vk: FloatArray) -> tuple[FloatArray, FloatArray]:
+        if rng is not None:
+            if q_std > 0:
+                qk = integ(qk, rng.normal(0.0, q_std, nv))
+            if v_std > 0:
+                vk = vk + rng.normal(0.0, v_std, nv)
+        if delay:
+            if not buffer:
+                buffer.extend([(qk, vk)] * (delay + 1))
+            else:
+                buffer.append((qk, vk))
+            return buffer[0]
+        return qk, vk
+
+    def ref_at(t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        qr, vr, ar = reference.evaluate(t)
+        return (qr if euclid else cfg(qr)), vr, ar
+
+    qm, vm = measure(q, v)
+    ctrl.reset(t0, qm, vm, ref_at(t0))
+    bar = _Progress(n, progress, f"simulate {ctrl.name}")
+    wall = _time.perf_counter()
+    failure: str | None = None
+    k_done = n
+    step = ctrl._step
+    for k in range(n):
+        t = T[k]
+        ref = ref_at(t)
+        if k:
+            qm, vm = measure(q, v)
+        tau_cmd = step(t, qm, vm, ref)
+        tau = tau_cmd if lim is None else np.clip(tau_cmd, -lim, lim)
+        td = dist(t, q, v)
+        Q[k] = q
+        V[k] = v
+        TAU[k] = tau
+        TAUC[k] = tau_cmd
+        QR[k] = ref[0]
+        VR[k] = ref[1]
+        AR[k] = ref[2]
+        E[k] = diff(q, ref[0])
+        TD[k] = td
+        sig = ctrl.signals
+        if "tau_hat" in sig:
+            TH[k] = sig["tau_hat"]
+        if "s" in sig:
+            S[k] = sig["s"]
+        for key in ("dalpha_e", "bracket", "u"):
+            if key in sig:
+                if key not in extra:
+                    extra[key] = np.zeros((n, nv))
+                extra[key][k] = sig[key]
+        failure = _diverged(q, v, tau, max_speed, plant)
+        if failure is not None:
+            k_done = k + 1
+            break
+        if k == n - 1:
+            break
+        # RK4 plant steps over one control period, torque held, disturbance at the stage times
+        for j in range(substeps):
+            ts = t + j * hs
+            a1 = fd(q, v, tau + td).copy() if j == 0 else fd(q, v, tau + dist(ts, q, v)).copy()
+            q2 = integ(q, 0.5 * hs * v)
+            v2 = v + 0.5 * hs * a1
+            tm = ts + 0.5 * hs
+            a2 = fd(q2, v2, tau + dist(tm, q2, v2)).copy()
+            q3 = integ(q, 0.5 * hs * v2)
+            v3 = v + 0.5 * hs * a2
+            a3 = fd(q3, v3, tau + dist(tm, q3, v3)).copy()
+            q4 = integ(q, hs * v3)
+            v4 = v + hs * a3
+            a4 = fd(q4, v4, tau + dist(ts + hs, q4, v4))
+            q = integ(q, (hs / 6.0) * (v + 2.0 * v2 + 2.0 * v3 + v4))
+            v = v + (hs / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        if progress and k % 500 == 0:
+            bar.update(k)
+    bar.close()
+    meta["wall_time_s"] = _time.perf_counter() - wall
+    signals = {key: arr[:k_done] for key, arr in extra.items()}
+    result = Result(
+        t=T[:k_done], q=Q[:k_done], v=V[:k_done], tau=TAU[:k_done], tau_cmd=TAUC[:k_done], q_ref=QR[:k_done],
+        v_ref=VR[:k_done], a_ref=AR[:k_done], e=E[:k_done], tau_dist=TD[:k_done], tau_hat=TH[:k_done],
+        s=S[:k_done], signals=signals, metadata=meta,
+    )
+    if failure is not None:
+        t_fail = float(T[k_done - 1])
+        result.metadata.update(status="diverged", diverged_at_s=t_fail, divergence=failure)
+        raise SimulationDiverged(t_fail, failure, Q[k_done - 1].tolist(), V[k_done - 1].tolist(), result)
+    return result
+
+
+class _Stop(Exception):
+    pass
+
+
+def _simulate_continuous(
+    plant: RobotModel,
+    ctrl: Controller,
+    reference: Reference,
+    duration: float,
+    t0: float,
+    q_init: FloatArray,
+    v_init: FloatArray,
+    log_dt: float,
+    dist: Disturbance,
+    lim: FloatArray | None,
+    method: str,
+    rtol: float,
+    atol: float,
+    max_speed: float,
+    progress: bool,
+    meta: dict[str, Any],
+) -> Result:
+    from scipy.integrate import solve_ivp
+
+    nv = plant.nv
+    euclid = plant.is_euclidean
+    cfg = plant.configuration
+    fd = plant.forward_dynamics_unchecked
+
+    def ref_at(t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        qr, vr, ar = reference.evaluate(t)
+        return (qr if euclid else cfg(qr)), vr, ar
+
+    # The integrator works on joint coordinates theta (nv), unwrapped for continuous joints.
+    theta0 = plant.coordinates(q_init)
+    xc0 = ctrl.cont_init(t0, q_init, v_init, ref_at(t0))
+    y0 = np.concatenate([theta0, v_init, xc0])
+    t_end = t0 + duration
+    bar = _Progress(100, progress, f"simulate {ctrl.name} (continuous)")
+    calls = [0]
+
+    def rhs(t: float, y: FloatArray) -> FloatArray:
+        calls[0] += 1
+        theta, v, xc = y[:nv], y[nv : 2 * nv], y[2 * nv :]
+        q = theta if euclid else cfg(theta)
+        tau, dxc = ctrl.cont_step(t, xc, q, v, ref_at(t))
+        a = fd(q, v, tau + dist(t, q, v))
+        if progress and calls[0] % 2000 == 0:
+            bar.update(int(100 * (t - t0) / duration))
+        return np.concatenate([v, a, dxc])
+
+    def too_fast(t: float, y: FloatArray) -> float:
+        return max_speed - float(np.max(np.abs(y[nv : 2 * nv])))
+
+    too_fast.terminal = True  # type: ignore[attr-defined]
+    n_log = int(round(duration / log_dt)) + 1
+    t_eval = np.minimum(t0 + log_dt * np.arange(n_log), t_end)
+    wall = _time.perf_counter()
+    with np.errstate(over="ignore", invalid="ignore"):
+        sol = solve_ivp(rhs, (t0, t_end), y0, method=method, t_eval=t_eval, rtol=rtol, atol=atol, events=too_fast)
+    bar.close()
+    meta["wall_time_s"] = _time.perf_counter() - wall
+    meta["rhs_calls"] = calls[0]
+    T = np.asarray(sol.t, dtype=float)
+    Y = np.asarray(sol.y, dtype=float).T
+    failure: str | None = None
+    if sol.status == 1:
+        failure = f"|v| exceeded max_speed = {max_speed:g}"
+    elif sol.status < 0:
+        failure = f"the ODE solver failed: {sol.message}"
+    m = T.size
+    nq = plant.nq
+    Q = np.zeros((m, nq))
+    V = Y[:, nv : 2 * nv].copy() if m else np.zeros((0, nv))
+    TAU = np.zeros((m, nv))
+    QR = np.zeros((m, nq))
+    VR = np.zeros((m, nv))
+    AR = np.zeros((m, nv))
+    E = np.zeros((m, nv))
+    TD = np.zeros((m, nv))
+    TH = np.zeros((m, nv))
+    S = np.zeros((m, nv))
+    extra: dict[str, FloatArray] = {}
+    for k in range(m):
+        theta, v, xc = Y[k, :nv], Y[k, nv : 2 * nv], Y[k, 2 * nv :]
+        q = theta.copy() if euclid else cfg(theta)
+        ref = ref_at(T[k])
+        tau, _ = ctrl.cont_step(T[k], xc, q, v, ref)
+        Q[k], TAU[k], QR[k], VR[k], AR[k] = q, tau, ref[0], ref[1], ref[2]
+        E[k] = plant.difference_unchecked(q, ref[0])
+        TD[k] = dist(T[k], q, v)
+        sig = ctrl.signals
+        TH[k] = sig.get("tau_hat", 0.0)
+        S[k] = sig.get("s", 0.0)
+        for key in ("dalpha_e", "bracket", "u"):
+            if key in sig:
+                extra.setdefault(key, np.zeros((m, nv)))[k] = sig[key]
+        if failure is None:
+            why = _diverged(q, v, tau, max_speed, plant)
+            if why is not None:
+                failure, m = why, k + 1
+                break
+    cut = slice(0, m)
+    result = Result(
+        t=T[cut], q=Q[cut], v=V[cut], tau=TAU[cut], tau_cmd=TAU[cut].copy(), q_ref=QR[cut], v_ref=VR[cut],
+        a_ref=AR[cut], e=E[cut], tau_dist=TD[cut], tau_hat=TH[cut], s=S[cut],
+        signals={k_: a_[cut] for k_, a_ in extra.items()}, metadata=meta,
+    )
+    if failure is not None:
+        t_fail = float(sol.t_events[0][0]) if sol.status == 1 and sol.t_events[0].size else float(T[m - 1] if m else t0)
+        result.metadata.update(status="diverged", diverged_at_s=t_fail, divergence=failure)
+        qf = Q[m - 1].tolist() if m else q_init.tolist()
+        vf = V[m - 1].tolist() if m else v_init.tolist()
+        raise SimulationDiverged(t_fail, failure, qf, vf, result)
+    return result
