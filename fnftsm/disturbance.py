@@ -58,7 +58,7 @@ class SinusoidalDisturbance(Disturbance):
 
     def __call__(self, t: float, q: FloatArray, v: FloatArray) -> FloatArray:
         """A sin(2 pi f t + phase)."""
-        return self.amplitude * np.sin(self._w * t + self.phase)  # type: ignore[no-any-return]
+        return self.amplitude * np.sin(self._w * t + self.phase)
 
     def to_dict(self) -> dict[str, Any]:
         """Description."""

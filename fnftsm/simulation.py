@@ -185,7 +185,9 @@ def simulate(
     if mode == "sampled":
         h = controller.dt if dt is None else positive_scalar("dt", dt, "[s]")
         if h is None:
-            raise ParameterError("sampled-data simulation needs a control period: pass dt= or build the controller with dt")
+            raise ParameterError(
+                "sampled-data simulation needs a control period: pass dt= or build the controller with dt"
+            )
         if controller.dt is not None and abs(h - controller.dt) > 1e-15 * h:
             raise ParameterError(
                 f"dt = {h!r} differs from the controller's period {controller.dt!r}; the controller's operators are "
@@ -195,12 +197,33 @@ def simulate(
             raise ParameterError(f"substeps = {substeps!r} must be a positive integer")
         if int(delay) != delay or delay < 0:
             raise ParameterError(f"delay = {delay!r} must be a non-negative integer number of control periods")
-        meta.update(dt_s=h, substeps=int(substeps), delay_samples=int(delay),
-                    noise=None if noise is None else noise.to_dict(), integrator="rk4")
+        meta.update(
+            dt_s=h,
+            substeps=int(substeps),
+            delay_samples=int(delay),
+            noise=None if noise is None else noise.to_dict(),
+            integrator="rk4",
+        )
         if metadata:
             meta.update(metadata)
-        return _simulate_sampled(plant, controller, reference, duration, t0, q_init, v_init, h, int(substeps), dist,
-                                 lim, noise, int(delay), max_speed, progress, meta)
+        return _simulate_sampled(
+            plant,
+            controller,
+            reference,
+            duration,
+            t0,
+            q_init,
+            v_init,
+            h,
+            int(substeps),
+            dist,
+            lim,
+            noise,
+            int(delay),
+            max_speed,
+            progress,
+            meta,
+        )
     if mode == "continuous":
         if noise is not None or delay:
             raise ParameterError("noise and delay are sampled-data effects; use mode='sampled' for them")
@@ -208,8 +231,24 @@ def simulate(
         meta.update(log_dt_s=ld, integrator=method, rtol=rtol, atol=atol)
         if metadata:
             meta.update(metadata)
-        return _simulate_continuous(plant, controller, reference, duration, t0, q_init, v_init, ld, dist, lim,
-                                    method, rtol, atol, max_speed, progress, meta)
+        return _simulate_continuous(
+            plant,
+            controller,
+            reference,
+            duration,
+            t0,
+            q_init,
+            v_init,
+            ld,
+            dist,
+            lim,
+            method,
+            rtol,
+            atol,
+            max_speed,
+            progress,
+            meta,
+        )
     raise ParameterError(f"mode = {mode!r} must be 'sampled' or 'continuous'")
 
 
@@ -244,9 +283,9 @@ def _simulate_sampled(
     progress: bool,
     meta: dict[str, Any],
 ) -> Result:
-    n = int(round(duration / h)) + 1
+    n = round(duration / h) + 1
     nq, nv = plant.nq, plant.nv
-    T = t0 + h * np.arange(n)
+    T: FloatArray = t0 + h * np.arange(n, dtype=np.float64)
     Q = np.full((n, nq), np.nan)
     V = np.full((n, nv), np.nan)
     TAU = np.zeros((n, nv))
@@ -301,8 +340,8 @@ def _simulate_sampled(
         ref = ref_at(t)
         if k:
             qm, vm = measure(q, v)
-        tau_cmd = step(t, qm, vm, ref)
-        tau = tau_cmd if lim is None else np.clip(tau_cmd, -lim, lim)
+        tau = step(t, qm, vm, ref)  # saturated by the controller (it was told the limit)
+        tau_cmd = ctrl.signals.get("tau_cmd", tau)
         td = dist(t, q, v)
         Q[k] = q
         V[k] = v
@@ -351,9 +390,20 @@ def _simulate_sampled(
     meta["wall_time_s"] = _time.perf_counter() - wall
     signals = {key: arr[:k_done] for key, arr in extra.items()}
     result = Result(
-        t=T[:k_done], q=Q[:k_done], v=V[:k_done], tau=TAU[:k_done], tau_cmd=TAUC[:k_done], q_ref=QR[:k_done],
-        v_ref=VR[:k_done], a_ref=AR[:k_done], e=E[:k_done], tau_dist=TD[:k_done], tau_hat=TH[:k_done],
-        s=S[:k_done], signals=signals, metadata=meta,
+        t=T[:k_done],
+        q=Q[:k_done],
+        v=V[:k_done],
+        tau=TAU[:k_done],
+        tau_cmd=TAUC[:k_done],
+        q_ref=QR[:k_done],
+        v_ref=VR[:k_done],
+        a_ref=AR[:k_done],
+        e=E[:k_done],
+        tau_dist=TD[:k_done],
+        tau_hat=TH[:k_done],
+        s=S[:k_done],
+        signals=signals,
+        metadata=meta,
     )
     if failure is not None:
         t_fail = float(T[k_done - 1])
@@ -417,7 +467,7 @@ def _simulate_continuous(
         return max_speed - float(np.max(np.abs(y[nv : 2 * nv])))
 
     too_fast.terminal = True  # type: ignore[attr-defined]
-    n_log = int(round(duration / log_dt)) + 1
+    n_log = round(duration / log_dt) + 1
     t_eval = np.minimum(t0 + log_dt * np.arange(n_log), t_end)
     wall = _time.perf_counter()
     with np.errstate(over="ignore", invalid="ignore"):
@@ -425,7 +475,7 @@ def _simulate_continuous(
     bar.close()
     meta["wall_time_s"] = _time.perf_counter() - wall
     meta["rhs_calls"] = calls[0]
-    T = np.asarray(sol.t, dtype=float)
+    T = np.asarray(sol.t, dtype=np.float64)
     Y = np.asarray(sol.y, dtype=float).T
     failure: str | None = None
     if sol.status == 1:
@@ -437,6 +487,7 @@ def _simulate_continuous(
     Q = np.zeros((m, nq))
     V = Y[:, nv : 2 * nv].copy() if m else np.zeros((0, nv))
     TAU = np.zeros((m, nv))
+    TAUC = np.zeros((m, nv))
     QR = np.zeros((m, nq))
     VR = np.zeros((m, nv))
     AR = np.zeros((m, nv))
@@ -450,6 +501,7 @@ def _simulate_continuous(
         q = theta.copy() if euclid else cfg(theta)
         ref = ref_at(T[k])
         tau, _ = ctrl.cont_step(T[k], xc, q, v, ref)
+        TAUC[k] = ctrl.signals.get("tau_cmd", tau)
         Q[k], TAU[k], QR[k], VR[k], AR[k] = q, tau, ref[0], ref[1], ref[2]
         E[k] = plant.difference_unchecked(q, ref[0])
         TD[k] = dist(T[k], q, v)
@@ -466,9 +518,20 @@ def _simulate_continuous(
                 break
     cut = slice(0, m)
     result = Result(
-        t=T[cut], q=Q[cut], v=V[cut], tau=TAU[cut], tau_cmd=TAU[cut].copy(), q_ref=QR[cut], v_ref=VR[cut],
-        a_ref=AR[cut], e=E[cut], tau_dist=TD[cut], tau_hat=TH[cut], s=S[cut],
-        signals={k_: a_[cut] for k_, a_ in extra.items()}, metadata=meta,
+        t=T[cut],
+        q=Q[cut],
+        v=V[cut],
+        tau=TAU[cut],
+        tau_cmd=TAUC[cut],
+        q_ref=QR[cut],
+        v_ref=VR[cut],
+        a_ref=AR[cut],
+        e=E[cut],
+        tau_dist=TD[cut],
+        tau_hat=TH[cut],
+        s=S[cut],
+        signals={k_: a_[cut] for k_, a_ in extra.items()},
+        metadata=meta,
     )
     if failure is not None:
         t_fail = float(sol.t_events[0][0]) if sol.status == 1 and sol.t_events[0].size else float(T[m - 1] if m else t0)

@@ -72,8 +72,10 @@ class ComputedTorque(Controller):
         C0 = np.array(r.coriolis_matrix_unchecked(q, v))
         G0 = np.array(r.gravity_unchecked(q))
         u = self.kp * e + self.kd * de + self.ki * integral
-        tau_hat = tau_hat_fn(M0, v)
-        tau = self._saturate(M0 @ (a_ref + u) + C0 @ v + G0 - tau_hat)
+        tau_hat = tau_hat_fn(M0, C0, G0, v)
+        tau_cmd = M0 @ (a_ref + u) + C0 @ v + G0 - tau_hat
+        tau = self._saturate(tau_cmd)
+        self._tau_cmd = tau_cmd
         return e, M0, C0, G0, u, tau_hat, tau
 
     def _reset(self, t0: float, q0: FloatArray, v0: FloatArray, ref0: Ref) -> None:
@@ -81,13 +83,13 @@ class ComputedTorque(Controller):
         self.observer.reset(self.robot.mass_matrix_unchecked(q0), v0)
 
     def _step(self, t: float, q: FloatArray, v: FloatArray, ref: Ref) -> FloatArray:
-        e, M0, C0, G0, u, tau_hat, tau = self._terms(q, v, ref, self._integral, self.observer.estimate)
-        dt = self.dt
-        assert dt is not None
-        self.observer.update(M0, C0, G0, v, tau, dt)
-        self._integral = self._integral + dt * e
-        self.signals = {"tau_hat": tau_hat, "u": u, "e": e, "s": np.zeros(self.nv)}
-        return tau  # type: ignore[no-any-return]
+        e, _, _, _, u, tau_hat, tau = self._terms(
+            q, v, ref, self._integral, lambda M0, C0, G0, v: self.observer.estimate(M0, C0, G0, v, self._require_dt())
+        )
+        self.observer.applied(tau)
+        self._integral = self._integral + self._require_dt() * e
+        self.signals = {"tau_hat": tau_hat, "u": u, "e": e, "s": np.zeros(self.nv), "tau_cmd": self._tau_cmd}
+        return tau
 
     @property
     def n_states(self) -> int:
@@ -98,15 +100,17 @@ class ComputedTorque(Controller):
         xo = self.observer.cont_init(self.robot.mass_matrix_unchecked(q0), v0)
         return np.concatenate([np.zeros(self.nv), xo])
 
-    def cont_step(self, t: float, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref) -> tuple[FloatArray, FloatArray]:
+    def cont_step(
+        self, t: float, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref
+    ) -> tuple[FloatArray, FloatArray]:
         """Effort and state derivative (error integral, observer)."""
         nv = self.nv
         xi, xo = x[:nv], x[nv:]
         e, M0, C0, G0, u, tau_hat, tau = self._terms(
-            q, v, ref, xi, lambda M0, v: self.observer.cont_estimate(xo, M0, v)
+            q, v, ref, xi, lambda M0, C0, G0, v: self.observer.cont_estimate(xo, M0, v)
         )
         dx = np.concatenate([e, self.observer.cont_derivative(xo, M0, C0, G0, v, tau)])
-        self.signals = {"tau_hat": tau_hat, "u": u, "e": e, "s": np.zeros(nv)}
+        self.signals = {"tau_hat": tau_hat, "u": u, "e": e, "s": np.zeros(nv), "tau_cmd": self._tau_cmd}
         return tau, dx
 
     def params(self) -> dict[str, Any]:

@@ -120,7 +120,9 @@ class Controller(ABC):
     def _cont_init(self, t0: float, q0: FloatArray, v0: FloatArray, ref0: Ref) -> FloatArray:
         return np.zeros(0)
 
-    def cont_step(self, t: float, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref) -> tuple[FloatArray, FloatArray]:
+    def cont_step(
+        self, t: float, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref
+    ) -> tuple[FloatArray, FloatArray]:
         """Effort and state derivative ``(tau, dx/dt)`` at time t (no input checks: simulator hot path)."""
         raise ParameterError(f"{self.name} has no continuous-time form; use sampled-data simulation (mode='sampled')")
 
@@ -269,13 +271,13 @@ class SlidingModeController(Controller):
         s = self.surface.value(e, de)
         reach = self.reaching.value(s)
         u = self.surface.control(e, de, reach)
-        tau_hat = self.observer.estimate(M0, v)
-        tau = self._saturate(M0 @ (a_ref + u) + C0 @ v + G0 - tau_hat)
-        dt = self.dt
-        assert dt is not None  # step() checked
-        self.observer.update(M0, C0, G0, v, tau, dt)
+        dt = self._require_dt()
+        tau_hat = self.observer.estimate(M0, C0, G0, v, dt)
+        tau_cmd = M0 @ (a_ref + u) + C0 @ v + G0 - tau_hat
+        tau = self._saturate(tau_cmd)
+        self.observer.applied(tau)
         self.reaching.advance(s, dt)
-        self.signals = {"s": s, "tau_hat": tau_hat, "u": u, "e": e}
+        self.signals = {"s": s, "tau_hat": tau_hat, "u": u, "e": e, "tau_cmd": tau_cmd}
         if isinstance(self.surface, FractionalNFTSMSurface):
             self.signals["dalpha_e"] = self.surface.last_dalpha_e
             self.signals["bracket"] = self.surface.last_bracket
@@ -306,7 +308,9 @@ class SlidingModeController(Controller):
             self.surface.cont_set_bracket0(self.surface._bracket_of(e0, de0, self.reaching.cont_value(xr, s0)))
         return x
 
-    def cont_step(self, t: float, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref) -> tuple[FloatArray, FloatArray]:
+    def cont_step(
+        self, t: float, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref
+    ) -> tuple[FloatArray, FloatArray]:
         """Effort and controller-state derivative at time t."""
         q_ref, v_ref, a_ref = ref
         e = self.robot.difference_unchecked(q, q_ref)
@@ -318,7 +322,8 @@ class SlidingModeController(Controller):
         reach = self.reaching.cont_value(xr, s)
         u = self.surface.cont_control(xs, e, de, reach)
         tau_hat = self.observer.cont_estimate(xo, M0, v)
-        tau = self._saturate(M0 @ (a_ref + u) + C0 @ v + G0 - tau_hat)
+        tau_cmd = M0 @ (a_ref + u) + C0 @ v + G0 - tau_hat
+        tau = self._saturate(tau_cmd)
         dx = np.concatenate(
             [
                 self.surface.cont_derivative(xs, e, de, reach),
@@ -326,7 +331,7 @@ class SlidingModeController(Controller):
                 self.observer.cont_derivative(xo, M0, C0, G0, v, tau),
             ]
         )
-        self.signals = {"s": s, "tau_hat": tau_hat, "u": u, "e": e}
+        self.signals = {"s": s, "tau_hat": tau_hat, "u": u, "e": e, "tau_cmd": tau_cmd}
         if isinstance(self.surface, FractionalNFTSMSurface):
             self.signals["dalpha_e"] = self.surface.last_dalpha_e
             self.signals["bracket"] = self.surface.last_bracket

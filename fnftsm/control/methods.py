@@ -81,7 +81,9 @@ def _operators(
         cont_a = OustaloupFilter(alpha, band=band_a, N=oustaloup_order, refined=refined)
         cont_1ma = OustaloupFilter(one, band=band_1ma, N=oustaloup_order, refined=refined)
         info.update(
-            oustaloup_band_rad_s=list(band_1ma), surface_band_rad_s=list(band_a), oustaloup_order=oustaloup_order,
+            oustaloup_band_rad_s=list(band_1ma),
+            surface_band_rad_s=list(band_a),
+            oustaloup_order=oustaloup_order,
             refined=refined,
         )
     elif dt is None:
@@ -151,8 +153,14 @@ def method1(
     Args:
         robot: nominal model.
         dt: control period [s]; None builds the continuous-time form only.
-        a, b, p, q, alpha: surface parameters of eq. (12) (paper: 60, 5, 3, 5, 0.1).
-        k1, k2, k3: reaching-law gains of eq. (16) (paper: 15, 30, 3).
+        a: surface gain a of eq. (12) (paper: 60), scalar or per joint.
+        b: terminal gain b of eq. (12) (paper: 5).
+        p: positive odd integer of eq. (12) (paper: 3).
+        q: positive odd integer, 1 < q/p < 2 (paper: 5).
+        alpha: fractional order, 0 < alpha < 1 (paper: 0.1).
+        k1: reaching-law gain of eq. (16) (paper: 15).
+        k2: integral gain of eq. (16) (paper: 30).
+        k3: linear gain of eq. (16) (paper: 3).
         eps: tanh boundary-layer width (paper: 1, i.e. tanh(s)).
         c: observer gain [1/s] (not in the paper; default 50).
         observer: ``"momentum"``, ``"inverse_inertia"``, ``"none"`` or an observer object.
@@ -181,13 +189,28 @@ def method1(
     if d_a is None:
         d_a, d_1ma = _ContinuousOnly(float(alpha), nv), _ContinuousOnly(1.0 - float(alpha), nv)
     surface = FractionalNFTSMSurface(
-        nv, d_a, d_1ma, a=a, b=b, p=p, q=q, paper_literal=paper_literal, cont_alpha=cont_a,
-        cont_one_minus_alpha=cont_1ma, caputo=(semantics == "caputo"),
+        nv,
+        d_a,
+        d_1ma,
+        a=a,
+        b=b,
+        p=p,
+        q=q,
+        paper_literal=paper_literal,
+        cont_alpha=cont_a,
+        cont_one_minus_alpha=cont_1ma,
+        caputo=(semantics == "caputo"),
     )
     reaching = SuperTwisting(nv, k1, k2, k3, eps=eps)
     ctrl = SlidingModeController(
-        robot, surface, reaching, make_observer(observer, nv, c), dt=dt, torque_limit=torque_limit,
-        allow_unstable=allow_unstable, name=name,
+        robot,
+        surface,
+        reaching,
+        make_observer(observer, nv, c),
+        dt=dt,
+        torque_limit=torque_limit,
+        allow_unstable=allow_unstable,
+        name=name,
     )
     ctrl.operator_params = info  # type: ignore[attr-defined]
     return ctrl
@@ -224,8 +247,11 @@ def method2(
     Args:
         robot: nominal model.
         dt: control period [s] or None (continuous time).
-        lam, gamma: surface parameters of eq. (11) (paper: 0.8, 1.5).
-        k1, k2, k3: reaching-law gains (paper: 15, 30, 3).
+        lam: lambda of eq. (11) (paper: 0.8).
+        gamma: exponent of eq. (11), 1 < gamma < 2 (paper: 1.5).
+        k1: reaching-law gain (paper: 15).
+        k2: integral gain (paper: 30).
+        k3: linear gain (paper: 3).
         eps: tanh boundary-layer width (paper: 1).
         c: observer gain [1/s] (default 50).
         observer: ``"momentum"``, ``"inverse_inertia"``, ``"none"`` or an observer object.

@@ -27,7 +27,12 @@ FloatArray = NDArray[np.float64]
 
 
 class DisturbanceObserver(ABC):
-    """Abstract observer: ``estimate`` gives tau_hat, ``update`` advances with the applied torque."""
+    """Abstract observer.
+
+    Sampled data, once per control period: ``tau_hat = estimate(M0, C0, G0, v, dt)`` (which
+    first advances the estimate over the last period, now that the state at its end is
+    known), then ``applied(tau)`` with the torque actually applied over the coming period.
+    """
 
     n_states: int = 0
 
@@ -39,12 +44,11 @@ class DisturbanceObserver(ABC):
         """Start with tau_hat = 0 at velocity v0."""
 
     @abstractmethod
-    def estimate(self, M0: FloatArray, v: FloatArray) -> FloatArray:
-        """Current estimate tau_hat [N m]."""
+    def estimate(self, M0: FloatArray, C0: FloatArray, G0: FloatArray, v: FloatArray, dt: float) -> FloatArray:
+        """Advance over the last period and return the current estimate tau_hat [N m]."""
 
-    @abstractmethod
-    def update(self, M0: FloatArray, C0: FloatArray, G0: FloatArray, v: FloatArray, tau: FloatArray, dt: float) -> None:
-        """Advance over one control period with the applied torque ``tau`` held constant."""
+    def applied(self, tau: FloatArray) -> None:  # noqa: B027 - stateless observers need nothing
+        """Record the torque applied (after saturation) over the coming period."""
 
     def cont_init(self, M0: FloatArray, v0: FloatArray) -> FloatArray:
         """Initial continuous-time state."""
@@ -71,12 +75,9 @@ class NullObserver(DisturbanceObserver):
     def reset(self, M0: FloatArray, v0: FloatArray) -> None:
         """Nothing to reset."""
 
-    def estimate(self, M0: FloatArray, v: FloatArray) -> FloatArray:
+    def estimate(self, M0: FloatArray, C0: FloatArray, G0: FloatArray, v: FloatArray, dt: float) -> FloatArray:
         """Zero."""
         return np.zeros(self.nv)
-
-    def update(self, M0: FloatArray, C0: FloatArray, G0: FloatArray, v: FloatArray, tau: FloatArray, dt: float) -> None:
-        """Nothing to update."""
 
     def params(self) -> dict[str, Any]:
         """Parameters."""
@@ -89,9 +90,13 @@ class MomentumObserver(DisturbanceObserver):
     The estimate is a first-order lag of the true disturbance, ``tau_hat = c / (s + c) tau_d``,
     per joint, whatever M0(q).
 
-    Sampled data: over one period with (q, v, tau) held, ``z`` is advanced by the exact
-    solution of its linear ODE, ``z <- e^{-c h} z + (1 - e^{-c h}) w`` with
-    ``w = G0 - C0^T v - tau - c M0 v``.
+    Sampled data: the momentum form integrated over one period reads
+    ``tau_hat' = c (tau_d - tau_hat)`` with ``tau_d = p' - C0^T v + G0 - tau``; over
+    ``[t_n, t_n+1]`` the momentum change ``p_n+1 - p_n`` is known exactly from the two samples,
+    so ``tau_hat_n+1 = e^{-c h} tau_hat_n + (1 - e^{-c h}) [(p_n+1 - p_n) / h - mean(C0^T v - G0) - tau_n]``
+    (trapezoidal rule on the smooth ``C0^T v - G0``, both ends known; tau is held, so exact). Integrating the z-form of
+    eq. (18) with z' held constant instead is badly wrong in closed loop: z' contains
+    ``c^2 M0 v``, which changes by a lot within a period.
 
     Args:
         nv: number of joints.
@@ -102,24 +107,36 @@ class MomentumObserver(DisturbanceObserver):
         super().__init__(nv)
         self.c = per_joint("c", c, nv, positive=True, rule="the observer error obeys f' = -c f (eq. 25)")
         self.n_states = 1
-        self._z = np.zeros(nv)
+        self._tau_hat = np.zeros(nv)
+        self._prev: tuple[FloatArray, FloatArray] | None = None  # (p_n, C0^T v_n - G0_n)
+        self._tau_prev = np.zeros(nv)
         self._decay: tuple[float, FloatArray] | None = None
+        self._pending: tuple[FloatArray, FloatArray] | None = None
 
     def reset(self, M0: FloatArray, v0: FloatArray) -> None:
-        """Start with tau_hat = 0, i.e. z = -c M0 v0."""
-        self._z = -self.c * (M0 @ v0)
+        """Start with tau_hat = 0."""
+        self._tau_hat = np.zeros(self.nv)
+        self._prev = None
+        self._pending = None
 
-    def estimate(self, M0: FloatArray, v: FloatArray) -> FloatArray:
-        """tau_hat = z + c M0 v."""
-        return self._z + self.c * (M0 @ v)
+    def estimate(self, M0: FloatArray, C0: FloatArray, G0: FloatArray, v: FloatArray, dt: float) -> FloatArray:
+        """Advance over the last period with the momentum change, return tau_hat."""
+        p = M0 @ v
+        ctv_g = C0.T @ v - G0
+        if self._prev is not None:
+            if self._decay is None or self._decay[0] != dt:
+                self._decay = (dt, np.exp(-self.c * dt))
+            ed = self._decay[1]
+            p_prev, ctv_g_prev = self._prev
+            mean_td = (p - p_prev) / dt - 0.5 * (ctv_g + ctv_g_prev) - self._tau_prev
+            self._tau_hat = ed * self._tau_hat + (1.0 - ed) * mean_td
+        self._pending = (p, ctv_g)
+        return self._tau_hat
 
-    def update(self, M0: FloatArray, C0: FloatArray, G0: FloatArray, v: FloatArray, tau: FloatArray, dt: float) -> None:
-        """Exact update of z over one period."""
-        if self._decay is None or self._decay[0] != dt:
-            self._decay = (dt, np.exp(-self.c * dt))
-        ed = self._decay[1]
-        w = G0 - C0.T @ v - tau - self.c * (M0 @ v)
-        self._z = ed * self._z + (1.0 - ed) * w
+    def applied(self, tau: FloatArray) -> None:
+        """Keep the applied torque and this sample's momentum for the next update."""
+        self._prev = self._pending
+        self._tau_prev = tau
 
     def cont_init(self, M0: FloatArray, v0: FloatArray) -> FloatArray:
         """Z(0) = -c M0 v0 so that tau_hat(0) = 0."""
@@ -145,7 +162,8 @@ class InverseInertiaObserver(DisturbanceObserver):
 
     Its error dynamics are ``f' = -c M0^-1 f``: the bandwidth is ``c / eig(M0)``, so on heavy
     arms it is much slower than :class:`MomentumObserver` with the same c. Sampled data:
-    explicit Euler on z.
+    ``tau_hat_n+1 = tau_hat_n + c (v_n+1 - v_n) + h c M0^-1 (C0 v + G0 - tau - tau_hat)_n``
+    (the velocity change exact, explicit Euler on the rest).
 
     Args:
         nv: number of joints.
@@ -156,24 +174,36 @@ class InverseInertiaObserver(DisturbanceObserver):
         super().__init__(nv)
         self.c = per_joint("c", c, nv, positive=True, rule="L = c M0^-1 must be positive definite")
         self.n_states = 1
-        self._z = np.zeros(nv)
+        self._tau_hat = np.zeros(nv)
+        self._prev: tuple[FloatArray, FloatArray, FloatArray] | None = None
+        self._pending: tuple[FloatArray, FloatArray, FloatArray] | None = None
 
     def reset(self, M0: FloatArray, v0: FloatArray) -> None:
-        """Z = -c v0 so that tau_hat = 0."""
-        self._z = -self.c * v0
+        """tau_hat = 0."""
+        self._tau_hat = np.zeros(self.nv)
+        self._prev = None
+        self._pending = None
 
-    def estimate(self, M0: FloatArray, v: FloatArray) -> FloatArray:
-        """tau_hat = z + c v."""
-        return self._z + self.c * v
+    def estimate(self, M0: FloatArray, C0: FloatArray, G0: FloatArray, v: FloatArray, dt: float) -> FloatArray:
+        """Advance over the last period, return tau_hat."""
+        if self._prev is not None:
+            v_prev, M_prev, rest = self._prev
+            self._tau_hat = (
+                self._tau_hat + self.c * (v - v_prev) + dt * np.linalg.solve(M_prev, self.c * (rest - self._tau_hat))
+            )
+        self._pending = (v.copy(), M0, C0 @ v + G0)
+        return self._tau_hat
+
+    def applied(self, tau: FloatArray) -> None:
+        """Keep the applied torque for the next update."""
+        if self._pending is not None:
+            v_n, M_n, cg = self._pending
+            self._prev = (v_n, M_n, cg - tau)
 
     def _dz(self, z: FloatArray, M0: FloatArray, C0: FloatArray, G0: FloatArray, v: FloatArray, tau: FloatArray) -> Any:
         # z' = -L z + L (C0 v + G0 - tau - p), L = c M0^-1 (c per joint: L = M0^-1 diag(c))
         rhs = -z + C0 @ v + G0 - tau - self.c * v
         return np.linalg.solve(M0, self.c * rhs)
-
-    def update(self, M0: FloatArray, C0: FloatArray, G0: FloatArray, v: FloatArray, tau: FloatArray, dt: float) -> None:
-        """Explicit Euler step of z."""
-        self._z = self._z + dt * self._dz(self._z, M0, C0, G0, v, tau)
 
     def cont_init(self, M0: FloatArray, v0: FloatArray) -> FloatArray:
         """Z(0) = -c v0."""
