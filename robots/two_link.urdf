@@ -14,9 +14,10 @@
   Both joint axes point along (0, -1, 0); the links point along +x, so q = 0 is horizontal
   and positive angles raise the arm.
 
-  The paper gives no actuator limits; the effort limits below (400 / 200 N m, about 1.7 and
-  2.3 times the largest static gravity torque of each joint) are this project's choice for
-  the "realistic conditions" study. The paper case itself runs without saturation.
+  The paper gives no actuator limits; the effort limits below (800 / 400 N m) are this
+  project's choice for the "realistic conditions" study: 1.5 and 1.8 times the largest torque
+  that inverse dynamics needs along the paper's reference (541 / 222 N m), leaving headroom for
+  the disturbance and the transient. The paper case itself runs without saturation.
 -->
 <robot name="two_link">
   <material name="blue"><color rgba="0.20 0.40 0.80 1.0"/></material>
@@ -36,7 +37,7 @@
     <child link="link1"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-6.283185307179586" upper="6.283185307179586" effort="400" velocity="10"/>
+    <limit lower="-6.283185307179586" upper="6.283185307179586" effort="800" velocity="10"/>
   </joint>
 
   <link name="link1">
@@ -66,7 +67,7 @@
     <child link="link2"/>
     <origin xyz="1 0 0" rpy="0 0 0"/>
     <axis xyz="0 -1 0"/>
-    <limit lower="-6.283185307179586" upper="6.283185307179586" effort="200" velocity="10"/>
+    <limit lower="-6.283185307179586" upper="6.283185307179586" effort="400" velocity="10"/>
   </joint>
 
   <link name="link2">

@@ -118,7 +118,7 @@ def test_lock_by_value_changes_dynamics():
 
 def test_limits_from_urdf(two_link, ur5):
     """Effort, velocity and position limits come from the URDF."""
-    np.testing.assert_array_equal(two_link.effort_limit, [400.0, 200.0])
+    np.testing.assert_array_equal(two_link.effort_limit, [800.0, 400.0])
     np.testing.assert_array_equal(two_link.velocity_limit, [10.0, 10.0])
     np.testing.assert_allclose(two_link.upper_position_limit, [2 * np.pi] * 2)
     np.testing.assert_array_equal(ur5.effort_limit, [150, 150, 150, 28, 28, 28])

@@ -1,0 +1,7 @@
+"""``python -m fnftsm``: the command-line interface."""
+
+import sys
+
+from fnftsm.cli import main
+
+sys.exit(main())

@@ -1,0 +1,327 @@
+"""The paper's simulation case (section 4) and its Table 1, as a library function.
+
+The paper's numbers in :data:`PAPER_TABLE1` are *targets to compare against*; every number
+fnftsm reports is computed by a simulation. Every assumption the paper leaves open is an
+argument of :func:`run_table1` and is reported with the table (numerics §5-§6):
+
+- mode: continuous time (controller states integrated with the plant, as the paper's
+  MATLAB/FOMCON run) or sampled data,
+- duration T = 10 s (the paper does not give it),
+- initial state "[q1 q2 q3 q4] = [0 3 1 0]" read as [q1, q1', q2, q2'] (default) or
+  [q1, q2, q1', q2'],
+- observer gain c = 50 1/s (momentum form), Oustaloup band [1e-3, 1e3] rad/s, N = 5,
+  Riemann–Liouville semantics (FOMCON's filters start at rest),
+- tau_d = 3 sin(2 pi t) applied to each joint, nominal model = true model,
+- "adjustment time" read as the first time |e| <= 0.01 rad; the settling time (last exit
+  from the band) is reported beside it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from fnftsm import metrics
+from fnftsm.control import method1, method2, method3
+from fnftsm.control.methods import FOMCON_BAND
+from fnftsm.disturbance import MeasurementNoise, SinusoidalDisturbance
+from fnftsm.dynamics import RobotModel, load_robot
+from fnftsm.errors import ParameterError
+from fnftsm.reference import PaperReference
+from fnftsm.result import Result
+from fnftsm.simulation import simulate
+
+#: Table 1 of the paper (targets, not outputs): per method, [joint 1, joint 2].
+PAPER_TABLE1: dict[str, dict[str, list[float]]] = {
+    "method1": {"first_reach_s": [0.41, 0.39], "rmse_after_2s_rad": [2.66e-5, 8.86e-5]},
+    "method2": {"first_reach_s": [2.11, 2.13], "rmse_after_2s_rad": [2.52e-3, 3.11e-3]},
+    "method3": {"first_reach_s": [1.32, 1.35], "rmse_after_2s_rad": [1.69e-4, 1.71e-4]},
+}
+
+METHODS = ("method1", "method2", "method3")
+
+#: Readings of the paper's initial state "[q1 q2 q3 q4] = [0 3 1 0]" -> (q0, v0).
+INITIAL_STATE_READINGS: dict[str, tuple[list[float], list[float]]] = {
+    "q1_dq1_q2_dq2": ([0.0, 1.0], [3.0, 0.0]),  # the textbook two-link S-function ordering (default)
+    "q1_q2_dq1_dq2": ([0.0, 3.0], [1.0, 0.0]),
+}
+
+
+def paper_controller(
+    name: str,
+    robot: RobotModel,
+    dt: float | None,
+    *,
+    c: float = 50.0,
+    band: tuple[float, float] | None = None,
+    oustaloup_order: int = 5,
+    semantics: str = "rl",
+    scheme: str = "oustaloup",
+    **kwargs: Any,
+) -> Any:
+    """One of the paper's three methods with the paper's gains and the given open choices."""
+    if name == "method2":
+        return method2(robot, dt, c=c, **kwargs)
+    factory = {"method1": method1, "method3": method3}.get(name)
+    if factory is None:
+        raise ParameterError(f"method {name!r} is unknown; the paper's methods are {', '.join(METHODS)}")
+    return factory(
+        robot,
+        dt,
+        c=c,
+        band=band,
+        surface_band=band,
+        oustaloup_order=oustaloup_order,
+        semantics=semantics,
+        scheme=scheme,
+        **kwargs,
+    )
+
+
+def run_paper_case(
+    name: str,
+    *,
+    mode: str = "continuous",
+    duration: float = 10.0,
+    dt: float = 1e-3,
+    c: float = 50.0,
+    band: tuple[float, float] | None = None,
+    oustaloup_order: int = 5,
+    semantics: str = "rl",
+    initial_state: str = "q1_dq1_q2_dq2",
+    torque_limit: Any = None,
+    noise: MeasurementNoise | None = None,
+    robot: RobotModel | None = None,
+    progress: bool = False,
+) -> Result:
+    """Simulate one method on the paper's case and return the result."""
+    if initial_state not in INITIAL_STATE_READINGS:
+        raise ParameterError(
+            f"initial_state = {initial_state!r} is unknown; readings: {', '.join(INITIAL_STATE_READINGS)}"
+        )
+    arm = load_robot("two_link") if robot is None else robot
+    q0, v0 = INITIAL_STATE_READINGS[initial_state]
+    ctrl = paper_controller(
+        name,
+        arm,
+        dt if mode == "sampled" else None,
+        c=c,
+        band=band,
+        oustaloup_order=oustaloup_order,
+        semantics=semantics,
+    )
+    return simulate(
+        arm,
+        ctrl,
+        PaperReference(),
+        duration=duration,
+        q0=q0,
+        v0=v0,
+        mode=mode,
+        disturbance=SinusoidalDisturbance(2, 3.0, 1.0),
+        torque_limit=torque_limit,
+        noise=noise,
+        progress=progress,
+        metadata={"label": name, "paper_case": True, "initial_state_reading": initial_state},
+    )
+
+
+def table_rows(result: Result, tol: float = 0.01, t0: float = 2.0) -> dict[str, list[float | None]]:
+    """Table 1's rows for one result: first reach, settling time [s], RMSE after t0 [rad], per joint."""
+
+    def clean(x: Any) -> list[float | None]:
+        return [None if not np.isfinite(v) else float(v) for v in np.asarray(x, dtype=float)]
+
+    return {
+        "first_reach_s": clean(metrics.first_reach_time(result, tol)),
+        "settling_s": clean(metrics.settling_time(result, tol)),
+        "rmse_after_2s_rad": clean(metrics.rmse(result, t0)),
+    }
+
+
+def run_table1(
+    *,
+    mode: str = "continuous",
+    duration: float = 10.0,
+    dt: float = 1e-3,
+    c: float = 50.0,
+    band: tuple[float, float] | None = None,
+    oustaloup_order: int = 5,
+    semantics: str = "rl",
+    initial_state: str = "q1_dq1_q2_dq2",
+    torque_limit: Any = None,
+    noise: MeasurementNoise | None = None,
+    progress: bool = False,
+) -> tuple[dict[str, Any], dict[str, Result]]:
+    """Run the three methods and build Table 1 (``table1.json`` layout) plus the results.
+
+    Returns:
+        ``(table, results)``: ``table`` has ``assumptions``, ``paper`` and ``methods``.
+    """
+    arm = load_robot("two_link")
+    results: dict[str, Result] = {}
+    for name in METHODS:
+        results[name] = run_paper_case(
+            name,
+            mode=mode,
+            duration=duration,
+            dt=dt,
+            c=c,
+            band=band,
+            oustaloup_order=oustaloup_order,
+            semantics=semantics,
+            initial_state=initial_state,
+            torque_limit=torque_limit,
+            noise=noise,
+            robot=arm,
+            progress=progress,
+        )
+    m1 = results["method1"].metadata["controller_params"]
+    q0, v0 = INITIAL_STATE_READINGS[initial_state]
+    table: dict[str, Any] = {
+        "assumptions": {
+            "mode": mode,
+            "duration_s": duration,
+            "control_period_s": dt if mode == "sampled" else None,
+            "ndo_gain": c,
+            "observer": "momentum form of eq. (18), L = c I",
+            "fractional_scheme": m1.get("fractional_scheme", "oustaloup"),
+            "semantics": semantics,
+            "oustaloup_band_rad_s": m1.get("oustaloup_band_rad_s", list(band or FOMCON_BAND)),
+            "oustaloup_order": oustaloup_order,
+            "initial_state_q1_dq1_q2_dq2": [q0[0], v0[0], q0[1], v0[1]],
+            "initial_state_reading": initial_state,
+            "disturbance": "3 sin(2 pi t) N m on each joint",
+            "nominal_equals_true": True,
+            "first_reach": "first time |e| <= 0.01 rad (the paper's 'adjustment time')",
+            "settling": "time after which |e| stays <= 0.01 rad (last exit from the band)",
+            "rmse_window": "t >= 2 s",
+            "torque_limit_Nm": None
+            if torque_limit is None
+            else np.broadcast_to(
+                np.asarray(
+                    load_robot("two_link", geometry=False).effort_limit if torque_limit == "urdf" else torque_limit,
+                    dtype=float,
+                ),
+                (2,),
+            ).tolist(),
+            "noise": None if noise is None else noise.to_dict(),
+            "correct_terminal_derivative": "b q/p |e|^(q/p-1) e' (the paper's extra sign(e) dropped)",
+        },
+        "paper": PAPER_TABLE1,
+        "methods": {name: table_rows(r) for name, r in results.items()},
+    }
+    return table, results
+
+
+def _fmt(x: float | None, sci: bool) -> str:
+    if x is None:
+        return "never"
+    return f"{x:.3g}" if sci else f"{x:.3f}"
+
+
+def format_table1(table: dict[str, Any], title: str = "Table 1") -> str:
+    """Markdown table: each entry as measured | paper | ratio, per joint, plus settling times."""
+    rows = [
+        ("first reach |e|<=0.01 rad, joint 1 [s]", "first_reach_s", 0, False),
+        ("first reach |e|<=0.01 rad, joint 2 [s]", "first_reach_s", 1, False),
+        ("RMSE after 2 s, joint 1 [rad]", "rmse_after_2s_rad", 0, True),
+        ("RMSE after 2 s, joint 2 [rad]", "rmse_after_2s_rad", 1, True),
+        ("settling (last exit), joint 1 [s]", "settling_s", 0, False),
+        ("settling (last exit), joint 2 [s]", "settling_s", 1, False),
+    ]
+    head = "| " + title + " | " + " | ".join(f"{m} (fnftsm / paper / ratio)" for m in METHODS) + " |"
+    lines = [head, "|---|" + "---|" * len(METHODS)]
+    for label, key, j, sci in rows:
+        cells = []
+        for m in METHODS:
+            ours = table["methods"][m][key][j]
+            paper = PAPER_TABLE1[m].get(key)
+            if paper is None:
+                cells.append(f"{_fmt(ours, sci)} / - / -")
+            else:
+                ratio = "-" if ours is None else f"{ours / paper[j]:.2f}"
+                cells.append(f"{_fmt(ours, sci)} / {_fmt(paper[j], sci)} / {ratio}")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def ranking_holds(table: dict[str, Any]) -> dict[str, bool]:
+    """Whether method 1 < method 3 < method 2 holds on each row of Table 1 (per joint)."""
+    out: dict[str, bool] = {}
+    for key in ("first_reach_s", "rmse_after_2s_rad"):
+        for j in range(2):
+            vals = [table["methods"][m][key][j] for m in ("method1", "method3", "method2")]
+            out[f"{key}[{j}]"] = all(v is not None for v in vals) and vals[0] < vals[1] < vals[2]
+    return out
+
+
+REALISTIC_NOISE = MeasurementNoise(q_std=1e-4, v_std=1e-2, seed=1)
+"""Sensor noise of the realistic study: a 16-bit absolute encoder (~1e-4 rad) and a filtered velocity
+estimate (~1e-2 rad/s)."""
+
+
+def run_realistic(duration: float = 10.0, **kwargs: Any) -> tuple[dict[str, Any], dict[str, Result]]:
+    """The paper case under realistic conditions: 1 kHz sampled data, the URDF's effort limits, noise.
+
+    The URDF's limits (800 / 400 N m) are 1.5 and 1.8 times the peak torque inverse dynamics needs
+    along the reference (541 / 222 N m).
+    """
+    kwargs.setdefault("noise", REALISTIC_NOISE)
+    return run_table1(mode="sampled", duration=duration, dt=1e-3, torque_limit="urdf", **kwargs)
+
+
+def save_outputs(
+    out: Any, table: dict[str, Any], results: dict[str, Result], realistic: dict[str, Any] | None = None
+) -> list[str]:
+    """Write ``table1.json``, ``table1.md``, ``fig2_tracking.png`` ... ``fig5_disturbance.png`` and the runs.
+
+    Returns:
+        The names of the files written in ``out``.
+    """
+    import json
+    from pathlib import Path
+
+    from fnftsm import plotting
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = ["table1.json", "table1.md"]
+    (out / "table1.json").write_text(json.dumps(table, indent=2))
+    md = format_table1(table, "Table 1 (paper case)")
+    if realistic is not None:
+        md += "\n\n" + format_table1(realistic, "Realistic: 1 kHz, |tau| <= 800/400 N m, noise")
+        (out / "table1_realistic.json").write_text(json.dumps(realistic, indent=2))
+        written.append("table1_realistic.json")
+    (out / "table1.md").write_text(md + "\n")
+    for name, r in results.items():
+        r.save(out / f"{name}.npz")
+        written.append(f"{name}.npz")
+    labelled = {name.replace("method", "method "): r for name, r in results.items()}
+    for fname, fig in (
+        ("fig2_tracking.png", plotting.plot_tracking(labelled)),
+        ("fig3_error.png", plotting.plot_error(labelled)),
+        ("fig4_control.png", plotting.plot_control(results["method1"])),
+        ("fig5_disturbance.png", plotting.plot_disturbance(results["method1"])),
+    ):
+        fig.savefig(out / fname, dpi=120)
+        plotting.close(fig)
+        written.append(fname)
+    return written
+
+
+def report(table: dict[str, Any], realistic: dict[str, Any] | None = None) -> str:
+    """The text the example and ``python -m fnftsm table1`` print: tables, assumptions, ranking."""
+    lines = [format_table1(table, "Table 1 (paper case)"), "", "Assumptions (the paper leaves these open):"]
+    lines += [f"  {k}: {v}" for k, v in table["assumptions"].items()]
+    ranking = ranking_holds(table)
+    lines += ["", f"Ranking method 1 < method 3 < method 2 on every row: {all(ranking.values())} {ranking}"]
+    if realistic is not None:
+        lines += [
+            "",
+            format_table1(realistic, "Realistic: 1 kHz, |tau| <= 800/400 N m, noise"),
+            "  The paper case's first control sample asks ~1e6 N m (the Riemann–Liouville kick of e(0) != 0):",
+            "  here it saturates, so convergence is slower; sensor noise sets a floor under the RMSE.",
+        ]
+    return "\n".join(lines)
