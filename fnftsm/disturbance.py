@@ -15,7 +15,17 @@ FloatArray = NDArray[np.float64]
 
 
 class Disturbance:
-    """Base class: a callable ``tau_d(t, q, v)`` [N m] of shape (nv,) with a JSON description."""
+    """Base class: a callable ``tau_d(t, q, v)`` [N m] of shape (nv,) with a JSON description.
+
+    Subclasses that depend on time only set ``time_only = True`` and implement
+    :meth:`evaluate_many`; the simulator then evaluates them once, vectorized, before the loop.
+    """
+
+    time_only: bool = False
+
+    def evaluate_many(self, t: FloatArray) -> FloatArray:
+        """Values at times t (N,) as (N, nv); only for ``time_only`` disturbances."""
+        raise NotImplementedError
 
     def __call__(self, t: float, q: FloatArray, v: FloatArray) -> FloatArray:
         """Disturbance torque at time t [s] and state (q, v)."""
@@ -29,12 +39,18 @@ class Disturbance:
 class NoDisturbance(Disturbance):
     """tau_d = 0."""
 
+    time_only = True
+
     def __init__(self, nv: int) -> None:
         self._zero = np.zeros(nv)
 
     def __call__(self, t: float, q: FloatArray, v: FloatArray) -> FloatArray:
         """Zero."""
         return self._zero
+
+    def evaluate_many(self, t: FloatArray) -> FloatArray:
+        """Zeros (N, nv)."""
+        return np.zeros((np.size(t), self._zero.size))
 
 
 class SinusoidalDisturbance(Disturbance):
@@ -56,9 +72,15 @@ class SinusoidalDisturbance(Disturbance):
         self.phase = per_joint("phase", phase, nv)
         self._w = 2 * np.pi * self.frequency
 
+    time_only = True
+
     def __call__(self, t: float, q: FloatArray, v: FloatArray) -> FloatArray:
         """A sin(2 pi f t + phase)."""
         return self.amplitude * np.sin(self._w * t + self.phase)
+
+    def evaluate_many(self, t: FloatArray) -> FloatArray:
+        """A sin(2 pi f t + phase) at times t, (N, nv)."""
+        return self.amplitude * np.sin(np.multiply.outer(t, self._w) + self.phase)
 
     def to_dict(self) -> dict[str, Any]:
         """Description."""
@@ -78,9 +100,15 @@ class ConstantDisturbance(Disturbance):
         self.t_on = float(t_on)
         self._zero = np.zeros(nv)
 
+    time_only = True
+
     def __call__(self, t: float, q: FloatArray, v: FloatArray) -> FloatArray:
         """Value after t_on, zero before."""
         return self.value if t >= self.t_on else self._zero
+
+    def evaluate_many(self, t: FloatArray) -> FloatArray:
+        """Values at times t, (N, nv)."""
+        return np.where((np.asarray(t) >= self.t_on)[:, None], self.value, 0.0)
 
     def to_dict(self) -> dict[str, Any]:
         """Description."""

@@ -6,6 +6,7 @@ admissible region raises :class:`~fnftsm.errors.SimulationDiverged` carrying the
 
 from __future__ import annotations
 
+import math
 import time as _time
 from collections import deque
 from collections.abc import Callable
@@ -253,15 +254,18 @@ def simulate(
 
 
 def _diverged(q: FloatArray, v: FloatArray, tau: FloatArray, max_speed: float, robot: RobotModel) -> str | None:
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+    # One reduction per array (hot path): a sum is non-finite when an entry is NaN or inf.
+    if not (math.isfinite(float(q.sum())) and math.isfinite(float(v.sum()))):
         return "the state became non-finite (NaN or inf)"
-    if not np.all(np.isfinite(tau)):
+    if not math.isfinite(float(tau.sum())):
         return "the controller returned a non-finite torque"
-    speed = float(np.max(np.abs(v)))
+    speed = float(np.abs(v).max())
     if speed > max_speed:
         return f"|v| = {speed:.4g} exceeds max_speed = {max_speed:g}"
-    if robot.is_euclidean and float(np.max(np.abs(q))) > MAX_COORDINATE:
-        return f"|q| = {float(np.max(np.abs(q))):.4g} exceeds {MAX_COORDINATE:g}"
+    if robot.is_euclidean:
+        qmax = float(np.abs(q).max())
+        if qmax > MAX_COORDINATE:
+            return f"|q| = {qmax:.4g} exceeds {MAX_COORDINATE:g}"
     return None
 
 
@@ -290,21 +294,23 @@ def _simulate_sampled(
     V = np.full((n, nv), np.nan)
     TAU = np.zeros((n, nv))
     TAUC = np.zeros((n, nv))
-    QR = np.zeros((n, nq))
-    VR = np.zeros((n, nv))
-    AR = np.zeros((n, nv))
-    E = np.zeros((n, nv))
-    TD = np.zeros((n, nv))
     TH = np.zeros((n, nv))
     S = np.zeros((n, nv))
     extra: dict[str, FloatArray] = {}
 
     euclid = plant.is_euclidean
-    cfg = plant.configuration
     fd = plant.forward_dynamics_unchecked
     integ = plant.integrate_unchecked
-    diff = plant.difference_unchecked
     hs = h / substeps
+    # The reference is evaluated once, vectorized (the controller reads rows of these arrays).
+    coords, VR, AR = reference.evaluate_many(T)
+    QR = coords if euclid else np.array([plant.configuration(c) for c in coords])
+    # Time-only disturbances too, at the RK4 stage times t_k + j hs (j = 0 .. substeps, and midpoints).
+    time_only = dist.time_only
+    if time_only:
+        grid = t0 + hs * np.arange((n - 1) * substeps + 1, dtype=np.float64)
+        D_grid = dist.evaluate_many(grid)
+        D_mid = dist.evaluate_many(grid[:-1] + 0.5 * hs) if n > 1 else np.zeros((0, nv))
     rng = np.random.default_rng(noise.seed) if noise is not None else None
     q_std = noise.q_std if noise is not None else 0.0
     v_std = noise.v_std if noise is not None else 0.0
@@ -324,40 +330,31 @@ def _simulate_sampled(
             return buffer[0]
         return qk, vk
 
-    def ref_at(t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-        qr, vr, ar = reference.evaluate(t)
-        return (qr if euclid else cfg(qr)), vr, ar
-
+    noisy = rng is not None or delay > 0
     qm, vm = measure(q, v)
-    ctrl.reset(t0, qm, vm, ref_at(t0))
+    ctrl.reset(t0, qm, vm, (QR[0], VR[0], AR[0]))
     bar = _Progress(n, progress, f"simulate {ctrl.name}")
     wall = _time.perf_counter()
     failure: str | None = None
     k_done = n
     step = ctrl._step
+    log_keys = ("dalpha_e", "bracket", "u")
+    half, sixth = 0.5 * hs, hs / 6.0
     for k in range(n):
         t = T[k]
-        ref = ref_at(t)
-        if k:
-            qm, vm = measure(q, v)
-        tau = step(t, qm, vm, ref)  # saturated by the controller (it was told the limit)
-        tau_cmd = ctrl.signals.get("tau_cmd", tau)
-        td = dist(t, q, v)
+        if noisy:
+            qm, vm = measure(q, v) if k else (qm, vm)
+        else:
+            qm, vm = q, v
+        tau = step(t, qm, vm, (QR[k], VR[k], AR[k]))  # saturated by the controller (it was told the limit)
+        sig = ctrl.signals
         Q[k] = q
         V[k] = v
         TAU[k] = tau
-        TAUC[k] = tau_cmd
-        QR[k] = ref[0]
-        VR[k] = ref[1]
-        AR[k] = ref[2]
-        E[k] = diff(q, ref[0])
-        TD[k] = td
-        sig = ctrl.signals
-        if "tau_hat" in sig:
-            TH[k] = sig["tau_hat"]
-        if "s" in sig:
-            S[k] = sig["s"]
-        for key in ("dalpha_e", "bracket", "u"):
+        TAUC[k] = sig.get("tau_cmd", tau)
+        TH[k] = sig.get("tau_hat", 0.0)
+        S[k] = sig.get("s", 0.0)
+        for key in log_keys:
             if key in sig:
                 if key not in extra:
                     extra[key] = np.zeros((n, nv))
@@ -371,21 +368,47 @@ def _simulate_sampled(
         # RK4 plant steps over one control period, torque held, disturbance at the stage times
         for j in range(substeps):
             ts = t + j * hs
-            a1 = fd(q, v, tau + td).copy() if j == 0 else fd(q, v, tau + dist(ts, q, v)).copy()
-            q2 = integ(q, 0.5 * hs * v)
-            v2 = v + 0.5 * hs * a1
-            tm = ts + 0.5 * hs
-            a2 = fd(q2, v2, tau + dist(tm, q2, v2)).copy()
-            q3 = integ(q, 0.5 * hs * v2)
-            v3 = v + 0.5 * hs * a2
-            a3 = fd(q3, v3, tau + dist(tm, q3, v3)).copy()
-            q4 = integ(q, hs * v3)
-            v4 = v + hs * a3
-            a4 = fd(q4, v4, tau + dist(ts + hs, q4, v4))
-            q = integ(q, (hs / 6.0) * (v + 2.0 * v2 + 2.0 * v3 + v4))
-            v = v + (hs / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            if time_only:
+                g = k * substeps + j
+                d1, dm, d4 = D_grid[g], D_mid[g], D_grid[g + 1]
+            else:
+                d1 = dist(ts, q, v)
+            a1 = fd(q, v, tau + d1).copy()
+            if euclid:
+                q2 = q + half * v
+                v2 = v + half * a1
+                a2 = fd(q2, v2, tau + (dm if time_only else dist(ts + half, q2, v2))).copy()
+                q3 = q + half * v2
+                v3 = v + half * a2
+                a3 = fd(q3, v3, tau + (dm if time_only else dist(ts + half, q3, v3))).copy()
+                q4 = q + hs * v3
+                v4 = v + hs * a3
+                a4 = fd(q4, v4, tau + (d4 if time_only else dist(ts + hs, q4, v4)))
+                q = q + sixth * (v + 2.0 * (v2 + v3) + v4)
+            else:
+                q2 = integ(q, half * v)
+                v2 = v + half * a1
+                a2 = fd(q2, v2, tau + (dm if time_only else dist(ts + half, q2, v2))).copy()
+                q3 = integ(q, half * v2)
+                v3 = v + half * a2
+                a3 = fd(q3, v3, tau + (dm if time_only else dist(ts + half, q3, v3))).copy()
+                q4 = integ(q, hs * v3)
+                v4 = v + hs * a3
+                a4 = fd(q4, v4, tau + (d4 if time_only else dist(ts + hs, q4, v4)))
+                q = integ(q, sixth * (v + 2.0 * (v2 + v3) + v4))
+            v = v + sixth * (a1 + 2.0 * (a2 + a3) + a4)
         if progress and k % 500 == 0:
             bar.update(k)
+    # Derived arrays, vectorized after the loop: errors and the true disturbance at the samples.
+    kd = k_done
+    if euclid:
+        E = QR[:kd] - Q[:kd]
+    else:
+        E = np.array([plant.difference_unchecked(Q[i], QR[i]) for i in range(kd)])
+    if time_only:
+        TD = D_grid[: (kd - 1) * substeps + 1 : substeps].copy()
+    else:
+        TD = np.array([dist(T[i], Q[i], V[i]) for i in range(kd)])
     bar.close()
     meta["wall_time_s"] = _time.perf_counter() - wall
     signals = {key: arr[:k_done] for key, arr in extra.items()}

@@ -110,7 +110,7 @@ class MomentumObserver(DisturbanceObserver):
         self._tau_hat = np.zeros(nv)
         self._prev: tuple[FloatArray, FloatArray] | None = None  # (p_n, C0^T v_n - G0_n)
         self._tau_prev = np.zeros(nv)
-        self._decay: tuple[float, FloatArray] | None = None
+        self._decay: tuple[float, FloatArray, FloatArray, FloatArray] | None = None
         self._pending: tuple[FloatArray, FloatArray] | None = None
 
     def reset(self, M0: FloatArray, v0: FloatArray) -> None:
@@ -122,14 +122,17 @@ class MomentumObserver(DisturbanceObserver):
     def estimate(self, M0: FloatArray, C0: FloatArray, G0: FloatArray, v: FloatArray, dt: float) -> FloatArray:
         """Advance over the last period with the momentum change, return tau_hat."""
         p = M0 @ v
-        ctv_g = C0.T @ v - G0
+        ctv_g = v @ C0 - G0  # C0^T v - G0
         if self._prev is not None:
             if self._decay is None or self._decay[0] != dt:
-                self._decay = (dt, np.exp(-self.c * dt))
-            ed = self._decay[1]
+                ed = np.exp(-self.c * dt)
+                self._decay = (dt, ed, (1.0 - ed) / dt, 0.5 * (1.0 - ed))
+            _, ed, g_p, g_half = self._decay
             p_prev, ctv_g_prev = self._prev
-            mean_td = (p - p_prev) / dt - 0.5 * (ctv_g + ctv_g_prev) - self._tau_prev
-            self._tau_hat = ed * self._tau_hat + (1.0 - ed) * mean_td
+            # e^{-ch} tau_hat + (1 - e^{-ch}) [(p - p_prev) / h - mean(C0^T v - G0) - tau_prev]
+            self._tau_hat = (
+                ed * self._tau_hat + g_p * (p - p_prev) - g_half * (ctv_g + ctv_g_prev) - ((1.0 - ed) * self._tau_prev)
+            )
         self._pending = (p, ctv_g)
         return self._tau_hat
 

@@ -92,9 +92,16 @@ class SuperTwisting(ReachingLaw):
         self.smooth = bool(smooth)
         self.n_states = 1
         self._integral = np.zeros(nv)
+        self._phi_s: FloatArray | None = None
+        self._phi_v = np.zeros(nv)
 
     def _phi(self, s: FloatArray) -> FloatArray:
-        return np.tanh(s / self.eps) if self.smooth else np.sign(s)
+        # cached for advance() at the same s (hot path)
+        if s is self._phi_s:
+            return self._phi_v
+        phi = (np.tanh(s) if self.eps == 1.0 else np.tanh(s / self.eps)) if self.smooth else np.sign(s)
+        self._phi_s, self._phi_v = s, phi
+        return phi
 
     def reset(self) -> None:
         """Zero the integral (``∫_0^0 = 0``)."""

@@ -216,13 +216,22 @@ class FractionalNFTSMSurface(SlidingSurface):
         self._bracket = np.zeros(nv)
         self._e0 = np.zeros(nv)
         self._b0 = np.zeros(nv)
+        self._pw_e: FloatArray | None = None
+        self._pw = np.zeros(nv)
 
-    # -- the pieces
+    # -- the pieces (hot path: |e|^(q/p - 1) is computed once per step and shared)
+    def _power(self, e: FloatArray) -> FloatArray:
+        # b |e|^(q/p - 1); then b |e|^(q/p) sign(e) = (b |e|^(q/p - 1)) e
+        self._pw_e = e
+        self._pw = self.b * np.abs(e) ** (self.ratio - 1.0)
+        return self._pw
+
     def _terminal(self, e: FloatArray) -> FloatArray:
-        return self.b * np.abs(e) ** self.ratio * np.sign(e)
+        return self._power(e) * e
 
     def _bracket_of(self, e: FloatArray, de: FloatArray, reach: FloatArray) -> FloatArray:
-        term = self.b * self.ratio * np.abs(e) ** (self.ratio - 1.0) * de
+        pw = self._pw if self._pw_e is e else self._power(e)
+        term = (self.ratio * pw) * de
         if self.paper_literal:
             term = term * np.sign(e)
         return reach + self.a * de + term

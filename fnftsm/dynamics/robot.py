@@ -133,6 +133,12 @@ class RobotModel:
         self._euclidean = self._model.nq == self._model.nv
         # Cached for the hot path; a RobotModel's friction is fixed at construction.
         self._has_friction = bool(np.any(self._model.damping != 0) or np.any(self.coulomb != 0))
+        # Recent Pinocchio bindings return CRBA's matrix symmetrized; older ones only its upper triangle.
+        try:
+            probe = np.array(pin.crba(self._model, self._data, pin.randomConfiguration(self._model)))
+            self._crba_full = bool(self.nv == 1 or np.any(np.tril(probe, -1) != 0))
+        except (RuntimeError, ValueError):  # unbounded limits: symmetrize always (correct either way)
+            self._crba_full = False
 
     # ------------------------------------------------------------------ description
     @property
@@ -343,7 +349,9 @@ class RobotModel:
     def mass_matrix_unchecked(self, q: FloatArray) -> FloatArray:
         """M(q) without input checks (hot path)."""
         M = pin.crba(self._model, self._data, q)
-        # CRBA fills the upper triangle only.
+        if self._crba_full:
+            return np.array(M)
+        # Older bindings fill only the upper triangle.
         return np.triu(M) + np.triu(M, 1).T
 
     def coriolis_matrix_unchecked(self, q: FloatArray, v: FloatArray) -> FloatArray:

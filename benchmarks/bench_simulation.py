@@ -1,0 +1,166 @@
+"""Per-control-step cost of the sampled-data closed loop, with baselines measured in the same process.
+
+Case: the paper's method 1 (Oustaloup operators, momentum NDO), 1 kHz control, one RK4 plant step per
+control step, 10 s by default. Baselines measured here, in this process:
+
+- ``floor``: the Pinocchio calls one step needs and nothing else (crba, Coriolis matrix, gravity,
+  four ABA calls): the cost no Python implementation can go below;
+- ``numpy``: a plain numpy implementation of the same loop on the paper's closed-form M, C, G (two-link
+  only): what a user would write by hand (numerics §8 quotes ~100 us per step for it).
+
+Usage: ``python benchmarks/bench_simulation.py [--duration 10] [--repeat 3] [--out benchmarks/results/simulation.json]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+import fnftsm
+from fnftsm.control import method1
+from fnftsm.disturbance import SinusoidalDisturbance
+from fnftsm.reference import PaperReference, SinusoidReference
+from fnftsm.simulation import simulate
+
+
+def best_of(fn, repeat: int) -> float:
+    best = math.inf
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def floor_cost(robot: fnftsm.RobotModel, steps: int) -> float:
+    """Seconds per step of the bare Pinocchio calls of one control + RK4 step."""
+    m, d = robot.model, robot.model.createData()
+    q = pin.neutral(m)
+    v = np.zeros(robot.nv)
+    tau = np.zeros(robot.nv)
+
+    def run() -> None:
+        for _ in range(steps):
+            pin.crba(m, d, q)
+            pin.computeCoriolisMatrix(m, d, q, v)
+            pin.computeGeneralizedGravity(m, d, q)
+            for _ in range(4):
+                pin.aba(m, d, q, v, tau)
+
+    return best_of(run, 3) / steps
+
+
+def numpy_paper_loop(duration: float, h: float = 1e-3) -> int:
+    """Hand-written method 1 on the closed-form two-link model (Oustaloup filters, momentum NDO, RK4)."""
+    from fnftsm.fractional import OustaloupFilter
+
+    vv, q01, q02, g = 13.33, 8.98, 8.75, 9.8
+
+    def mcg(q, dq):
+        c2, s2 = math.cos(q[1]), math.sin(q[1])
+        M = np.array([[vv + q01 + 2 * q02 * c2, q01 + q02 * c2], [q01 + q02 * c2, q01]])
+        C = np.array([[-q02 * dq[1] * s2, -q02 * (dq[0] + dq[1]) * s2], [q02 * dq[0] * s2, 0.0]])
+        G = np.array([15 * g * math.cos(q[0]) + 8.75 * g * math.cos(q[0] + q[1]), 8.75 * g * math.cos(q[0] + q[1])])
+        return M, C, G
+
+    def acc(q, dq, tau):
+        M, C, G = mcg(q, dq)
+        return np.linalg.solve(M, tau - C @ dq - G)
+
+    w_h = (1.0 / (h * 60.0)) ** (1 / 0.9)
+    fa, fb = OustaloupFilter(0.1, (1e-3, 1e3)), OustaloupFilter(0.9, (1e-3, w_h))
+    ea, eb = np.exp(-fa.rates * h), np.exp(-fb.rates * h)
+    xa, xb = np.zeros((2, fa.n_states)), np.zeros((2, fb.n_states))
+    q, dq = np.array([0.0, 1.0]), np.array([3.0, 0.0])
+    integral, tau_hat, prev = np.zeros(2), np.zeros(2), None
+    n = round(duration / h)
+    for k in range(n):
+        t = k * h
+        qr = np.array([math.cos(math.pi * t), math.sin(math.pi * t)])
+        vr = math.pi * np.array([-math.sin(math.pi * t), math.cos(math.pi * t)])
+        ar = -(math.pi**2) * qr
+        e, de = qr - q, vr - dq
+        da = fa.output(xa, e)
+        xa = ea * xa + (1 - ea) * e[:, None]
+        s = da + 60 * e + 5 * np.abs(e) ** (5 / 3) * np.sign(e)
+        reach = 15 * np.sqrt(np.abs(s)) * np.tanh(s) + integral + 3 * s
+        integral = integral + h * 30 * np.tanh(s)
+        br = reach + 60 * de + 5 * 5 / 3 * np.abs(e) ** (2 / 3) * de
+        u = fb.output(xb, br)
+        xb = eb * xb + (1 - eb) * br[:, None]
+        M, C, G = mcg(q, dq)
+        p = M @ dq
+        if prev is not None:
+            ed = math.exp(-50 * h)
+            tau_hat = ed * tau_hat + (1 - ed) * ((p - prev[0]) / h - prev[1] - prev[2])
+        tau = M @ (ar + u) + C @ dq + G - tau_hat
+        prev = (p, C.T @ dq - G, tau)
+        td = 3 * np.sin(2 * np.pi * np.array([t, t + h / 2, t + h]))
+        k1 = acc(q, dq, tau + td[0])
+        k2 = acc(q + h / 2 * dq, dq + h / 2 * k1, tau + td[1])
+        k3 = acc(q + h / 2 * (dq + h / 2 * k1), dq + h / 2 * k2, tau + td[1])
+        k4 = acc(q + h * (dq + h / 2 * k2), dq + h * k3, tau + td[2])
+        q = q + h / 6 * (dq + 2 * (dq + h / 2 * k1) + 2 * (dq + h / 2 * k2) + dq + h * k3)
+        dq = dq + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return n
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
+    p.add_argument("--repeat", type=int, default=3, help="repetitions (best is kept)")
+    p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "simulation.json")
+    args = p.parse_args()
+    h = 1e-3
+    rows = []
+    fingers = ["panda_finger_joint1", "panda_finger_joint2"]
+    cases = [("two_link", None), ("ur5", None), ("kinova", None), ("panda", fingers)]
+    for name, lock in cases:
+        robot = fnftsm.load_robot(name, lock=lock, geometry=False)
+        if name == "two_link":
+            ref, q0, v0 = PaperReference(), [0.0, 1.0], [3.0, 0.0]
+        else:
+            ref, q0, v0 = SinusoidReference(np.zeros(robot.nv), 0.3, 0.25), None, None
+        dist = SinusoidalDisturbance(robot.nv, 3.0 if name == "two_link" else 0.0, 1.0)
+
+        def run(robot=robot, ref=ref, q0=q0, v0=v0, dist=dist) -> None:
+            simulate(robot, method1(robot, h), ref, duration=args.duration, q0=q0, v0=v0, disturbance=dist)
+
+        steps = round(args.duration / h) + 1
+        per_step = best_of(run, args.repeat) / steps
+        floor = floor_cost(robot, 2000)
+        row = {
+            "robot": name,
+            "nv": robot.nv,
+            "nq": robot.nq,
+            "us_per_step": per_step * 1e6,
+            "floor_us_per_step": floor * 1e6,
+            "ratio_to_floor": per_step / floor,
+        }
+        rows.append(row)
+    t = best_of(lambda: numpy_paper_loop(args.duration), 1)
+    numpy_us = t / round(args.duration / h) * 1e6
+    rows[0]["numpy_closed_form_us_per_step"] = numpy_us
+    rows[0]["speedup_vs_numpy"] = numpy_us / rows[0]["us_per_step"]
+    print(f"sampled-data method 1, {args.duration:g} s at 1 kHz, one RK4 plant step per control step")
+    print(f"{'robot':10s} {'nv':>3s} {'us/step':>9s} {'floor us':>9s} {'x floor':>8s}")
+    for r in rows:
+        print(
+            f"{r['robot']:10s} {r['nv']:3d} {r['us_per_step']:9.1f} {r['floor_us_per_step']:9.1f} "
+            f"{r['ratio_to_floor']:8.2f}"
+        )
+    speedup = rows[0]["speedup_vs_numpy"]
+    print(f"plain numpy closed-form two-link loop: {numpy_us:.1f} us/step; fnftsm is {speedup:.2f}x faster")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"duration_s": args.duration, "dt_s": h, "rows": rows}, indent=2))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
