@@ -1,0 +1,163 @@
+"""Command-line glue for replays: ``python -m fnftsm replay RUN.npz [RUN2.npz ...] --out replay.html``.
+
+The package CLI adds a ``replay`` sub-command with :func:`add_replay_arguments` and runs it with
+:func:`run_replay`. Other commands that offer ``--replay PATH`` call
+:func:`fnftsm.replay.record_replay` on their results (see :func:`replay_option_help`).
+This module imports neither meshcat nor Pinocchio until a replay actually runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import warnings
+from pathlib import Path
+from typing import Any, TextIO
+
+__all__ = ["add_replay_arguments", "replay_option_help", "run_replay"]
+
+#: Exit codes of :func:`run_replay`.
+EXIT_OK = 0
+EXIT_ERROR = 1
+EXIT_USAGE = 2
+
+
+def replay_option_help() -> str:
+    """Help text for a ``--replay PATH`` option of other commands (which call ``record_replay``)."""
+    return (
+        "also write a standalone HTML replay of the run(s) to PATH (Meshcat viewer, plays offline; "
+        "see fnftsm.replay.record_replay)"
+    )
+
+
+def add_replay_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the arguments of ``fnftsm replay`` to ``parser`` and return it.
+
+    Args:
+        parser: the (sub-)parser of the ``replay`` command.
+    """
+    parser.description = (
+        "Replay saved runs (Result .npz files) in Meshcat: write one standalone HTML file that plays "
+        "offline, or (--live) serve them from a local Meshcat server."
+    )
+    parser.add_argument("runs", nargs="+", type=Path, metavar="RUN.npz", help="saved results (Result.save)")
+    parser.add_argument(
+        "--out",
+        "-o",
+        type=Path,
+        default=None,
+        metavar="PATH",
+        help="HTML file to write (default: the first run's name with .html; not written with --live alone)",
+    )
+    parser.add_argument("--fps", type=float, default=30.0, help="animation frame rate [1/s] (default: 30)")
+    parser.add_argument("--labels", nargs="+", default=None, metavar="LABEL", help="display names, one per run")
+    parser.add_argument(
+        "--reference",
+        choices=("ghost", "markers", "none"),
+        default="ghost",
+        help="how to draw the reference: a translucent ghost robot, an end-effector marker, or not at all",
+    )
+    parser.add_argument("--spacing", type=float, default=None, help="distance between runs along x [m]")
+    parser.add_argument("--no-autoplay", action="store_true", help="do not start playing when the page opens")
+    parser.add_argument(
+        "--force", action="store_true", help="write the file at --fps whatever its size (no decimation, no refusal)"
+    )
+    parser.add_argument(
+        "--live",
+        action="store_true",
+        help="start a local Meshcat server, play the runs there and serve until Ctrl-C (or --live-seconds)",
+    )
+    parser.add_argument(
+        "--live-seconds",
+        type=float,
+        default=None,
+        metavar="S",
+        help="with --live, stop the server after S seconds instead of waiting for Ctrl-C",
+    )
+    return parser
+
+
+def run_replay(args: argparse.Namespace, *, stdout: TextIO | None = None, stderr: TextIO | None = None) -> int:
+    """Run ``fnftsm replay`` with parsed arguments.
+
+    Args:
+        args: the namespace from a parser set up by :func:`add_replay_arguments`.
+        stdout: where to print the outcome (default ``sys.stdout``).
+        stderr: where to print errors and warnings (default ``sys.stderr``).
+
+    Returns:
+        0 on success, 1 when the replay failed, 2 for bad input (missing file, bad argument).
+    """
+    from fnftsm.errors import FnftsmError, ParameterError
+    from fnftsm.result import Result
+
+    out = sys.stdout if stdout is None else stdout
+    err = sys.stderr if stderr is None else stderr
+    try:
+        results = [Result.load(p) for p in args.runs]
+    except (FileNotFoundError, ParameterError) as exc:
+        print(f"fnftsm replay: error: {exc}", file=err)
+        return EXIT_USAGE
+    options: dict[str, Any] = {
+        "labels": args.labels,
+        "show_reference": args.reference != "none",
+        "reference_style": "ghost" if args.reference == "none" else args.reference,
+        "spacing": args.spacing,
+        "autoplay": not args.no_autoplay,
+    }
+    status = EXIT_OK
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            if args.out is not None or not args.live:
+                status = _record(args, results, options, out)
+            if args.live and status == EXIT_OK:
+                status = _live(args, results, options, out)
+        except ParameterError as exc:
+            status = EXIT_USAGE
+            print(f"fnftsm replay: error: {exc}", file=err)
+        except FnftsmError as exc:
+            status = EXIT_ERROR
+            print(f"fnftsm replay: error: {exc}", file=err)
+    for w in caught:
+        print(f"fnftsm replay: warning: {w.message}", file=err)
+    return status
+
+
+def _record(args: argparse.Namespace, results: list[Any], options: dict[str, Any], out: TextIO) -> int:
+    from fnftsm.replay.recorder import record_replay
+
+    path = args.out if args.out is not None else Path(args.runs[0]).with_suffix(".html")
+    start = time.perf_counter()
+    written = record_replay(results, path, fps=args.fps, force=args.force, **options)
+    elapsed = time.perf_counter() - start
+    size = written.stat().st_size
+    print(f"wrote {written} ({size / 2**20:.1f} MiB, {elapsed:.2f} s); open it in a browser", file=out)
+    return EXIT_OK
+
+
+def _live(args: argparse.Namespace, results: list[Any], options: dict[str, Any], out: TextIO) -> int:
+    from fnftsm.replay.live import play_live
+
+    with play_live(results, fps=args.fps, **options) as live:
+        print(f"Meshcat server at {live.url} (Ctrl-C to stop)", file=out, flush=True)
+        try:
+            if args.live_seconds is not None:
+                time.sleep(max(0.0, float(args.live_seconds)))
+            else:  # pragma: no cover - interactive
+                while True:
+                    time.sleep(3600)
+        except KeyboardInterrupt:  # pragma: no cover - interactive
+            pass
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry point (``python -m fnftsm.replay.cli``), for use before the package CLI wires it."""
+    parser = add_replay_arguments(argparse.ArgumentParser(prog="fnftsm replay"))
+    return run_replay(parser.parse_args(argv))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
