@@ -204,6 +204,7 @@ class SlidingModeController(Controller):
                 raise ParameterError(f"the {what} is built for {part.nv} joints; the robot has nv = {robot.nv}")
         self.name = name
         self.allow_unstable = bool(allow_unstable)
+        self._fractional = isinstance(surface, FractionalNFTSMSurface)
         self.check_stability()
 
     # -- stability
@@ -249,11 +250,10 @@ class SlidingModeController(Controller):
 
     # -- sampled data
     def _dynamics(self, q: FloatArray, v: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        # C0 and G0 are views into this model's pin.Data, valid for the rest of the step: every use
+        # below happens before the next Pinocchio call on this model (no copies on the hot path).
         r = self.robot
-        M0 = r.mass_matrix_unchecked(q)
-        C0 = np.array(r.coriolis_matrix_unchecked(q, v))
-        G0 = np.array(r.gravity_unchecked(q))
-        return M0, C0, G0
+        return r.mass_matrix_unchecked(q), r.coriolis_matrix_unchecked(q, v), r.gravity_unchecked(q)
 
     def _reset(self, t0: float, q0: FloatArray, v0: FloatArray, ref0: Ref) -> None:
         e0 = self.robot.difference_unchecked(q0, ref0[0])
@@ -264,23 +264,34 @@ class SlidingModeController(Controller):
         self.signals = {}
 
     def _step(self, t: float, q: FloatArray, v: FloatArray, ref: Ref) -> FloatArray:
+        # Hot path: one call per control period; no checks (step() did them), no copies.
         q_ref, v_ref, a_ref = ref
-        e = self.robot.difference_unchecked(q, q_ref)
+        robot = self.robot
+        e = q_ref - q if robot.is_euclidean else robot.difference_unchecked(q, q_ref)
         de = v_ref - v
         M0, C0, G0 = self._dynamics(q, v)
-        s = self.surface.value(e, de)
+        surface = self.surface
+        s = surface.value(e, de)
         reach = self.reaching.value(s)
-        u = self.surface.control(e, de, reach)
-        dt = self._require_dt()
+        u = surface.control(e, de, reach)
+        dt: float = self.dt  # type: ignore[assignment]  # step() checked it
         tau_hat = self.observer.estimate(M0, C0, G0, v, dt)
-        tau_cmd = M0 @ (a_ref + u) + C0 @ v + G0 - tau_hat
-        tau = self._saturate(tau_cmd)
+        tau_cmd = M0 @ (a_ref + u) + (C0 @ v + G0 - tau_hat)
+        tau = tau_cmd if self.torque_limit is None else np.clip(tau_cmd, -self.torque_limit, self.torque_limit)
         self.observer.applied(tau)
         self.reaching.advance(s, dt)
-        self.signals = {"s": s, "tau_hat": tau_hat, "u": u, "e": e, "tau_cmd": tau_cmd}
-        if isinstance(self.surface, FractionalNFTSMSurface):
-            self.signals["dalpha_e"] = self.surface.last_dalpha_e
-            self.signals["bracket"] = self.surface.last_bracket
+        if self._fractional:
+            self.signals = {
+                "s": s,
+                "tau_hat": tau_hat,
+                "u": u,
+                "e": e,
+                "tau_cmd": tau_cmd,
+                "dalpha_e": surface.last_dalpha_e,
+                "bracket": surface.last_bracket,
+            }  # type: ignore[attr-defined]
+        else:
+            self.signals = {"s": s, "tau_hat": tau_hat, "u": u, "e": e, "tau_cmd": tau_cmd}
         return tau
 
     # -- continuous time: x = [surface states, reaching states, observer states]

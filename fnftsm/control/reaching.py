@@ -94,6 +94,7 @@ class SuperTwisting(ReachingLaw):
         self._integral = np.zeros(nv)
         self._phi_s: FloatArray | None = None
         self._phi_v = np.zeros(nv)
+        self._k2dt: tuple[float, FloatArray] = (0.0, self.k2)
 
     def _phi(self, s: FloatArray) -> FloatArray:
         # cached for advance() at the same s (hot path)
@@ -109,11 +110,13 @@ class SuperTwisting(ReachingLaw):
 
     def value(self, s: FloatArray) -> FloatArray:
         """R = k1 |s|^(1/2) phi(s) + ∫ k2 phi(s) dt + k3 s."""
-        return self.k1 * np.sqrt(np.abs(s)) * self._phi(s) + self._integral + self.k3 * s
+        return (self.k1 * np.sqrt(np.abs(s))) * self._phi(s) + (self._integral + self.k3 * s)
 
     def advance(self, s: FloatArray, dt: float) -> None:
         """Accumulate the integral over one period (rectangle rule, s held by the zero-order hold)."""
-        self._integral = self._integral + dt * self.k2 * self._phi(s)
+        if self._k2dt[0] != dt:
+            self._k2dt = (dt, dt * self.k2)
+        self._integral = self._integral + self._k2dt[1] * self._phi(s)
 
     @property
     def integral(self) -> FloatArray:

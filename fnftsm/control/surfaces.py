@@ -231,10 +231,10 @@ class FractionalNFTSMSurface(SlidingSurface):
 
     def _bracket_of(self, e: FloatArray, de: FloatArray, reach: FloatArray) -> FloatArray:
         pw = self._pw if self._pw_e is e else self._power(e)
-        term = (self.ratio * pw) * de
+        # R + a de + b q/p |e|^(q/p-1) de = R + (a + q/p b |e|^(q/p-1)) de
         if self.paper_literal:
-            term = term * np.sign(e)
-        return reach + self.a * de + term
+            return reach + (self.a + self.ratio * pw * np.sign(e)) * de
+        return reach + (self.a + self.ratio * pw) * de
 
     @property
     def last_dalpha_e(self) -> FloatArray:
@@ -255,7 +255,8 @@ class FractionalNFTSMSurface(SlidingSurface):
     def value(self, e: FloatArray, de: FloatArray) -> FloatArray:
         """S = D^alpha e + a e + b |e|^(q/p) sign(e); steps the D^alpha operator."""
         self._dalpha_e = self.d_alpha.step_unchecked(e)
-        return self._dalpha_e + self.a * e + self._terminal(e)
+        # D^alpha e + a e + b |e|^(q/p) sign(e) = D^alpha e + (a + b |e|^(q/p-1)) e
+        return self._dalpha_e + (self.a + self._power(e)) * e
 
     def control(self, e: FloatArray, de: FloatArray, reach: FloatArray) -> FloatArray:
         """U = D^(1-alpha)[bracket]; steps the D^(1-alpha) operator."""
