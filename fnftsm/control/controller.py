@@ -280,18 +280,9 @@ class SlidingModeController(Controller):
         tau = tau_cmd if self.torque_limit is None else np.clip(tau_cmd, -self.torque_limit, self.torque_limit)
         self.observer.applied(tau)
         self.reaching.advance(s, dt)
+        self.signals = {"s": s, "tau_hat": tau_hat, "u": u, "e": e, "tau_cmd": tau_cmd}
         if self._fractional:
-            self.signals = {
-                "s": s,
-                "tau_hat": tau_hat,
-                "u": u,
-                "e": e,
-                "tau_cmd": tau_cmd,
-                "dalpha_e": surface.last_dalpha_e,
-                "bracket": surface.last_bracket,
-            }  # type: ignore[attr-defined]
-        else:
-            self.signals = {"s": s, "tau_hat": tau_hat, "u": u, "e": e, "tau_cmd": tau_cmd}
+            self.signals.update(surface.extra_signals())
         return tau
 
     # -- continuous time: x = [surface states, reaching states, observer states]
@@ -342,10 +333,7 @@ class SlidingModeController(Controller):
                 self.observer.cont_derivative(xo, M0, C0, G0, v, tau),
             ]
         )
-        self.signals = {"s": s, "tau_hat": tau_hat, "u": u, "e": e, "tau_cmd": tau_cmd}
-        if isinstance(self.surface, FractionalNFTSMSurface):
-            self.signals["dalpha_e"] = self.surface.last_dalpha_e
-            self.signals["bracket"] = self.surface.last_bracket
+        self.signals = {"s": s, "tau_hat": tau_hat, "u": u, "e": e, "tau_cmd": tau_cmd, **self.surface.extra_signals()}
         return tau, dx
 
     def params(self) -> dict[str, Any]:

@@ -48,6 +48,10 @@ class SlidingSurface(ABC):
     def params(self) -> dict[str, Any]:
         """JSON-friendly parameters (for metadata)."""
 
+    def extra_signals(self) -> dict[str, FloatArray]:
+        """Internal signals of the last step worth logging (none by default)."""
+        return {}
+
     # continuous-time form (stateless surfaces: trivial)
     def cont_init(self, e0: FloatArray, de0: FloatArray) -> FloatArray:
         """Initial continuous-time state, shape (n_states * nv,)."""
@@ -245,6 +249,10 @@ class FractionalNFTSMSurface(SlidingSurface):
     def last_bracket(self) -> FloatArray:
         """The bracket under D^(1-alpha) at the last step."""
         return self._bracket
+
+    def extra_signals(self) -> dict[str, FloatArray]:
+        """D^alpha e and the bracket under D^(1-alpha) of the last step."""
+        return {"dalpha_e": self._dalpha_e, "bracket": self._bracket}
 
     # -- sampled data
     def reset(self, e0: FloatArray, de0: FloatArray) -> None:
