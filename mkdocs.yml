@@ -33,8 +33,18 @@ plugins:
 nav:
   - Home: index.md
   - Conventions: conventions.md
+  - Theory: theory.md
   - Robot models: robots.md
+  - Fractional operators: fractional.md
+  - Simulation and metrics: simulation.md
+  - Reproducing the paper: reproduction.md
+  - Replays: replay.md
+  - Command line: cli.md
   - API reference:
       - Dynamics: api/dynamics.md
+      - Fractional operators: api/fractional.md
+      - Control: api/control.md
+      - Simulation, results, metrics: api/simulation.md
+      - Replay: api/replay.md
       - Errors: api/errors.md
   - Developer guide: develop.md

@@ -43,7 +43,6 @@ class Controller(ABC):
         dt: control period [s], or None for a controller used only in continuous time.
         torque_limit: symmetric effort limit [N m] (scalar or per joint), or None. The
             controller saturates its own output, so that its observer sees the applied torque.
-        name: display name.
     """
 
     name = "controller"

@@ -45,9 +45,8 @@ class LiveReplay:
         animate: load the animation clip (the browser plays and scrubs it); with False, drive the
             robots with :meth:`stream` only.
         autoplay: start the clip as soon as a browser shows it.
-        **scene_options: ``robots``, ``labels``, ``colors``, ``show_reference``,
-            ``reference_style``, ``spacing``, ``ee_frame`` as for
-            :func:`~fnftsm.replay.record_replay`.
+        robots: as for :func:`~fnftsm.replay.record_replay` (likewise ``labels``, ``colors``,
+            ``show_reference``, ``reference_style``, ``spacing``, ``ee_frame``).
 
     Raises:
         ParameterError: bad arguments (as for :func:`~fnftsm.replay.record_replay`).
