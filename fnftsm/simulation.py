@@ -299,7 +299,7 @@ def _simulate_sampled(
     extra: dict[str, FloatArray] = {}
 
     euclid = plant.is_euclidean
-    fd = plant.forward_dynamics_unchecked
+    fd1, fd2, fd3, fd4 = plant.forward_dynamics_functions(4)
     integ = plant.integrate_unchecked
     hs = h / substeps
     # The reference is evaluated once, vectorized (the controller reads rows of these arrays).
@@ -365,7 +365,8 @@ def _simulate_sampled(
             break
         if k == n - 1:
             break
-        # RK4 plant steps over one control period, torque held, disturbance at the stage times
+        # RK4 plant steps over one control period, torque held, disturbance at the stage times.
+        # Each stage has its own ABA function (own pin.Data), so no stage result needs a copy.
         for j in range(substeps):
             ts = t + j * hs
             if time_only:
@@ -373,28 +374,28 @@ def _simulate_sampled(
                 d1, dm, d4 = D_grid[g], D_mid[g], D_grid[g + 1]
             else:
                 d1 = dist(ts, q, v)
-            a1 = fd(q, v, tau + d1).copy()
+            a1 = fd1(q, v, tau + d1)
             if euclid:
                 q2 = q + half * v
                 v2 = v + half * a1
-                a2 = fd(q2, v2, tau + (dm if time_only else dist(ts + half, q2, v2))).copy()
+                a2 = fd2(q2, v2, tau + (dm if time_only else dist(ts + half, q2, v2)))
                 q3 = q + half * v2
                 v3 = v + half * a2
-                a3 = fd(q3, v3, tau + (dm if time_only else dist(ts + half, q3, v3))).copy()
+                a3 = fd3(q3, v3, tau + (dm if time_only else dist(ts + half, q3, v3)))
                 q4 = q + hs * v3
                 v4 = v + hs * a3
-                a4 = fd(q4, v4, tau + (d4 if time_only else dist(ts + hs, q4, v4)))
+                a4 = fd4(q4, v4, tau + (d4 if time_only else dist(ts + hs, q4, v4)))
                 q = q + sixth * (v + 2.0 * (v2 + v3) + v4)
             else:
                 q2 = integ(q, half * v)
                 v2 = v + half * a1
-                a2 = fd(q2, v2, tau + (dm if time_only else dist(ts + half, q2, v2))).copy()
+                a2 = fd2(q2, v2, tau + (dm if time_only else dist(ts + half, q2, v2)))
                 q3 = integ(q, half * v2)
                 v3 = v + half * a2
-                a3 = fd(q3, v3, tau + (dm if time_only else dist(ts + half, q3, v3))).copy()
+                a3 = fd3(q3, v3, tau + (dm if time_only else dist(ts + half, q3, v3)))
                 q4 = integ(q, hs * v3)
                 v4 = v + hs * a3
-                a4 = fd(q4, v4, tau + (d4 if time_only else dist(ts + hs, q4, v4)))
+                a4 = fd4(q4, v4, tau + (d4 if time_only else dist(ts + hs, q4, v4)))
                 q = integ(q, sixth * (v + 2.0 * (v2 + v3) + v4))
             v = v + sixth * (a1 + 2.0 * (a2 + a3) + a4)
         if progress and k % 500 == 0:

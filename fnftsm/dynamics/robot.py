@@ -376,6 +376,30 @@ class RobotModel:
             tau = tau - self.friction_unchecked(v)
         return pin.aba(self._model, self._data, q, v, tau)
 
+    def forward_dynamics_functions(self, count: int) -> list[Any]:
+        """``count`` independent ABA functions ``f(q, v, tau) -> a``, each with its own ``pin.Data``.
+
+        For integrators (RK4 stages): each function returns its own buffer, so the stage
+        accelerations need no copies; a buffer is overwritten by the next call of the same function.
+        Joint friction is included as in :meth:`forward_dynamics`.
+        """
+        model = self._model
+        funcs: list[Any] = []
+        for _ in range(count):
+            data = model.createData()
+            if self._has_friction:
+
+                def f(q: FloatArray, v: FloatArray, tau: FloatArray, data: Any = data) -> FloatArray:
+                    return pin.aba(model, data, q, v, tau - self.friction_unchecked(v))  # type: ignore[no-any-return]
+
+            else:
+
+                def f(q: FloatArray, v: FloatArray, tau: FloatArray, data: Any = data) -> FloatArray:
+                    return pin.aba(model, data, q, v, tau)  # type: ignore[no-any-return]
+
+            funcs.append(f)
+        return funcs
+
     def integrate_unchecked(self, q: FloatArray, dv: FloatArray) -> FloatArray:
         """``q ⊕ dv`` without input checks (hot path)."""
         if self._euclidean:
