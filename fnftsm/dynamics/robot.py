@@ -390,12 +390,12 @@ class RobotModel:
             if self._has_friction:
 
                 def f(q: FloatArray, v: FloatArray, tau: FloatArray, data: Any = data) -> FloatArray:
-                    return pin.aba(model, data, q, v, tau - self.friction_unchecked(v))  # type: ignore[no-any-return]
+                    return pin.aba(model, data, q, v, tau - self.friction_unchecked(v))
 
             else:
 
                 def f(q: FloatArray, v: FloatArray, tau: FloatArray, data: Any = data) -> FloatArray:
-                    return pin.aba(model, data, q, v, tau)  # type: ignore[no-any-return]
+                    return pin.aba(model, data, q, v, tau)
 
             funcs.append(f)
         return funcs
