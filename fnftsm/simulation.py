@@ -338,8 +338,10 @@ def _simulate_sampled(
     failure: str | None = None
     k_done = n
     step = ctrl._step
-    log_keys = ("dalpha_e", "bracket", "u")
     half, sixth = 0.5 * hs, hs / 6.0
+    # divergence bounds on squared norms: one dot product per array and step (NaN fails every comparison)
+    v2max, q2max = max_speed**2, MAX_COORDINATE**2
+    sinks: list[tuple[str, FloatArray]] | None = None
     for k in range(n):
         t = T[k]
         if noisy:
@@ -348,21 +350,24 @@ def _simulate_sampled(
             qm, vm = q, v
         tau = step(t, qm, vm, (QR[k], VR[k], AR[k]))  # saturated by the controller (it was told the limit)
         sig = ctrl.signals
+        if sinks is None:  # the signals this controller logs, known after its first step
+            sinks = [(key, arr) for key, arr in (("tau_cmd", TAUC), ("tau_hat", TH), ("s", S)) if key in sig]
+            for key in ("dalpha_e", "bracket", "u"):
+                if key in sig:
+                    extra[key] = np.zeros((n, nv))
+                    sinks.append((key, extra[key]))
+            if "tau_cmd" not in sig:
+                TAUC = TAU  # nothing saturates the request: tau_cmd is tau
         Q[k] = q
         V[k] = v
         TAU[k] = tau
-        TAUC[k] = sig.get("tau_cmd", tau)
-        TH[k] = sig.get("tau_hat", 0.0)
-        S[k] = sig.get("s", 0.0)
-        for key in log_keys:
-            if key in sig:
-                if key not in extra:
-                    extra[key] = np.zeros((n, nv))
-                extra[key][k] = sig[key]
-        failure = _diverged(q, v, tau, max_speed, plant)
-        if failure is not None:
-            k_done = k + 1
-            break
+        for key, arr in sinks:
+            arr[k] = sig[key]
+        if not (v.dot(v) <= v2max and q.dot(q) <= q2max and tau.dot(tau) < math.inf):
+            failure = _diverged(q, v, tau, max_speed, plant)
+            if failure is not None:
+                k_done = k + 1
+                break
         if k == n - 1:
             break
         # RK4 plant steps over one control period, torque held, disturbance at the stage times.
@@ -378,13 +383,23 @@ def _simulate_sampled(
             if euclid:
                 q2 = q + half * v
                 v2 = v + half * a1
-                a2 = fd2(q2, v2, tau + (dm if time_only else dist(ts + half, q2, v2)))
-                q3 = q + half * v2
-                v3 = v + half * a2
-                a3 = fd3(q3, v3, tau + (dm if time_only else dist(ts + half, q3, v3)))
-                q4 = q + hs * v3
-                v4 = v + hs * a3
-                a4 = fd4(q4, v4, tau + (d4 if time_only else dist(ts + hs, q4, v4)))
+                if time_only:
+                    tau_m = tau + dm
+                    a2 = fd2(q2, v2, tau_m)
+                    q3 = q + half * v2
+                    v3 = v + half * a2
+                    a3 = fd3(q3, v3, tau_m)
+                    q4 = q + hs * v3
+                    v4 = v + hs * a3
+                    a4 = fd4(q4, v4, tau + d4)
+                else:
+                    a2 = fd2(q2, v2, tau + dist(ts + half, q2, v2))
+                    q3 = q + half * v2
+                    v3 = v + half * a2
+                    a3 = fd3(q3, v3, tau + dist(ts + half, q3, v3))
+                    q4 = q + hs * v3
+                    v4 = v + hs * a3
+                    a4 = fd4(q4, v4, tau + dist(ts + hs, q4, v4))
                 q = q + sixth * (v + 2.0 * (v2 + v3) + v4)
             else:
                 q2 = integ(q, half * v)

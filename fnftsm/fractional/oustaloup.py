@@ -33,7 +33,7 @@ from fnftsm.errors import ParameterError
 from fnftsm.fractional.base import FloatArray, FractionalOperator, check_order
 
 DEFAULT_BAND = (1e-3, 1e3)
-"""FOMCON's default band [w_b, w_h] [rad/s]."""
+"""FOMCON's default band (w_b, w_h) [rad/s]."""
 
 DEFAULT_N = 5
 """FOMCON's default approximation order (2N + 1 zeros and poles)."""

@@ -42,7 +42,7 @@ _TINY = 1e-290
 class SOEKernel:
     """A sum of exponentials approximating t^-order on [dt, horizon].
 
-    t^-order ~ sum_j weights[j] exp(-exponents[j] t), all exponents and weights > 0.
+    t^-order ~ sum_j w_j exp(-s_j t) (w = weights, s = exponents), all s_j and w_j > 0.
 
     Attributes:
         order: exponent of the kernel [-].
@@ -51,7 +51,7 @@ class SOEKernel:
         tol: requested relative accuracy [-].
         exponents: s_j [1/s], ascending.
         weights: w_j [s^-order].
-        max_rel_error: largest relative error measured on a log grid of [dt, horizon] [-].
+        max_rel_error: largest relative error measured on a log grid of the interval [-].
     """
 
     order: float
