@@ -33,11 +33,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quick", action="store_true", help="a 3 s run for CI (the ranking is still checked)")
     p.add_argument("--no-realistic", action="store_true", help="skip the realistic-conditions table")
     p.add_argument("--replay", type=Path, default=None, help="write a Meshcat HTML replay of the three methods")
+    p.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=sys.stderr.isatty(),
+        help="show progress of each run (default: when run in a terminal)",
+    )
     args = p.parse_args(argv)
 
     t_start = time.perf_counter()
     duration = 3.0 if args.quick else args.duration  # [s]
-    choices = {"c": args.c, "semantics": args.semantics, "initial_state": args.initial_state}
+    choices = {"c": args.c, "semantics": args.semantics, "initial_state": args.initial_state, "progress": args.progress}
     table, results = run_table1(mode=args.mode, duration=duration, dt=args.dt, **choices)
     realistic = None if args.no_realistic else run_realistic(duration, **choices)[0]
     print(report(table, realistic))

@@ -155,6 +155,12 @@ def build_parser() -> argparse.ArgumentParser:
     tab.add_argument("--quick", action="store_true", help="3 s instead of --duration")
     tab.add_argument("--no-realistic", action="store_true", help="skip the realistic-conditions table")
     tab.add_argument("--replay", type=Path, default=None, help="write a Meshcat HTML replay of the three methods")
+    tab.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=sys.stderr.isatty(),
+        help="show progress of each run (default: when run in a terminal)",
+    )
 
     rep = sub.add_parser(
         "replay",
@@ -269,7 +275,7 @@ def cmd_table1(args: argparse.Namespace) -> int:
     from fnftsm.paper import ranking_holds, report, run_realistic, run_table1, save_outputs
 
     duration = 3.0 if args.quick else args.duration
-    choices = {"c": args.c, "semantics": args.semantics, "initial_state": args.initial_state}
+    choices = {"c": args.c, "semantics": args.semantics, "initial_state": args.initial_state, "progress": args.progress}
     table, results = run_table1(mode=args.mode, duration=duration, dt=args.dt, **choices)
     realistic = None if args.no_realistic else run_realistic(duration, **choices)[0]
     print(report(table, realistic))

@@ -130,6 +130,31 @@ def test_cli_simulate_two_link_and_ur5(tmp_path):
         assert run["q"].shape == (1001, 2 if robot == "two_link" else 6)
 
 
+def test_cli_simulate_writes_replay(tmp_path):
+    """`simulate --replay PATH` also writes a standalone replay of the run."""
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fnftsm",
+            "simulate",
+            "--duration",
+            "0.5",
+            "--out",
+            str(out),
+            "--replay",
+            str(tmp_path / "replay.html"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    html = (tmp_path / "replay.html").read_text()
+    assert "<html" in html.lower() and "two_link" in html
+
+
 def test_cli_diverging_run_keeps_partial(tmp_path):
     """A diverging CLI run exits non-zero, says when, and still writes the partial run."""
     proc = subprocess.run(
