@@ -135,32 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="reproduce the paper's Table 1 (as examples/two_link.py)",
         description="Run the paper's three methods and print Table 1 beside the paper's values.",
     )
-    tab.add_argument("--out", type=Path, default=None, help="directory for table1.json/.md, figures and runs")
-    tab.add_argument(
-        "--mode",
-        choices=["continuous", "sampled"],
-        default="continuous",
-        help="continuous (the paper's FOMCON run, default) or sampled (1 kHz)",
-    )
-    tab.add_argument("--duration", type=float, default=10.0, help="simulated time T [s] (default 10)")
-    tab.add_argument("--dt", type=float, default=1e-3, help="control period [s] in sampled mode")
-    tab.add_argument("--c", type=float, default=50.0, help="observer gain c [1/s] (default 50)")
-    tab.add_argument("--semantics", choices=["rl", "caputo"], default="rl", help="fractional semantics")
-    tab.add_argument(
-        "--initial-state",
-        choices=["q1_dq1_q2_dq2", "q1_q2_dq1_dq2"],
-        default="q1_dq1_q2_dq2",
-        help="reading of the paper's [0 3 1 0]",
-    )
-    tab.add_argument("--quick", action="store_true", help="3 s instead of --duration")
-    tab.add_argument("--no-realistic", action="store_true", help="skip the realistic-conditions table")
-    tab.add_argument("--replay", type=Path, default=None, help="write a Meshcat HTML replay of the three methods")
-    tab.add_argument(
-        "--progress",
-        action=argparse.BooleanOptionalAction,
-        default=sys.stderr.isatty(),
-        help="show progress of each run (default: when run in a terminal)",
-    )
+    from fnftsm.paper import add_arguments
+
+    add_arguments(tab)
 
     rep = sub.add_parser(
         "replay",
@@ -270,24 +247,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return status
 
 
-def cmd_table1(args: argparse.Namespace) -> int:
-    """Do what examples/two_link.py does."""
-    from fnftsm.paper import ranking_holds, report, run_realistic, run_table1, save_outputs
-
-    duration = 3.0 if args.quick else args.duration
-    choices = {"c": args.c, "semantics": args.semantics, "initial_state": args.initial_state, "progress": args.progress}
-    table, results = run_table1(mode=args.mode, duration=duration, dt=args.dt, **choices)
-    realistic = None if args.no_realistic else run_realistic(duration, **choices)[0]
-    print(report(table, realistic))
-    if args.out is not None:
-        print(f"\nwrote {', '.join(save_outputs(args.out, table, results, realistic))} in {args.out}")
-    if args.replay is not None:
-        from fnftsm.replay import record_replay
-
-        print(f"wrote replay {record_replay(list(results.values()), args.replay, labels=list(results))}")
-    return 0 if all(ranking_holds(table).values()) else 1
-
-
 def main(argv: list[str] | None = None) -> int:
     """Entry point."""
     from fnftsm.errors import FnftsmError
@@ -297,7 +256,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "simulate":
             return cmd_simulate(args)
         if args.command == "table1":
-            return cmd_table1(args)
+            from fnftsm.paper import reproduce
+
+            return reproduce(args)
         if args.command == "replay":
             from fnftsm.replay.cli import run_replay
 

@@ -140,43 +140,42 @@ def table_rows(result: Result, tol: float = 0.01, t0: float = 2.0) -> dict[str, 
     }
 
 
-def run_table1(
-    *,
-    mode: str = "continuous",
-    duration: float = 10.0,
-    dt: float = 1e-3,
-    c: float = 50.0,
-    band: tuple[float, float] | None = None,
-    oustaloup_order: int = 5,
-    semantics: str = "rl",
-    initial_state: str = "q1_dq1_q2_dq2",
-    torque_limit: Any = None,
-    noise: MeasurementNoise | None = None,
-    progress: bool = False,
-) -> tuple[dict[str, Any], dict[str, Result]]:
+#: Defaults of the paper case's open choices (the keyword arguments of :func:`run_paper_case`).
+CASE_DEFAULTS: dict[str, Any] = {
+    "mode": "continuous",
+    "duration": 10.0,
+    "dt": 1e-3,
+    "c": 50.0,
+    "band": None,
+    "oustaloup_order": 5,
+    "semantics": "rl",
+    "initial_state": "q1_dq1_q2_dq2",
+    "torque_limit": None,
+    "noise": None,
+}
+
+
+def run_table1(*, progress: bool = False, **options: Any) -> tuple[dict[str, Any], dict[str, Result]]:
     """Run the three methods and build Table 1 (``table1.json`` layout) plus the results.
+
+    Args:
+        progress: show progress of each run.
+        **options: the open choices of :func:`run_paper_case` (``mode``, ``duration``, ``dt``, ``c``,
+            ``band``, ``oustaloup_order``, ``semantics``, ``initial_state``, ``torque_limit``,
+            ``noise``); defaults in :data:`CASE_DEFAULTS`.
 
     Returns:
         ``(table, results)``: ``table`` has ``assumptions``, ``paper`` and ``methods``.
     """
+    unknown = sorted(set(options) - set(CASE_DEFAULTS))
+    if unknown:
+        raise ParameterError(f"unknown option(s) {', '.join(unknown)}; valid: {', '.join(CASE_DEFAULTS)}")
+    opts = {**CASE_DEFAULTS, **options}
+    mode, duration, dt, c = opts["mode"], opts["duration"], opts["dt"], opts["c"]
+    band, oustaloup_order, semantics = opts["band"], opts["oustaloup_order"], opts["semantics"]
+    initial_state, torque_limit, noise = opts["initial_state"], opts["torque_limit"], opts["noise"]
     arm = load_robot("two_link")
-    results: dict[str, Result] = {}
-    for name in METHODS:
-        results[name] = run_paper_case(
-            name,
-            mode=mode,
-            duration=duration,
-            dt=dt,
-            c=c,
-            band=band,
-            oustaloup_order=oustaloup_order,
-            semantics=semantics,
-            initial_state=initial_state,
-            torque_limit=torque_limit,
-            noise=noise,
-            robot=arm,
-            progress=progress,
-        )
+    results = {name: run_paper_case(name, robot=arm, progress=progress, **opts) for name in METHODS}
     m1 = results["method1"].metadata["controller_params"]
     q0, v0 = INITIAL_STATE_READINGS[initial_state]
     table: dict[str, Any] = {
@@ -325,3 +324,68 @@ def report(table: dict[str, Any], realistic: dict[str, Any] | None = None) -> st
             "  here it saturates, so convergence is slower; sensor noise sets a floor under the RMSE.",
         ]
     return "\n".join(lines)
+
+
+def add_arguments(parser: Any) -> Any:
+    """Add the options of the paper reproduction (``examples/two_link.py``, ``python -m fnftsm table1``)."""
+    import argparse
+    import sys
+    from pathlib import Path
+
+    parser.add_argument("--out", type=Path, default=None, help="directory for table1.json/.md, figures and runs")
+    parser.add_argument(
+        "--mode",
+        choices=["continuous", "sampled"],
+        default="continuous",
+        help="continuous: controller states integrated with the plant, as the paper's FOMCON run "
+        "(default); sampled: zero-order hold at --dt",
+    )
+    parser.add_argument("--duration", type=float, default=10.0, help="simulated time T [s] (the paper gives none)")
+    parser.add_argument("--dt", type=float, default=1e-3, help="control period [s] in sampled mode")
+    parser.add_argument("--c", type=float, default=50.0, help="observer gain c [1/s] (the paper gives none)")
+    parser.add_argument(
+        "--semantics",
+        choices=["rl", "caputo"],
+        default="rl",
+        help="fractional initial-value semantics (default rl, as FOMCON's filters at rest)",
+    )
+    parser.add_argument(
+        "--initial-state",
+        choices=sorted(INITIAL_STATE_READINGS),
+        default="q1_dq1_q2_dq2",
+        help="reading of the paper's [q1 q2 q3 q4] = [0 3 1 0]",
+    )
+    parser.add_argument("--quick", action="store_true", help="a 3 s run for CI (the ranking is still checked)")
+    parser.add_argument("--no-realistic", action="store_true", help="skip the realistic-conditions table")
+    parser.add_argument("--replay", type=Path, default=None, help="write a Meshcat HTML replay of the three methods")
+    parser.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=sys.stderr.isatty(),
+        help="show progress of each run (default: when run in a terminal)",
+    )
+    return parser
+
+
+def reproduce(args: Any) -> int:
+    """Run Table 1 (and the realistic table), print the report, write outputs and a replay.
+
+    Returns:
+        0 when the ranking method 1 < method 3 < method 2 holds on every row, else 1.
+    """
+    import time
+
+    t_start = time.perf_counter()
+    duration = 3.0 if args.quick else args.duration
+    choices = {"c": args.c, "semantics": args.semantics, "initial_state": args.initial_state}
+    table, results = run_table1(mode=args.mode, duration=duration, dt=args.dt, progress=args.progress, **choices)
+    realistic = None if args.no_realistic else run_realistic(duration, progress=args.progress, **choices)[0]
+    print(report(table, realistic))
+    if args.out is not None:
+        print(f"\nwrote {', '.join(save_outputs(args.out, table, results, realistic))} in {args.out}")
+    if args.replay is not None:
+        from fnftsm.replay import record_replay
+
+        print(f"wrote replay {record_replay(list(results.values()), args.replay, labels=list(results))}")
+    print(f"done in {time.perf_counter() - t_start:.1f} s")
+    return 0 if all(ranking_holds(table).values()) else 1
