@@ -39,6 +39,7 @@ nav:
   - Simulation and metrics: simulation.md
   - Reproducing the paper: reproduction.md
   - Replays: replay.md
+  - Studies: studies.md
   - Command line: cli.md
   - API reference:
       - Dynamics: api/dynamics.md
@@ -46,5 +47,6 @@ nav:
       - Control: api/control.md
       - Simulation, results, metrics: api/simulation.md
       - Replay: api/replay.md
+      - Studies: api/studies.md
       - Errors: api/errors.md
   - Developer guide: develop.md

@@ -1,0 +1,294 @@
+"""A declarative, picklable description of one closed-loop run.
+
+A :class:`Case` holds only names, numbers and small frozen dataclasses (``RandomPerturbation``,
+``Payload``, ``MeasurementNoise``): what crosses a process or network boundary is this
+description, never a robot. :func:`fnftsm.studies.worker.run_case` rebuilds everything from it.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+from fnftsm.control import ComputedTorque, boundary_layer_smc, method1, method2, method3
+from fnftsm.control.controller import Controller
+from fnftsm.disturbance import ConstantDisturbance, Disturbance, MeasurementNoise, SinusoidalDisturbance
+from fnftsm.dynamics import Payload, RandomPerturbation, perturb
+from fnftsm.errors import ParameterError
+from fnftsm.fractional.factory import SCHEMES
+from fnftsm.reference import ConstantReference, PaperReference, QuinticReference, Reference, SinusoidReference
+from fnftsm.simulation import simulate
+
+__all__ = ["CONTROLLERS", "DISTURBANCES", "REFERENCES", "Case", "controller_parameters", "jsonable"]
+
+#: Controller name -> factory ``f(robot, dt, **params)``.
+CONTROLLERS: dict[str, Callable[..., Controller]] = {
+    "method1": method1,
+    "method2": method2,
+    "method3": method3,
+    "computed_torque": ComputedTorque,
+    "boundary_layer_smc": boundary_layer_smc,
+}
+
+#: Reference ``type`` -> class; the other keys of the description are its constructor's arguments
+#: (the layout of ``Reference.to_dict()``).
+REFERENCES: dict[str, type[Reference]] = {
+    "PaperReference": PaperReference,
+    "SinusoidReference": SinusoidReference,
+    "QuinticReference": QuinticReference,
+    "ConstantReference": ConstantReference,
+}
+
+#: Disturbance ``type`` -> class; the other keys are its constructor's arguments except ``nv``.
+DISTURBANCES: dict[str, Callable[..., Disturbance]] = {
+    "sinusoidal": SinusoidalDisturbance,
+    "constant": ConstantDisturbance,
+}
+
+# simulate() arguments a Case sets through its own fields; the rest may go in Case.options.
+_OWN_SIMULATE_ARGS = {"plant", "controller", "reference", "duration", "q0", "v0", "mode", "dt", "disturbance"}
+_OWN_SIMULATE_ARGS |= {"torque_limit", "noise", "progress", "metadata"}
+_SIMULATE_OPTIONS = sorted(set(inspect.signature(simulate).parameters) - _OWN_SIMULATE_ARGS)
+_PERTURB_ARGS = sorted(set(inspect.signature(perturb).parameters) - {"robot"})
+
+
+def jsonable(x: Any) -> Any:
+    """A JSON-friendly copy: tuples to lists, dataclasses to dicts, numpy values to Python ones."""
+    if isinstance(x, RandomPerturbation | Payload | MeasurementNoise):
+        return jsonable(asdict(x))
+    if isinstance(x, Mapping):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [jsonable(v) for v in x]
+    if hasattr(x, "tolist"):  # numpy arrays and scalars
+        return jsonable(x.tolist())
+    return x
+
+
+def _description(name: str, value: Any, registry: Mapping[str, Any]) -> dict[str, Any]:
+    if isinstance(value, Reference):
+        value = value.to_dict()
+    if not isinstance(value, Mapping) or "type" not in value:
+        raise ParameterError(
+            f"{name} = {value!r} must be a mapping with a 'type' key, e.g. {{'type': {next(iter(registry))!r}}}"
+        )
+    if value["type"] not in registry:
+        raise ParameterError(f"{name} type {value['type']!r} is unknown; valid types: {', '.join(registry)}")
+    return dict(value)
+
+
+def controller_parameters(controller: str, scheme: str = "oustaloup") -> list[str]:
+    """Names of the parameters a controller factory accepts (besides ``robot`` and ``dt``).
+
+    Args:
+        controller: a name in :data:`CONTROLLERS`.
+        scheme: the fractional scheme in effect; methods 1 and 3 also accept its options.
+
+    Returns:
+        The sorted names.
+
+    Raises:
+        ParameterError: the controller name is unknown.
+    """
+    if controller not in CONTROLLERS:
+        raise ParameterError(f"controller {controller!r} is unknown; valid controllers: {', '.join(CONTROLLERS)}")
+    sig = inspect.signature(CONTROLLERS[controller])
+    names = {p for p, par in sig.parameters.items() if par.kind == par.KEYWORD_ONLY}
+    if controller in {"method1", "method3"}:
+        names |= set(inspect.signature(method1).parameters) - {"robot", "dt", "scheme_options"}
+        # method1 sets band, N and refined of its Oustaloup operators itself (from band, oustaloup_order, refined).
+        names |= (set(SCHEMES[scheme][1]) - {"band", "N", "refined"}) if scheme in SCHEMES else set()
+        if controller == "method3":
+            names.discard("k3")  # eq. (33) has no k3 s term
+    return sorted(names)
+
+
+@dataclass(frozen=True)
+class Case:
+    """One closed-loop run, described by names and numbers only (picklable, JSON round trip).
+
+    Args:
+        controller: controller name, a key of :data:`CONTROLLERS`.
+        params: keyword arguments of the controller factory (gains, scheme, ...).
+        robot: robot name or URDF path, as for :func:`fnftsm.load_robot`.
+        lock: joints to lock (a list of names or a mapping name -> coordinate [rad or m]), or None.
+        gravity: gravity for :func:`fnftsm.load_robot` [m/s^2], or None (the model's).
+        reference: ``{"type": <REFERENCES key>, **constructor arguments}`` (``Reference.to_dict()``'s
+            layout), or a :class:`~fnftsm.reference.Reference`, which is stored as its description.
+        disturbance: ``{"type": "sinusoidal" | "constant", **constructor arguments but nv}`` or None;
+            amplitudes [N m], frequencies [Hz].
+        perturbation: keyword arguments of :func:`fnftsm.dynamics.perturb` that make the plant from
+            the nominal model, e.g. ``{"random": RandomPerturbation(0.1, 0.1, 0.01, seed=3)}``;
+            empty: the plant is an exact copy of the nominal model.
+        duration: simulated time [s].
+        dt: control period [s] in sampled mode; must be None in continuous mode.
+        mode: ``"sampled"`` or ``"continuous"``.
+        q0: initial configuration, or None (the reference at t = 0).
+        v0: initial velocity [rad/s], or None (zero).
+        torque_limit: None, ``"urdf"`` or limits [N m] (scalar or per joint).
+        noise: seeded measurement noise (sampled mode), or None.
+        options: further keyword arguments of :func:`fnftsm.simulation.simulate` (``substeps``,
+            ``delay``, ``max_speed``, ``log_dt``, ``method``, ``rtol``, ``atol``, ``t0``).
+        metric_tol: error band of the band times in the metrics [rad].
+        metric_t0: start of the steady-state window of the metrics [s], 0 <= metric_t0 <= duration.
+        label: free text carried into the record.
+
+    A Case is frozen; its dict fields are copied at construction (it is not hashable). Derive
+    variants with :func:`dataclasses.replace` or :meth:`with_params`.
+    """
+
+    controller: str = "method1"
+    params: dict[str, Any] = field(default_factory=dict)
+    robot: str = "two_link"
+    lock: list[str] | dict[str, float] | None = None
+    gravity: float | list[float] | None = None
+    reference: dict[str, Any] = field(default_factory=lambda: {"type": "PaperReference"})
+    disturbance: dict[str, Any] | None = None
+    perturbation: dict[str, Any] = field(default_factory=dict)
+    duration: float = 10.0
+    dt: float | None = 1e-3
+    mode: str = "sampled"
+    q0: list[float] | None = None
+    v0: list[float] | None = None
+    torque_limit: Any = None
+    noise: MeasurementNoise | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+    metric_tol: float = 0.01
+    metric_t0: float = 2.0
+    label: str = ""
+
+    def __post_init__(self) -> None:
+        def put(name: str, value: Any) -> None:
+            object.__setattr__(self, name, value)
+
+        if self.controller not in CONTROLLERS:
+            raise ParameterError(
+                f"controller {self.controller!r} is unknown; valid controllers: {', '.join(CONTROLLERS)}"
+            )
+        if not isinstance(self.params, Mapping):
+            raise ParameterError(f"params = {self.params!r} must be a mapping of controller keyword arguments")
+        # Tuples and numpy values become lists, so that a JSON round trip gives an equal case.
+        put("params", {str(k): jsonable(v) for k, v in self.params.items()})
+        if isinstance(self.lock, str):
+            raise ParameterError(f"lock = {self.lock!r} must be a list of joint names or a mapping, not a string")
+        if self.lock is not None:
+            put("lock", dict(self.lock) if isinstance(self.lock, Mapping) else list(self.lock))
+        put("reference", _description("reference", self.reference, REFERENCES))
+        if self.disturbance is not None:
+            put("disturbance", _description("disturbance", self.disturbance, DISTURBANCES))
+        put("perturbation", self._checked_perturbation(self.perturbation))
+        if self.mode not in {"sampled", "continuous"}:
+            raise ParameterError(f"mode = {self.mode!r} must be 'sampled' or 'continuous'")
+        if self.mode == "sampled" and self.dt is None:
+            raise ParameterError("mode='sampled' needs a control period: pass dt (e.g. dt=1e-3 s)")
+        if self.mode == "continuous" and self.dt is not None:
+            raise ParameterError(
+                f"mode='continuous' builds the continuous-time controller: pass dt=None (got dt={self.dt!r} s)"
+            )
+        for name in ("duration", "dt", "metric_tol"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ParameterError(f"{name} = {value!r} must be a positive finite number")
+        if not 0.0 <= self.metric_t0 <= self.duration:
+            raise ParameterError(
+                f"metric_t0 = {self.metric_t0!r} s must lie in [0, duration = {self.duration!r} s]; "
+                "pass a smaller metric_t0 for short runs"
+            )
+        for name in ("q0", "v0"):
+            value = getattr(self, name)
+            if value is not None:
+                put(name, [float(x) for x in value])
+        if isinstance(self.noise, Mapping):
+            put("noise", MeasurementNoise(**self.noise))
+        if self.noise is not None and not isinstance(self.noise, MeasurementNoise):
+            raise ParameterError(f"noise = {self.noise!r} must be a fnftsm.disturbance.MeasurementNoise or None")
+        if self.noise is not None and self.mode != "sampled":
+            raise ParameterError("noise is a sampled-data effect; use mode='sampled' or noise=None")
+        unknown = sorted(set(self.options) - set(_SIMULATE_OPTIONS))
+        if unknown:
+            raise ParameterError(
+                f"unknown simulate option(s) {', '.join(unknown)}; valid options: {', '.join(_SIMULATE_OPTIONS)} "
+                "(the others are fields of Case)"
+            )
+        put("options", dict(self.options))
+        if isinstance(self.torque_limit, list | tuple) or hasattr(self.torque_limit, "tolist"):
+            put("torque_limit", jsonable(self.torque_limit))
+        if self.gravity is not None and not isinstance(self.gravity, int | float):
+            put("gravity", [float(x) for x in self.gravity])
+
+    @staticmethod
+    def _checked_perturbation(value: Mapping[str, Any]) -> dict[str, Any]:
+        if not isinstance(value, Mapping):
+            raise ParameterError(f"perturbation = {value!r} must be a mapping of fnftsm.dynamics.perturb arguments")
+        unknown = sorted(set(value) - set(_PERTURB_ARGS))
+        if unknown:
+            raise ParameterError(
+                f"unknown perturbation argument(s) {', '.join(unknown)}; valid: {', '.join(_PERTURB_ARGS)}"
+            )
+        out = dict(value)
+        if isinstance(out.get("random"), Mapping):
+            out["random"] = RandomPerturbation(**out["random"])
+        payload = out.get("payload")
+        if payload is not None:
+            items = [payload] if isinstance(payload, Payload | Mapping) else list(payload)
+            out["payload"] = [
+                Payload(p["frame"], p["mass"], tuple(p.get("offset", (0.0, 0.0, 0.0)))) if isinstance(p, Mapping) else p
+                for p in items
+            ]
+        return out
+
+    @classmethod
+    def paper(cls, controller: str = "method1", **overrides: Any) -> Case:
+        """The paper's case (section 4) at 1 kHz sampled data, for one controller.
+
+        The paper's arm, ``q_ref = (cos πt, sin πt)``, ``tau_d = 3 sin(2πt)`` [N m] on each joint,
+        the initial state read as ``q0 = (0, 1)`` [rad], ``v0 = (3, 0)`` [rad/s] (fnftsm.paper's
+        default reading), T = 10 s.
+
+        Args:
+            controller: controller name (default ``"method1"``).
+            **overrides: any other :class:`Case` field.
+        """
+        from fnftsm.paper import INITIAL_STATE_READINGS
+
+        q0, v0 = INITIAL_STATE_READINGS["q1_dq1_q2_dq2"]
+        base: dict[str, Any] = {
+            "controller": controller,
+            "robot": "two_link",
+            "reference": {"type": "PaperReference"},
+            "disturbance": {"type": "sinusoidal", "amplitude": 3.0, "frequency": 1.0},
+            "q0": q0,
+            "v0": v0,
+            "duration": 10.0,
+            "dt": 1e-3,
+            "mode": "sampled",
+            "label": controller,
+        }
+        base.update(overrides)
+        return cls(**base)
+
+    def with_params(self, **params: Any) -> Case:
+        """A copy with these controller parameters added or replaced."""
+        return replace(self, params={**self.params, **params})
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-friendly description; :meth:`from_dict` inverts it."""
+        return {f.name: jsonable(getattr(self, f.name)) for f in fields(self)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Case:
+        """Rebuild a Case from :meth:`to_dict`'s output (e.g. read from a study's JSON file).
+
+        Raises:
+            ParameterError: a key is not a field of Case.
+        """
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ParameterError(
+                f"unknown Case field(s) {', '.join(unknown)}; valid fields: {', '.join(sorted(names))}"
+            )
+        return cls(**dict(data))

@@ -1,0 +1,292 @@
+"""Executors: one interface that runs a batch of cases serially, on a process pool, or on a Dask cluster.
+
+Every backend sends a :class:`~fnftsm.studies.case.Case` (a few hundred bytes) to a worker, which
+calls :func:`~fnftsm.studies.case.run_case` and sends back the record; robots never cross a
+process boundary. Dask is imported only when a Dask executor is asked for.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import logging
+import os
+import traceback
+from collections.abc import Iterator, Sequence
+from typing import Any
+
+from fnftsm.errors import FnftsmError, ParameterError
+from fnftsm.studies.case import Case
+from fnftsm.studies.worker import run_case
+
+__all__ = ["EXECUTORS", "CaseFailedError", "execute"]
+
+#: Executor names accepted as strings (a ``concurrent.futures.Executor`` or a
+#: ``dask.distributed.Client`` is accepted as an object).
+EXECUTORS = ("serial", "process", "dask")
+
+_INSTALL_HINT = "the Dask executor needs dask.distributed: pip install 'fnftsm[dask]'"
+
+
+class CaseFailedError(FnftsmError, RuntimeError):
+    """A case raised an exception other than :class:`~fnftsm.errors.SimulationDiverged` in its worker.
+
+    Attributes:
+        index: position of the case in the batch.
+        case: the case that raised.
+        error_type: name of the exception's class.
+        error_message: the exception's message.
+        worker_traceback: the traceback as formatted in the worker.
+        records: the records completed before the failure was seen (in batch order).
+    """
+
+    def __init__(
+        self,
+        index: int,
+        case: Case,
+        error_type: str,
+        error_message: str,
+        worker_traceback: str = "",
+        records: list[dict[str, Any]] | None = None,
+    ) -> None:
+        self.index = index
+        self.case = case
+        self.error_type = error_type
+        self.error_message = error_message
+        self.worker_traceback = worker_traceback
+        self.records = list(records or [])
+        super().__init__(
+            f"case {index} ({case.label or case.controller}) raised {error_type}: {error_message}. "
+            f"The case: {case.to_dict()}. Re-run it alone with fnftsm.studies.run_case(err.case) to debug, "
+            "or pass on_error='record' to keep going. Worker traceback:\n" + worker_traceback
+        )
+
+
+def _error_record(index: int, case: Case, exc: BaseException, tb: str) -> dict[str, Any]:
+    return {
+        "index": index,
+        "label": case.label,
+        "case": case.to_dict(),
+        "status": "error",
+        "error": {"type": type(exc).__name__, "message": str(exc), "traceback": tb},
+    }
+
+
+def _run_indexed(index: int, case: Case, keep_result: bool) -> dict[str, Any]:
+    """The task a worker runs: every exception becomes an error record, which pickles whatever raised."""
+    try:
+        record = run_case(case, keep_result=keep_result)
+    except Exception as exc:
+        return _error_record(index, case, exc, traceback.format_exc())
+    record["index"] = index
+    return record
+
+
+class _Progress:
+    """Cases done: a tqdm bar when tqdm is installed, else a line every 10 %."""
+
+    def __init__(self, total: int, enabled: bool, desc: str) -> None:
+        self.total, self.enabled, self.desc = total, enabled, desc
+        self.done, self.next_pct = 0, 10
+        self.bar: Any = None
+        if enabled:
+            try:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=total, desc=desc, unit="case")
+            except ImportError:
+                self.bar = None
+
+    def update(self) -> None:
+        self.done += 1
+        if not self.enabled:
+            return
+        if self.bar is not None:
+            self.bar.update(1)
+            return
+        while self.total and 100 * self.done >= self.next_pct * self.total and self.next_pct <= 100:
+            print(f"{self.desc}: {self.done}/{self.total} cases ({self.next_pct} %)", flush=True)
+            self.next_pct += 10
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _import_distributed() -> Any:
+    try:
+        import distributed
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError(_INSTALL_HINT) from exc
+    return distributed
+
+
+def _is_dask_client(obj: Any) -> bool:
+    return type(obj).__module__.split(".")[0] == "distributed" and hasattr(obj, "map") and hasattr(obj, "gather")
+
+
+def _serial(tasks: Sequence[tuple[int, Case]], keep: bool) -> Iterator[dict[str, Any]]:
+    for i, case in tasks:
+        yield _run_indexed(i, case, keep)
+
+
+def _pool(pool: concurrent.futures.Executor, tasks: Sequence[tuple[int, Case]], keep: bool) -> Iterator[dict[str, Any]]:
+    owner = {pool.submit(_run_indexed, i, case, keep): (i, case) for i, case in tasks}
+    try:
+        for fut in concurrent.futures.as_completed(owner):
+            try:
+                yield fut.result()
+            except Exception as exc:  # the worker died (BrokenProcessPool) or the task did not pickle
+                i, case = owner[fut]
+                yield _error_record(i, case, exc, traceback.format_exc())
+    finally:
+        for fut in owner:
+            fut.cancel()
+
+
+def _dask(client: Any, tasks: Sequence[tuple[int, Case]], keep: bool) -> Iterator[dict[str, Any]]:
+    distributed = _import_distributed()
+    index = [i for i, _ in tasks]
+    cases = [case for _, case in tasks]
+    # pure=False: two equal cases are two runs (their records differ in wall time and worker).
+    futures = client.map(_run_indexed, index, cases, keep_result=keep, pure=False)
+    owner = {fut.key: task for fut, task in zip(futures, tasks, strict=True)}
+    try:
+        for fut in distributed.as_completed(futures):
+            try:
+                yield fut.result()
+            except Exception as exc:  # the worker died (KilledWorker) or the scheduler lost the task
+                i, case = owner[fut.key]
+                yield _error_record(i, case, exc, traceback.format_exc())
+    finally:
+        client.cancel([f for f in futures if not f.done()])
+
+
+def _dask_address(client: Any) -> str:
+    try:
+        return str(client.scheduler.address)
+    except AttributeError:  # pragma: no cover - depends on the distributed version
+        return "client"
+
+
+def _backend(executor: Any, max_workers: int | None, n_tasks: int) -> tuple[str, Any]:
+    """Validate the executor argument; return its description and a factory of its generator."""
+    if max_workers is not None and (int(max_workers) != max_workers or max_workers < 1):
+        raise ParameterError(f"max_workers = {max_workers!r} must be a positive integer or None")
+    if isinstance(executor, str):
+        if executor not in EXECUTORS:
+            raise ParameterError(
+                f"executor = {executor!r} is unknown; use {', '.join(map(repr, EXECUTORS))}, a "
+                "concurrent.futures.Executor or a dask.distributed.Client"
+            )
+        workers = max(1, min(max_workers or os.cpu_count() or 1, n_tasks))
+        if executor == "serial":
+            if max_workers not in (None, 1):
+                raise ParameterError(f"max_workers = {max_workers!r} needs executor='process' or 'dask'")
+            return "serial", None
+        if executor == "dask":
+            _import_distributed()
+        return f"{executor}({workers} workers)", workers
+    if max_workers is not None:
+        raise ParameterError(
+            "max_workers applies to executor='process' or 'dask'; a given executor or client has its own workers"
+        )
+    if _is_dask_client(executor):
+        return f"dask({_dask_address(executor)})", None
+    if isinstance(executor, concurrent.futures.Executor):
+        return type(executor).__name__, None
+    raise ParameterError(
+        f"executor = {executor!r} must be one of {', '.join(map(repr, EXECUTORS))}, a concurrent.futures.Executor "
+        "or a dask.distributed.Client"
+    )
+
+
+def _outcomes(executor: Any, workers: int | None, tasks: Sequence[tuple[int, Case]], keep: bool) -> Any:
+    """Generator of records in completion order; owned pools and clusters are closed when it closes."""
+    if executor == "serial":
+        yield from _serial(tasks, keep)
+    elif executor == "process":
+        pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers)
+        try:
+            yield from _pool(pool, tasks, keep)
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+    elif executor == "dask":
+        distributed = _import_distributed()
+        cluster = distributed.LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,  # one case per process: pinocchio's data and the GIL are per process
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
+        try:
+            client = distributed.Client(cluster)
+            try:
+                yield from _dask(client, tasks, keep)
+            finally:
+                client.close()
+        finally:
+            cluster.close()
+    elif _is_dask_client(executor):
+        yield from _dask(executor, tasks, keep)
+    else:
+        yield from _pool(executor, tasks, keep)
+
+
+def execute(
+    cases: Sequence[Case],
+    *,
+    executor: Any = "serial",
+    max_workers: int | None = None,
+    keep_results: bool = False,
+    progress: bool = False,
+    on_error: str = "raise",
+) -> tuple[list[dict[str, Any]], str]:
+    """Run cases and return their records in batch order, plus a description of the executor.
+
+    Args:
+        cases: the cases.
+        executor: ``"serial"`` (in this process), ``"process"`` (a ``ProcessPoolExecutor`` of
+            ``max_workers`` processes), ``"dask"`` (a ``LocalCluster`` of ``max_workers``
+            single-threaded worker processes, closed afterwards), a ``dask.distributed.Client``
+            (e.g. ``Client("tcp://scheduler:8786")``) or any ``concurrent.futures.Executor``
+            (neither is closed).
+        max_workers: number of worker processes for ``"process"`` and ``"dask"`` (default: the
+            number of CPUs, at most the number of cases).
+        keep_results: keep each full :class:`~fnftsm.result.Result` in its record (``"result"``).
+        progress: report progress (tqdm when installed, else a line per 10 %).
+        on_error: ``"raise"`` (default: stop at the first case that raises anything but
+            :class:`~fnftsm.errors.SimulationDiverged`, and cancel the pending ones) or
+            ``"record"`` (keep a record with ``status: "error"`` and go on).
+
+    Returns:
+        ``(records, description)``; each record has an ``"index"`` (its position in ``cases``).
+
+    Raises:
+        CaseFailedError: a case raised (with ``on_error="raise"``); it names the case.
+        ParameterError: bad executor, max_workers or on_error.
+        ImportError: a Dask executor without dask installed (with the install hint).
+    """
+    if on_error not in {"raise", "record"}:
+        raise ParameterError(f"on_error = {on_error!r} must be 'raise' or 'record'")
+    for i, case in enumerate(cases):
+        if not isinstance(case, Case):
+            raise ParameterError(f"cases[{i}] = {case!r} must be a fnftsm.studies.Case")
+    tasks = list(enumerate(cases))
+    description, workers = _backend(executor, max_workers, len(tasks))
+    done: dict[int, dict[str, Any]] = {}
+    bar = _Progress(len(tasks), progress, "study")
+    outcomes = _outcomes(executor, workers, tasks, keep_results)
+    try:
+        for record in outcomes:
+            i = record["index"]
+            if record["status"] == "error" and on_error == "raise":
+                err = record["error"]
+                completed = [done[k] for k in sorted(done)]
+                raise CaseFailedError(i, cases[i], err["type"], err["message"], err["traceback"], completed)
+            done[i] = record
+            bar.update()
+    finally:
+        outcomes.close()  # cancels pending work and closes owned pools and clusters
+        bar.close()
+    return [done[i] for i in range(len(tasks))], description
