@@ -79,9 +79,7 @@ def _window(result: Result, t0: float | None) -> NDArray[np.bool_]:
     return mask
 
 
-def _crossing_times(
-    t_lo: FloatArray, t_hi: FloatArray, ab_lo: FloatArray, ab_hi: FloatArray, tol: float
-) -> FloatArray:
+def _crossing_times(t_lo: FloatArray, t_hi: FloatArray, ab_lo: FloatArray, ab_hi: FloatArray, tol: float) -> FloatArray:
     """Time where |e| = tol by linear interpolation of |e| between two bracketing samples."""
     with np.errstate(invalid="ignore", divide="ignore"):
         frac = (ab_lo - tol) / (ab_lo - ab_hi)
@@ -157,9 +155,7 @@ def settling_time(result: Result, tol: float = 0.01, *, interpolate: bool = Fals
             continue
         k = int(idx[-1]) + 1  # first sample of the final stay; k <= N - 1 since the last is inside
         if interpolate:
-            out[j] = _crossing_times(
-                t[k - 1 : k], t[k : k + 1], abs_e[k - 1 : k, j], abs_e[k : k + 1, j], tol
-            )[0]
+            out[j] = _crossing_times(t[k - 1 : k], t[k : k + 1], abs_e[k - 1 : k, j], abs_e[k : k + 1, j], tol)[0]
         else:
             out[j] = t[k]
     return out

@@ -157,9 +157,7 @@ class SinusoidReference(Reference):
         self.nv = int(home_arr.size)
         self.home = home_arr.copy()
         self.amplitude = per_joint("amplitude", amplitude, self.nv)
-        self.frequency = per_joint(
-            "frequency", frequency, self.nv, nonnegative=True, rule="a frequency in Hz"
-        )
+        self.frequency = per_joint("frequency", frequency, self.nv, nonnegative=True, rule="a frequency in Hz")
         self.phase = per_joint("phase", phase, self.nv)
         self._omega = 2.0 * np.pi * self.frequency
         self._aw = self.amplitude * self._omega

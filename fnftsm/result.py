@@ -88,9 +88,7 @@ def _to_jsonable(obj: Any) -> Any:
 def _normalize_metadata(metadata: Any) -> dict[str, Any]:
     """Return ``metadata`` as plain JSON types (what a save/load round trip gives)."""
     if not isinstance(metadata, dict):
-        raise ParameterError(
-            f"metadata must be a dict, got {type(metadata).__name__}; pass a JSON-serializable dict"
-        )
+        raise ParameterError(f"metadata must be a dict, got {type(metadata).__name__}; pass a JSON-serializable dict")
     try:
         text = json.dumps(metadata, default=_to_jsonable)
     except (TypeError, ValueError) as exc:
@@ -193,9 +191,7 @@ class Result:
                 raise ParameterError(f"signal names must be non-empty strings, got {key!r}")
             arr = np.asarray(value)
             if arr.dtype.kind not in "biuf":
-                raise ParameterError(
-                    f"signal {key!r} has dtype {arr.dtype}; signals must be numeric or boolean arrays"
-                )
+                raise ParameterError(f"signal {key!r} has dtype {arr.dtype}; signals must be numeric or boolean arrays")
             if arr.ndim < 1 or arr.shape[0] != n:
                 raise ShapeError(
                     f"signals[{key!r}]", (n,), arr.shape, f"a signal must have one row per sample, N = {n}"
@@ -333,8 +329,7 @@ class Result:
         """
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= self.n_samples:
             raise ParameterError(
-                f"n = {n!r} must be an integer with 1 <= n <= N = {self.n_samples}; "
-                "pass the number of samples to keep"
+                f"n = {n!r} must be an integer with 1 <= n <= N = {self.n_samples}; pass the number of samples to keep"
             )
         return self._take(slice(0, int(n)))
 
@@ -350,14 +345,10 @@ class Result:
         """
         t0f, t1f = float(t0), float(t1)
         if np.isnan(t0f) or np.isnan(t1f) or t1f < t0f:
-            raise ParameterError(
-                f"time window [{t0!r}, {t1!r}] s must satisfy t0 <= t1; swap or fix the bounds"
-            )
+            raise ParameterError(f"time window [{t0!r}, {t1!r}] s must satisfy t0 <= t1; swap or fix the bounds")
         index = np.flatnonzero((self.t >= t0f) & (self.t <= t1f))
         if index.size == 0:
-            raise ParameterError(
-                f"no sample in [{t0f!r}, {t1f!r}] s; the run covers [{self.t[0]!r}, {self.t[-1]!r}] s"
-            )
+            raise ParameterError(f"no sample in [{t0f!r}, {t1f!r}] s; the run covers [{self.t[0]!r}, {self.t[-1]!r}] s")
         return self._take(slice(int(index[0]), int(index[-1]) + 1))
 
     # ------------------------------------------------------------------------------ I/O
@@ -436,9 +427,7 @@ class Result:
         if not isinstance(metadata, dict):
             raise ParameterError(f"{os.fspath(p)!r}: the 'metadata' entry must hold a JSON object")
         signals = {
-            key[len(_SIGNAL_PREFIX) :]: value
-            for key, value in contents.items()
-            if key.startswith(_SIGNAL_PREFIX)
+            key[len(_SIGNAL_PREFIX) :]: value for key, value in contents.items() if key.startswith(_SIGNAL_PREFIX)
         }
         return cls(**{name: contents[name] for name in ARRAY_NAMES}, signals=signals, metadata=metadata)
 

@@ -17,9 +17,7 @@ N, NQ, NV = 50, 3, 2  # nq > nv, as with a continuous joint (cos, sin) plus a re
 def _random_result(rng: np.random.Generator | None = None) -> Result:
     rng = rng or np.random.default_rng(42)
     t = np.arange(N) * 1e-3
-    arrays = {
-        name: rng.standard_normal((N, NQ if name in ("q", "q_ref") else NV)) for name in ARRAY_NAMES[1:]
-    }
+    arrays = {name: rng.standard_normal((N, NQ if name in ("q", "q_ref") else NV)) for name in ARRAY_NAMES[1:]}
     return Result(
         t=t,
         **arrays,
