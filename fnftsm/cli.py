@@ -181,10 +181,10 @@ def _controller(args: argparse.Namespace, robot: Any) -> Any:
         return method2(robot, dt, c=args.c)
     obs = MomentumObserver(robot.nv, args.c)
     if args.method == "ctc_pd":
-        return ComputedTorque(robot, dt, observer=obs)
+        return ComputedTorque(robot, dt, observer=obs, allow_unstable=args.allow_unstable)
     if args.method == "ctc_pid":
-        return ComputedTorque(robot, dt, ki=2000.0, observer=obs)
-    return boundary_layer_smc(robot, dt, observer=obs)
+        return ComputedTorque(robot, dt, ki=2000.0, observer=obs, allow_unstable=args.allow_unstable)
+    return boundary_layer_smc(robot, dt, observer=obs, allow_unstable=args.allow_unstable)
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -238,7 +238,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if len(result) >= 2:
         summary.update(metrics.summary(result, t0=min(2.0, float(result.t[-1]))))
     (out / "metrics.json").write_text(json.dumps(summary, indent=2))
-    print(json.dumps({k: summary[k] for k in summary if k in {"status", "first_reach_s", "rmse_after_2s_rad"}}))
+    print(
+        json.dumps({k: v for k, v in summary.items() if k in {"status", "first_reach_s"} or k.startswith("rmse_after")})
+    )
     print(f"wrote {out / 'metrics.json'} and {out / 'run.npz'}")
     if args.replay is not None:
         from fnftsm.replay import record_replay
@@ -267,6 +269,6 @@ def main(argv: list[str] | None = None) -> int:
 
         print("\n".join(available_robots()))
         return 0
-    except FnftsmError as exc:
+    except (FnftsmError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -116,17 +116,25 @@ class ConstantDisturbance(Disturbance):
 
 
 class FunctionDisturbance(Disturbance):
-    """Wrap a user function ``f(t, q, v) -> (nv,)``."""
+    """Wrap a user function ``f(t, q, v) -> (nv,)``; with ``nv`` given, a scalar result acts on every joint.
 
-    def __init__(self, func: Any, description: str = "") -> None:
+    The paper's ``tau_d = 3 sin(2 pi t)`` is a scalar: ``FunctionDisturbance(lambda t, q, v: 3 * np.sin(2 * np.pi * t),
+    nv=2)`` applies it to each joint.
+    """
+
+    def __init__(self, func: Any, description: str = "", nv: int | None = None) -> None:
         if not callable(func):
             raise ParameterError(f"disturbance {func!r} must be callable as f(t, q, v) -> tau_d of shape (nv,)")
         self.func = func
         self.description = description or getattr(func, "__name__", "function")
+        self.nv = nv
 
     def __call__(self, t: float, q: FloatArray, v: FloatArray) -> FloatArray:
-        """Call the function."""
-        return np.asarray(self.func(t, q, v), dtype=float)
+        """Call the function (scalar results broadcast to every joint when nv is known)."""
+        out = np.asarray(self.func(t, q, v), dtype=float)
+        if self.nv is not None and out.ndim == 0:
+            return np.full(self.nv, float(out))
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         """Description."""

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import time as _time
+import warnings
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -19,7 +20,7 @@ from fnftsm._validation import as_vector, per_joint, positive_scalar
 from fnftsm.control.controller import Controller
 from fnftsm.disturbance import Disturbance, FunctionDisturbance, MeasurementNoise, NoDisturbance
 from fnftsm.dynamics import RobotModel
-from fnftsm.errors import ParameterError, SimulationDiverged
+from fnftsm.errors import FnftsmWarning, ParameterError, ShapeError, SimulationDiverged
 from fnftsm.reference import Reference
 from fnftsm.result import Result, package_versions
 
@@ -50,7 +51,7 @@ def _disturbance(disturbance: Any, nv: int) -> Disturbance:
         return NoDisturbance(nv)
     if isinstance(disturbance, Disturbance):
         return disturbance
-    return FunctionDisturbance(disturbance)
+    return FunctionDisturbance(disturbance, nv=nv)
 
 
 class _Progress:
@@ -161,9 +162,80 @@ def simulate(
     q_init = plant.configuration(ref0[0]) if q0 is None else as_vector("q0", q0, plant.nq)
     v_init = np.zeros(plant.nv) if v0 is None else as_vector("v0", v0, plant.nv)
     dist = _disturbance(disturbance, plant.nv)
+    d0 = np.asarray(dist(t0, q_init, v_init))
+    if d0.shape != (plant.nv,):
+        raise ShapeError("disturbance(t, q, v)", (plant.nv,), d0.shape, "return one torque [N m] per joint")
     lim = _limit(torque_limit, plant)
+    if mode == "sampled" and controller.dt is None:
+        raise ParameterError(
+            f"{controller.name} was built for continuous time (dt=None); build it with its control period "
+            "(e.g. method1(robot, 1e-3)) for sampled-data simulation"
+        )
+    if mode == "continuous" and controller.dt is not None:
+        warnings.warn(
+            f"{controller.name} was built for sampled data at dt = {controller.dt:g} s; continuous mode integrates "
+            "its continuous-time form with the operators chosen for that period (e.g. its Oustaloup band); build it "
+            "with dt=None for the continuous-time defaults",
+            FnftsmWarning,
+            stacklevel=2,
+        )
+    # The controller saturates to the limit in effect so that its observer sees the applied torque;
+    # a limit given here holds for this run only.
+    previous_limit = controller.torque_limit
     if lim is not None:
         controller.set_torque_limit(lim)
+    lim = controller.torque_limit
+    try:
+        return _dispatch(
+            plant,
+            controller,
+            reference,
+            duration,
+            t0,
+            q_init,
+            v_init,
+            mode,
+            dt,
+            substeps,
+            dist,
+            lim,
+            noise,
+            delay,
+            log_dt,
+            method,
+            rtol,
+            atol,
+            max_speed,
+            progress,
+            metadata,
+        )
+    finally:
+        controller.torque_limit = previous_limit
+
+
+def _dispatch(
+    plant: RobotModel,
+    controller: Controller,
+    reference: Reference,
+    duration: float,
+    t0: float,
+    q_init: FloatArray,
+    v_init: FloatArray,
+    mode: str,
+    dt: float | None,
+    substeps: int,
+    dist: Disturbance,
+    lim: FloatArray | None,
+    noise: MeasurementNoise | None,
+    delay: int,
+    log_dt: float | None,
+    method: str,
+    rtol: float,
+    atol: float,
+    max_speed: float,
+    progress: bool,
+    metadata: dict[str, Any] | None,
+) -> Result:
     meta: dict[str, Any] = {
         "robot": plant.name,
         "robot_spec": controller.robot.spec,
@@ -349,6 +421,8 @@ def _simulate_sampled(
         else:
             qm, vm = q, v
         tau = step(t, qm, vm, (QR[k], VR[k], AR[k]))  # saturated by the controller (it was told the limit)
+        if lim is not None:  # the actuator saturates whatever a custom controller returns
+            tau = np.clip(tau, -lim, lim)
         sig = ctrl.signals
         if sinks is None:  # the signals this controller logs, known after its first step
             sinks = [(key, arr) for key, arr in (("tau_cmd", TAUC), ("tau_hat", TH), ("s", S)) if key in sig]
@@ -452,7 +526,11 @@ def _simulate_sampled(
 
 
 class _Stop(Exception):
-    pass
+    """Raised inside the ODE right-hand side when the state or the torque becomes non-finite."""
+
+    def __init__(self, t: float, y: FloatArray, reason: str) -> None:
+        super().__init__(reason)
+        self.t, self.y, self.reason = t, y, reason
 
 
 def _simulate_continuous(
@@ -497,7 +575,11 @@ def _simulate_continuous(
         theta, v, xc = y[:nv], y[nv : 2 * nv], y[2 * nv :]
         q = theta if euclid else cfg(theta)
         tau, dxc = ctrl.cont_step(t, xc, q, v, ref_at(t))
+        if lim is not None:
+            tau = np.clip(tau, -lim, lim)
         a = fd(q, v, tau + dist(t, q, v))
+        if not math.isfinite(float(a.sum()) + float(tau.sum())):
+            raise _Stop(t, y.copy(), "the state or the torque became non-finite (NaN or inf)")
         if progress and calls[0] % 2000 == 0:
             bar.update(int(100 * (t - t0) / duration))
         return np.concatenate([v, a, dxc])
@@ -508,19 +590,47 @@ def _simulate_continuous(
     too_fast.terminal = True  # type: ignore[attr-defined]
     n_log = round(duration / log_dt) + 1
     t_eval = np.minimum(t0 + log_dt * np.arange(n_log), t_end)
+    failure: str | None = None
+    t_fail, y_fail = t0, y0
+
+    def integrate(t_stop: float, te: FloatArray) -> Any:
+        with np.errstate(over="ignore", invalid="ignore"):
+            return solve_ivp(rhs, (t0, t_stop), y0, method=method, t_eval=te, rtol=rtol, atol=atol, events=too_fast)
+
     wall = _time.perf_counter()
-    with np.errstate(over="ignore", invalid="ignore"):
-        sol = solve_ivp(rhs, (t0, t_end), y0, method=method, t_eval=t_eval, rtol=rtol, atol=atol, events=too_fast)
+    try:
+        sol = integrate(t_end, t_eval)
+    except _Stop as stop:
+        # solve_ivp returns nothing when its right-hand side raises: integrate again up to the last log
+        # point before the failure (deterministic, so the same trajectory) to keep what was computed.
+        failure, t_fail, y_fail = stop.reason, stop.t, stop.y
+        sol = None
+        # the solver may have probed past its last accepted step: back off until the rerun succeeds
+        for frac in (1.0, 0.99, 0.9, 0.7, 0.5, 0.25):
+            kept = t_eval[t_eval < t0 + frac * (t_fail - t0) - log_dt]
+            if kept.size < 2:
+                break
+            try:
+                sol = integrate(float(kept[-1]), kept)
+                break
+            except _Stop:
+                continue
+    if sol is None:
+        times, states = [t_eval[:1]], [y0[:, None]]
+    else:
+        times, states = [np.asarray(sol.t, dtype=np.float64)], [np.asarray(sol.y, dtype=np.float64)]
+        if failure is None and sol.status == 1:
+            failure = f"|v| exceeded max_speed = {max_speed:g}"
+            t_fail, y_fail = float(sol.t_events[0][0]), np.asarray(sol.y_events[0][0], dtype=np.float64)
+        elif failure is None and sol.status < 0:
+            failure = f"the ODE solver failed: {sol.message}"
+            t_fail = float(sol.t[-1]) if sol.t.size else t0
+            y_fail = np.asarray(sol.y[:, -1], dtype=np.float64) if sol.t.size else y0
     bar.close()
     meta["wall_time_s"] = _time.perf_counter() - wall
     meta["rhs_calls"] = calls[0]
-    T = np.asarray(sol.t, dtype=np.float64)
-    Y = np.asarray(sol.y, dtype=float).T
-    failure: str | None = None
-    if sol.status == 1:
-        failure = f"|v| exceeded max_speed = {max_speed:g}"
-    elif sol.status < 0:
-        failure = f"the ODE solver failed: {sol.message}"
+    T = np.concatenate(times)
+    Y = np.concatenate(states, axis=1).T
     m = T.size
     nq = plant.nq
     Q = np.zeros((m, nq))
@@ -553,7 +663,7 @@ def _simulate_continuous(
         if failure is None:
             why = _diverged(q, v, tau, max_speed, plant)
             if why is not None:
-                failure, m = why, k + 1
+                failure, m, t_fail, y_fail = why, k + 1, float(T[k]), Y[k]
                 break
     cut = slice(0, m)
     result = Result(
@@ -573,9 +683,9 @@ def _simulate_continuous(
         metadata=meta,
     )
     if failure is not None:
-        t_fail = float(sol.t_events[0][0]) if sol.status == 1 and sol.t_events[0].size else float(T[m - 1] if m else t0)
         result.metadata.update(status="diverged", diverged_at_s=t_fail, divergence=failure)
-        qf = Q[m - 1].tolist() if m else q_init.tolist()
-        vf = V[m - 1].tolist() if m else v_init.tolist()
+        theta_f, vf_arr = y_fail[:nv], y_fail[nv : 2 * nv]
+        qf = (theta_f if euclid else cfg(theta_f)).tolist()
+        vf = vf_arr.tolist()
         raise SimulationDiverged(t_fail, failure, qf, vf, result)
     return result

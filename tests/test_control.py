@@ -10,6 +10,7 @@ from fnftsm.control import (
     BoundaryLayer,
     ComputedTorque,
     FractionalNFTSMSurface,
+    InverseInertiaObserver,
     LinearSurface,
     MomentumObserver,
     NFTSMSurface,
@@ -296,3 +297,61 @@ def test_n_joint_tracking_under_perturbation(robot_name, ur5, panda):
         r = simulate(plant, ctrl, ref, duration=3.0, disturbance=dist)
         err = np.abs(r.e[r.t > 1.5]).max()
         assert err < tol, f"{ctrl.name} on {robot_name}: max |e| after 1.5 s = {err:.3g} rad (bound {tol})"
+
+
+# ---------------------------------------------------------------- review additions
+@pytest.mark.parametrize("mode", ["sampled", "continuous"])
+def test_inverse_inertia_observer_converges(two_link, mode):
+    """L = c M0^-1: the estimate converges to a constant disturbance at the rate c / eig(M0) (slow on this arm)."""
+    c = ComputedTorque(two_link, 1e-3 if mode == "sampled" else None, observer=InverseInertiaObserver(2, 50.0))
+    r = simulate(
+        two_link, c, PaperReference(), duration=6.0, mode=mode, disturbance=ConstantDisturbance(2, [5.0, -2.0])
+    )
+    # eig(M0) up to ~40 kg m^2: time constant up to ~0.8 s, so ~1e-3 relative after 6 s
+    np.testing.assert_allclose(r.tau_hat[-1], [5.0, -2.0], atol=5e-2)
+
+
+def test_inverse_inertia_observer_stable_on_light_joints(panda):
+    """The sampled update is implicit: stable on the Panda at 1 kHz where explicit Euler diverges (h c / eig ~ 10)."""
+    from fnftsm.reference import ConstantReference
+
+    c = method1(panda, 1e-3, observer="inverse_inertia")
+    r = simulate(panda, c, ConstantReference(np.zeros(7)), duration=1.0, disturbance=ConstantDisturbance(7, 0.5))
+    np.testing.assert_allclose(r.tau_hat[-1], 0.5, atol=1e-3)
+
+
+def test_inverse_inertia_observer_refuses_per_joint_gains():
+    """Per-joint c breaks eq. (19) for L = c M0^-1 and is refused."""
+    with pytest.raises(fnftsm.ParameterError, match="must be one scalar"):
+        InverseInertiaObserver(2, [200.0, 20.0])
+
+
+def test_caputo_semantics_converge_slower(two_link):
+    """Caputo operators (no RL kick) leave |e1| ~ 0.017 rad at t = 4 s (numerics §4); RL is done by 0.5 s."""
+    rl = paper_run(two_link, method1(two_link, None), mode="continuous", duration=4.0)
+    caputo = paper_run(two_link, method1(two_link, None, semantics="caputo"), mode="continuous", duration=4.0)
+    assert abs(rl.e[-1, 0]) < 1e-3
+    assert 0.01 < abs(caputo.e[-1, 0]) < 0.03
+
+
+def test_refined_default_band_is_stable(two_link):
+    """With refined=True the default sampled band is shrunk until the per-step factor is 1 (not refused)."""
+    c = method1(two_link, 1e-3, refined=True)
+    assert c.per_step_factor() <= 1.0 + 1e-6
+    assert c.operator_params["oustaloup_band_rad_s"][1] < 22.8
+
+
+def test_unknown_and_conflicting_scheme_options(two_link):
+    """Unknown operator options and options that duplicate method parameters are errors."""
+    with pytest.raises(fnftsm.ParameterError, match="unknown option"):
+        method1(two_link, 1e-3, foo=1)
+    with pytest.raises(fnftsm.ParameterError, match="use oustaloup_order="):
+        method1(two_link, 1e-3, N=7)
+    with pytest.raises(fnftsm.ParameterError, match="configure sampled-data operators"):
+        method1(two_link, None, hold="zoh")
+
+
+def test_stability_message_for_accurate_schemes(two_link):
+    """For GL the message says no practical period helps (g grows like dt^-(1-alpha))."""
+    with pytest.raises(fnftsm.StabilityError, match="no practical control period"):
+        method1(two_link, 1e-3, scheme="gl")

@@ -143,11 +143,113 @@ def test_continuous_joints_track(kinova, mode):
 def test_bad_arguments(two_link, kwargs, match):
     """Bad simulate() arguments raise ParameterError naming the value and the rule."""
     kwargs.setdefault("duration", 0.1)
+    ctrl = ComputedTorque(two_link, None if kwargs.get("mode") == "continuous" else 1e-3)
     with pytest.raises(fnftsm.ParameterError, match=match):
-        simulate(two_link, ComputedTorque(two_link, 1e-3), PaperReference(), **kwargs)
+        simulate(two_link, ctrl, PaperReference(), **kwargs)
 
 
 def test_mismatched_plant(two_link, ur5):
     """A plant and a controller built for different robots are refused."""
     with pytest.raises(fnftsm.ParameterError, match="build both from the same robot"):
         simulate(ur5, ComputedTorque(two_link, 1e-3), PaperReference(), duration=0.1)
+
+
+def test_rk4_with_disturbance_on_continuous_joints(tmp_path):
+    """RK4 on the manifold, disturbance at the stage times, matches solve_ivp (prismatic + continuous joint)."""
+    from scipy.integrate import solve_ivp
+
+    from fnftsm.disturbance import FunctionDisturbance
+
+    from .test_loading import GOOD_URDF
+
+    path = tmp_path / "robot.urdf"
+    path.write_text(GOOD_URDF)
+    robot = fnftsm.load_robot(path)
+    ctrl = ComputedTorque(robot, 1e-3, kp=100.0, kd=20.0)
+    dist = FunctionDisturbance(lambda t, q, v: np.array([2.0 * np.sin(7 * t), 0.5 * np.cos(5 * t)]), nv=2)
+    ref = SinusoidReference([0.0, 3.0], amplitude=[0.2, 0.8], frequency=0.5)
+    r = simulate(robot, ctrl, ref, duration=0.2, q0=robot.configuration([0.1, 3.1]), disturbance=dist)
+    theta = robot.coordinates(r.q[0])
+    y = np.concatenate([theta, r.v[0]])
+    for k in range(200):
+        tau = r.tau[k]
+
+        def f(t, s, tau=tau):
+            q = robot.configuration(s[:2])
+            return np.concatenate([s[2:], robot.forward_dynamics(q, s[2:], tau + dist(t, q, s[2:]))])
+
+        y = solve_ivp(f, (r.t[k], r.t[k + 1]), y, rtol=1e-11, atol=1e-12).y[:, -1]
+    np.testing.assert_allclose(robot.difference(r.q[200], robot.configuration(y[:2])), 0.0, atol=1e-9)
+    np.testing.assert_allclose(r.v[200], y[2:], atol=1e-8)
+
+
+def test_shared_plant_and_controller_model(two_link):
+    """Using the same RobotModel as plant and nominal gives bit-identical results to using a copy."""
+    kw = dict(duration=0.5, q0=[0, 1], v0=[3, 0], disturbance=SinusoidalDisturbance(2, 3, 1))
+    a = simulate(two_link, method1(two_link, 1e-3), PaperReference(), **kw)
+    b = simulate(two_link.copy(), method1(two_link, 1e-3), PaperReference(), **kw)
+    np.testing.assert_array_equal(a.q, b.q)
+
+
+def test_continuous_controller_refused_in_sampled_mode(two_link):
+    """A controller built with dt=None cannot run sampled (its operators have no period)."""
+    with pytest.raises(fnftsm.ParameterError, match="built for continuous time"):
+        simulate(two_link, method1(two_link, None), PaperReference(), duration=0.1, dt=1e-3)
+
+
+def test_sampled_controller_in_continuous_mode_warns(two_link):
+    """A controller built for a period and simulated in continuous time warns about its band."""
+    with pytest.warns(fnftsm.FnftsmWarning, match="built for sampled data"):
+        simulate(two_link, ComputedTorque(two_link, 1e-3), PaperReference(), duration=0.05, mode="continuous")
+
+
+def test_torque_limit_is_per_run(two_link):
+    """A limit passed to one simulate() call does not leak into the next, and metadata records the limit in effect."""
+    ctrl = method1(two_link, 1e-3)
+    kw = dict(duration=0.1, q0=[0, 1], v0=[3, 0])
+    limited = simulate(two_link, ctrl, PaperReference(), torque_limit="urdf", **kw)
+    free = simulate(two_link, ctrl, PaperReference(), **kw)
+    assert np.abs(limited.tau).max() <= 800.0 and np.abs(free.tau).max() > 1e4
+    assert free.metadata["torque_limit_Nm"] is None and ctrl.torque_limit is None
+
+
+def test_scalar_disturbance_function_acts_on_every_joint(two_link):
+    """A scalar function disturbance (the paper writes tau_d as a scalar) is applied to each joint."""
+    r = simulate(
+        two_link,
+        ComputedTorque(two_link, 1e-3),
+        PaperReference(),
+        duration=0.1,
+        disturbance=lambda t, q, v: 3.0 * np.sin(2 * np.pi * t),
+    )
+    np.testing.assert_allclose(r.tau_dist[:, 0], r.tau_dist[:, 1])
+    np.testing.assert_allclose(r.tau_dist[:, 0], 3.0 * np.sin(2 * np.pi * r.t), atol=1e-12)
+
+
+def test_bad_disturbance_shape(two_link):
+    """A disturbance returning the wrong shape is refused before the run."""
+    with pytest.raises(fnftsm.ShapeError, match=r"disturbance\(t, q, v\) must have shape \(2,\)"):
+        simulate(
+            two_link,
+            ComputedTorque(two_link, 1e-3),
+            PaperReference(),
+            duration=0.1,
+            disturbance=lambda t, q, v: np.zeros(3),
+        )
+
+
+def test_continuous_nan_keeps_partial_result(two_link):
+    """A continuous run whose dynamics turn NaN raises SimulationDiverged with the logged part kept."""
+    ctrl = ComputedTorque(two_link, None)
+    with pytest.raises(fnftsm.SimulationDiverged) as info:
+        simulate(
+            two_link,
+            ctrl,
+            ConstantReference([0.0, 0.0]),
+            duration=2.0,
+            mode="continuous",
+            disturbance=lambda t, q, v: np.array([np.nan if t > 0.5 else 0.0, 0.0]),
+        )
+    err = info.value
+    assert "non-finite" in err.check and err.time > 0.5
+    assert len(err.result) > 100 and err.result.t[-1] < err.time

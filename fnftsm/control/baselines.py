@@ -136,6 +136,7 @@ def boundary_layer_smc(
     eta: ArrayLike = 20.0,
     observer: DisturbanceObserver | None = None,
     torque_limit: ArrayLike | None = None,
+    allow_unstable: bool = False,
 ) -> SlidingModeController:
     """Classic sliding mode control with a boundary layer (Slotine's sat(s / phi)).
 
@@ -150,5 +151,6 @@ def boundary_layer_smc(
         observer,
         dt=dt,
         torque_limit=torque_limit,
+        allow_unstable=allow_unstable,
         name="bl_smc",
     )

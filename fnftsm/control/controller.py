@@ -234,16 +234,23 @@ class SlidingModeController(Controller):
             return
         a = float(np.max(s.a))
         one_minus_alpha = 1.0 - s.alpha
+        g = float(s.d_1ma.gain)
         w_h = (1.0 / (self.dt * a)) ** (1.0 / one_minus_alpha)
-        dt_max = STABILITY_LIMIT / (a * s.d_1ma.gain)
+        scheme = getattr(s.d_1ma, "scheme", type(s.d_1ma).__name__)
+        if scheme == "oustaloup":
+            # a band-limited operator's gain does not depend on dt
+            period = f"a control period dt < {STABILITY_LIMIT / (a * g):.3g} s with this band"
+        else:
+            # accurate schemes weigh the newest sample by g ~ dt^-(1-alpha): the factor ~ a g0 dt0^(1-alpha) dt^alpha
+            dt_max = (STABILITY_LIMIT / (a * g * self.dt**one_minus_alpha)) ** (1.0 / s.alpha)
+            period = f"no practical control period (dt < {dt_max:.2g} s would be needed with scheme {scheme!r})"
         msg = (
             f"{self.name}: the sampled loop cannot be stable at dt = {self.dt:g} s: the D^{one_minus_alpha:g} operator "
-            f"({getattr(s.d_1ma, 'scheme', type(s.d_1ma).__name__)}) weighs the newest sample by g = "
-            f"{s.d_1ma.gain:.4g}, so the per-step velocity factor dt * a * g = {self.dt:g} * {a:g} * "
-            f"{s.d_1ma.gain:.4g} = {rho:.3g} is >= {STABILITY_LIMIT:g} (numerics §3: the term a e' inside "
+            f"({scheme}) weighs the newest sample by g = {g:.4g}, so the per-step velocity factor dt * a * g = "
+            f"{self.dt:g} * {a:g} * {g:.4g} = {rho:.3g} is >= {STABILITY_LIMIT:g} (numerics §3: the term a e' inside "
             f"D^(1-alpha) is a velocity feedback of gain a g). To make it stable, use a band-limited operator, "
-            f"scheme='oustaloup' with upper corner w_h <= {w_h:.3g} rad/s (per-step factor 1 at this dt), or a "
-            f"control period dt < {dt_max:.3g} s with this operator, or lower a; allow_unstable=True runs it anyway."
+            f"scheme='oustaloup' with upper corner w_h <= {w_h:.3g} rad/s (per-step factor about 1 at this dt), or "
+            f"{period}, or lower a; allow_unstable=True runs it anyway."
         )
         self._unstable(msg)
 

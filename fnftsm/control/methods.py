@@ -7,7 +7,9 @@ Every quantity the paper leaves open is an explicit parameter with a documented 
   Riemann–Liouville semantics (what FOMCON's filters started at rest compute; numerics §4),
 - band of the D^(1-alpha) operator: FOMCON's default ``(1e-3, 1e3)`` rad/s in continuous time
   (``dt=None``); in sampled data the widest band whose per-step factor ``dt a w_h^(1-alpha)`` is 1,
-  i.e. ``w_h = (1 / (dt a))^(1 / (1 - alpha))`` (22.7 rad/s at 1 kHz with a = 60), because a wider
+  i.e. ``w_h = (1 / (dt a))^(1 / (1 - alpha))`` (22.8 rad/s at 1 kHz with a = 60), shrunk until the
+  built operator's per-step factor is 1 (2.0 rad/s for the refined filter, whose high-frequency gain
+  is about ten times larger), because a wider
   one cannot be stable (numerics §3),
 - band of the D^alpha operator (in s, no stability issue): ``(1e-3, 1e3)`` rad/s, limited to
   0.9 of the Nyquist frequency.
@@ -20,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fnftsm._validation import positive_scalar
+from fnftsm._validation import per_joint, positive_scalar
 from fnftsm.control.controller import SlidingModeController
 from fnftsm.control.observers import DisturbanceObserver, InverseInertiaObserver, MomentumObserver, NullObserver
 from fnftsm.control.reaching import SuperTwisting
@@ -64,10 +66,31 @@ def _operators(
     scheme_options: dict[str, Any],
 ) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
     from fnftsm.fractional import OustaloupFilter, derivative
+    from fnftsm.fractional.factory import SCHEMES
 
     if semantics not in {"rl", "caputo"}:
         raise ParameterError(f"semantics = {semantics!r} must be 'rl' (Riemann–Liouville) or 'caputo'")
+    if scheme not in SCHEMES:
+        raise ParameterError(f"scheme = {scheme!r} is unknown; valid schemes: {', '.join(map(repr, SCHEMES))}")
+    explicit = {"band": "band=", "N": "oustaloup_order=", "refined": "refined="}
+    clash = sorted(set(scheme_options) & set(explicit))
+    if clash:
+        raise ParameterError(
+            f"option(s) {', '.join(clash)} are parameters of the method: use {', '.join(explicit[k] for k in clash)}"
+        )
+    unknown = sorted(set(scheme_options) - set(SCHEMES[scheme][1]))
+    if unknown:
+        raise ParameterError(
+            f"unknown option(s) {', '.join(unknown)} for scheme {scheme!r}; valid: "
+            f"{', '.join(o for o in SCHEMES[scheme][1] if o not in explicit) or 'none'}"
+        )
+    if dt is None and scheme_options:
+        raise ParameterError(
+            f"option(s) {', '.join(sorted(scheme_options))} configure sampled-data operators; with dt=None the "
+            "controller uses continuous-time Oustaloup filters (band=, oustaloup_order=, refined=)"
+        )
     one = 1.0 - alpha
+    auto_band = band is None and dt is not None and scheme == "oustaloup"
     if dt is None:
         band_1ma = FOMCON_BAND if band is None else band
         band_a = FOMCON_BAND if surface_band is None else surface_band
@@ -76,6 +99,23 @@ def _operators(
         band_1ma = band or (FOMCON_BAND[0], min(stable_upper_corner(dt, a_max, alpha), 0.9 * nyquist))
         band_a = surface_band or (FOMCON_BAND[0], min(FOMCON_BAND[1], 0.9 * nyquist))
     info: dict[str, Any] = {"fractional_scheme": scheme, "semantics": semantics}
+    d_a = d_1ma = None
+    if dt is not None:
+        opts: dict[str, Any] = dict(scheme_options)
+        opts_a: dict[str, Any] = dict(scheme_options)
+        if scheme == "oustaloup":
+            opts_a.update(band=band_a, N=oustaloup_order, refined=refined)
+        d_a = derivative(alpha, dt, scheme=scheme, semantics=semantics, channels=nv, **opts_a)
+        for _ in range(8):
+            if scheme == "oustaloup":
+                opts.update(band=band_1ma, N=oustaloup_order, refined=refined)
+            d_1ma = derivative(one, dt, scheme=scheme, semantics=semantics, channels=nv, **opts)
+            factor = dt * a_max * float(d_1ma.gain)
+            if not auto_band or factor <= 1.0 + 1e-9:
+                break
+            # the refined filter (and the hold) change the operator's gain: shrink w_h until the factor is 1
+            band_1ma = (band_1ma[0], band_1ma[1] * (1.0 / factor) ** (1.0 / one))
+        info["operator_gain_1ma"] = float(d_1ma.gain)  # type: ignore[union-attr]
     cont_a = cont_1ma = None
     if scheme == "oustaloup":
         cont_a = OustaloupFilter(alpha, band=band_a, N=oustaloup_order, refined=refined)
@@ -91,16 +131,6 @@ def _operators(
             f"scheme = {scheme!r} has no continuous-time form; continuous-time simulation needs scheme='oustaloup' "
             "(or give a control period dt for sampled-data control)"
         )
-    d_a = d_1ma = None
-    if dt is not None:
-        opts: dict[str, Any] = dict(scheme_options)
-        opts_a: dict[str, Any] = dict(scheme_options)
-        if scheme == "oustaloup":
-            opts.update(band=band_1ma, N=oustaloup_order, refined=refined)
-            opts_a.update(band=band_a, N=oustaloup_order, refined=refined)
-        d_a = derivative(alpha, dt, scheme=scheme, semantics=semantics, channels=nv, **opts_a)
-        d_1ma = derivative(one, dt, scheme=scheme, semantics=semantics, channels=nv, **opts)
-        info["operator_gain_1ma"] = float(d_1ma.gain)
     return d_a, d_1ma, cont_a, cont_1ma, info
 
 
@@ -182,7 +212,7 @@ def method1(
         dt = positive_scalar("dt", dt, "[s]")
     if not 0.0 < float(alpha) < 1.0:
         raise ParameterError(f"alpha = {alpha!r} must satisfy 0 < alpha < 1 (paper eq. 12); the paper uses 0.1")
-    a_max = float(np.max(np.asarray(a, dtype=float)))
+    a_max = float(np.max(per_joint("a", a, nv, positive=True, rule="paper eq. (12): a is a positive number")))
     d_a, d_1ma, cont_a, cont_1ma, info = _operators(
         nv, float(alpha), dt, a_max, scheme, semantics, band, surface_band, oustaloup_order, refined, scheme_options
     )

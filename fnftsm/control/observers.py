@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fnftsm._validation import per_joint
+from fnftsm.errors import ParameterError
 
 FloatArray = NDArray[np.float64]
 
@@ -164,18 +165,28 @@ class InverseInertiaObserver(DisturbanceObserver):
     """Eq. (18) with ``L = c M0^-1`` and ``p = c q'`` (also exact, since dp/dt = c q'' = L M0 q'').
 
     Its error dynamics are ``f' = -c M0^-1 f``: the bandwidth is ``c / eig(M0)``, so on heavy
-    arms it is much slower than :class:`MomentumObserver` with the same c. Sampled data:
-    ``tau_hat_n+1 = tau_hat_n + c (v_n+1 - v_n) + h c M0^-1 (C0 v + G0 - tau - tau_hat)_n``
-    (the velocity change exact, explicit Euler on the rest).
+    arms it is much slower than :class:`MomentumObserver` with the same c, and on light ones much
+    faster. Sampled data: the velocity change over the period is used exactly and the decay is
+    implicit (stable for any period, where explicit Euler diverges once ``h c / eig_min(M0) > 2``,
+    e.g. the Panda's wrist at 1 kHz with c = 50):
+    ``(M0 + h c I) tau_hat_n+1 = M0 tau_hat_n + c M0 (v_n+1 - v_n) + h c (C0 v + G0 - tau)_n``.
 
     Args:
         nv: number of joints.
-        c: observer gain c [kg m^2 / s], scalar or per joint, > 0.
+        c: observer gain c [kg m^2 / s], a positive scalar: with per-joint gains L = M0^-1 diag(c)
+            no longer satisfies eq. (19) (dp/dt = diag(c) q'' != L M0 q''), so they are refused.
     """
 
     def __init__(self, nv: int, c: ArrayLike = 50.0) -> None:
         super().__init__(nv)
-        self.c = per_joint("c", c, nv, positive=True, rule="L = c M0^-1 must be positive definite")
+        arr = np.asarray(c, dtype=float)
+        if arr.ndim != 0 and not np.all(arr == arr.flat[0]):
+            raise ParameterError(
+                f"c = {arr.tolist()} must be one scalar for L = c M0^-1: per-joint gains break eq. (19) "
+                "(dp/dt = diag(c) q'' != L M0 q''); use MomentumObserver for per-joint gains"
+            )
+        self.c = per_joint("c", float(arr.flat[0]), nv, positive=True, rule="L = c M0^-1 must be positive definite")
+        self._c = float(self.c[0])
         self.n_states = 1
         self._tau_hat = np.zeros(nv)
         self._prev: tuple[FloatArray, FloatArray, FloatArray] | None = None
@@ -188,13 +199,14 @@ class InverseInertiaObserver(DisturbanceObserver):
         self._pending = None
 
     def estimate(self, M0: FloatArray, C0: FloatArray, G0: FloatArray, v: FloatArray, dt: float) -> FloatArray:
-        """Advance over the last period, return tau_hat."""
+        """Advance over the last period (implicit in the decay), return tau_hat."""
         if self._prev is not None:
             v_prev, M_prev, rest = self._prev
-            self._tau_hat = (
-                self._tau_hat + self.c * (v - v_prev) + dt * np.linalg.solve(M_prev, self.c * (rest - self._tau_hat))
-            )
-        self._pending = (v.copy(), M0, C0 @ v + G0)
+            c = self._c
+            lhs = M_prev + (dt * c) * np.eye(self.nv)
+            rhs = M_prev @ (self._tau_hat + c * (v - v_prev)) + (dt * c) * rest
+            self._tau_hat = np.asarray(np.linalg.solve(lhs, rhs), dtype=np.float64)
+        self._pending = (v.copy(), M0.copy(), C0 @ v + G0)
         return self._tau_hat
 
     def applied(self, tau: FloatArray) -> None:
@@ -204,17 +216,17 @@ class InverseInertiaObserver(DisturbanceObserver):
             self._prev = (v_n, M_n, cg - tau)
 
     def _dz(self, z: FloatArray, M0: FloatArray, C0: FloatArray, G0: FloatArray, v: FloatArray, tau: FloatArray) -> Any:
-        # z' = -L z + L (C0 v + G0 - tau - p), L = c M0^-1 (c per joint: L = M0^-1 diag(c))
-        rhs = -z + C0 @ v + G0 - tau - self.c * v
-        return np.linalg.solve(M0, self.c * rhs)
+        # z' = -L z + L (C0 v + G0 - tau - p), L = c M0^-1, p = c v
+        rhs = -z + C0 @ v + G0 - tau - self._c * v
+        return np.linalg.solve(M0, self._c * rhs)
 
     def cont_init(self, M0: FloatArray, v0: FloatArray) -> FloatArray:
         """Z(0) = -c v0."""
-        return -self.c * v0
+        return -self._c * v0
 
     def cont_estimate(self, x: FloatArray, M0: FloatArray, v: FloatArray) -> FloatArray:
         """tau_hat = z + c v."""
-        return x + self.c * v
+        return x + self._c * v
 
     def cont_derivative(
         self, x: FloatArray, M0: FloatArray, C0: FloatArray, G0: FloatArray, v: FloatArray, tau: FloatArray
@@ -224,4 +236,4 @@ class InverseInertiaObserver(DisturbanceObserver):
 
     def params(self) -> dict[str, Any]:
         """Parameters."""
-        return {"observer": "inverse_inertia", "c": self.c.tolist()}
+        return {"observer": "inverse_inertia", "c": self._c}

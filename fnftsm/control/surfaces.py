@@ -3,6 +3,7 @@
 Each surface maps the tracking error ``e = q_ref ⊖ q`` (paper eq. 9) and its rate ``de = v_ref - v``
 to the sliding variable ``s`` and, given the reaching-law output ``R`` (the desired ``-ds/dt``),
 returns the acceleration correction ``u`` of the control law ``tau = M0 (a_ref + u) + C0 v + G0 - tau_hat``.
+(The NFTSM surface follows the paper's eq. (32), which yields ``ds/dt = -lambda gamma |de|^(gamma-1) R``.)
 
 Sampled-data use: ``reset()``, then per control period ``value(e, de)`` followed by
 ``control(e, de, R)`` (fractional surfaces step their operators there). Continuous-time use:
