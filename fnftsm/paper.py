@@ -94,8 +94,13 @@ def run_paper_case(
     noise: MeasurementNoise | None = None,
     robot: RobotModel | None = None,
     progress: bool = False,
+    controller_options: dict[str, Any] | None = None,
 ) -> Result:
-    """Simulate one method on the paper's case and return the result."""
+    """Simulate one method on the paper's case and return the result.
+
+    ``controller_options`` go to the method's factory (e.g. ``{"eps": 0.1}``, ``{"paper_literal": True}``,
+    ``{"refined": True}``); for method 2 only its own parameters apply.
+    """
     if initial_state not in INITIAL_STATE_READINGS:
         raise ParameterError(
             f"initial_state = {initial_state!r} is unknown; readings: {', '.join(INITIAL_STATE_READINGS)}"
@@ -110,6 +115,7 @@ def run_paper_case(
         band=band,
         oustaloup_order=oustaloup_order,
         semantics=semantics,
+        **_options_for(name, controller_options),
     )
     return simulate(
         arm,
@@ -125,6 +131,17 @@ def run_paper_case(
         progress=progress,
         metadata={"label": name, "paper_case": True, "initial_state_reading": initial_state},
     )
+
+
+_METHOD2_OPTIONS = {"lam", "gamma", "k1", "k2", "k3", "eps", "observer", "torque_limit"}
+
+
+def _options_for(name: str, options: dict[str, Any] | None) -> dict[str, Any]:
+    if not options:
+        return {}
+    if name == "method2":
+        return {k: v for k, v in options.items() if k in _METHOD2_OPTIONS}
+    return {k: v for k, v in options.items() if k not in {"lam", "gamma"}}
 
 
 def table_rows(result: Result, tol: float = 0.01, t0: float = 2.0) -> dict[str, list[float | None]]:
@@ -152,6 +169,7 @@ CASE_DEFAULTS: dict[str, Any] = {
     "initial_state": "q1_dq1_q2_dq2",
     "torque_limit": None,
     "noise": None,
+    "controller_options": None,
 }
 
 
@@ -207,9 +225,18 @@ def run_table1(*, progress: bool = False, **options: Any) -> tuple[dict[str, Any
             ).tolist(),
             "noise": None if noise is None else noise.to_dict(),
             "correct_terminal_derivative": "b q/p |e|^(q/p-1) e' (the paper's extra sign(e) dropped)",
+            "controller_options": opts["controller_options"],
         },
         "paper": PAPER_TABLE1,
         "methods": {name: table_rows(r) for name, r in results.items()},
+        "diagnostics": {
+            name: {
+                "peak_requested_torque_Nm": np.abs(r.tau_cmd).max(axis=0).tolist(),
+                "peak_applied_torque_Nm": np.abs(r.tau).max(axis=0).tolist(),
+                "saturation_fraction": metrics.saturation_fraction(r).tolist(),
+            }
+            for name, r in results.items()
+        },
     }
     return table, results
 
@@ -320,8 +347,15 @@ def report(table: dict[str, Any], realistic: dict[str, Any] | None = None) -> st
         lines += [
             "",
             format_table1(realistic, "Realistic: 1 kHz, |tau| <= 800/400 N m, noise"),
-            "  The paper case's first control sample asks ~1e6 N m (the Riemann–Liouville kick of e(0) != 0):",
-            "  here it saturates, so convergence is slower; sensor noise sets a floor under the RMSE.",
+        ]
+        for name, d in realistic.get("diagnostics", {}).items():
+            peak = max(d["peak_requested_torque_Nm"])
+            sat = ", ".join(f"{100 * f:.0f} %" for f in d["saturation_fraction"])
+            lines.append(f"  {name}: peak requested torque {peak:.3g} N m, samples saturated per joint {sat}")
+        lines += [
+            "  The Riemann–Liouville kick of e(0) != 0 asks far more than the limits at the first samples and",
+            "  saturates, so convergence is slower; velocity noise through D^(1-alpha)(a e') with saturation",
+            "  sets the floor under the RMSE.",
         ]
     return "\n".join(lines)
 
