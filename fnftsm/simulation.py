@@ -11,6 +11,7 @@ import time as _time
 import warnings
 from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -186,57 +187,74 @@ def simulate(
         controller.set_torque_limit(lim)
     lim = controller.torque_limit
     try:
-        return _dispatch(
-            plant,
-            controller,
-            reference,
-            duration,
-            t0,
-            q_init,
-            v_init,
-            mode,
-            dt,
-            substeps,
-            dist,
-            lim,
-            noise,
-            delay,
-            log_dt,
-            method,
-            rtol,
-            atol,
-            max_speed,
-            progress,
-            metadata,
-        )
+        meta = _metadata(plant, controller, reference, dist, mode, duration, t0, q_init, v_init, lim)
+        run = _Run(plant, controller, reference, duration, t0, q_init, v_init, dist, lim, max_speed, progress, meta)
+        if mode == "sampled":
+            h = controller.dt if dt is None else positive_scalar("dt", dt, "[s]")
+            if h is None:
+                raise ParameterError(
+                    "sampled-data simulation needs a control period: pass dt= or build the controller with dt"
+                )
+            if controller.dt is not None and abs(h - controller.dt) > 1e-15 * h:
+                raise ParameterError(
+                    f"dt = {h!r} differs from the controller's period {controller.dt!r}; the controller's operators "
+                    "are built for its own period: rebuild it with this dt"
+                )
+            if int(substeps) != substeps or substeps < 1:
+                raise ParameterError(f"substeps = {substeps!r} must be a positive integer")
+            if int(delay) != delay or delay < 0:
+                raise ParameterError(f"delay = {delay!r} must be a non-negative integer number of control periods")
+            meta.update(
+                dt_s=h,
+                substeps=int(substeps),
+                delay_samples=int(delay),
+                noise=None if noise is None else noise.to_dict(),
+                integrator="rk4",
+                **(metadata or {}),
+            )
+            return _simulate_sampled(run, h, int(substeps), noise, int(delay))
+        if mode == "continuous":
+            if noise is not None or delay:
+                raise ParameterError("noise and delay are sampled-data effects; use mode='sampled' for them")
+            ld = 1e-3 if log_dt is None else positive_scalar("log_dt", log_dt, "[s]")
+            meta.update(log_dt_s=ld, integrator=method, rtol=rtol, atol=atol, **(metadata or {}))
+            return _simulate_continuous(run, ld, method, rtol, atol)
+        raise ParameterError(f"mode = {mode!r} must be 'sampled' or 'continuous'")
     finally:
         controller.torque_limit = previous_limit
 
 
-def _dispatch(
+@dataclass(frozen=True)
+class _Run:
+    """What both simulation modes share (validated by :func:`simulate`)."""
+
+    plant: RobotModel
+    ctrl: Controller
+    reference: Reference
+    duration: float
+    t0: float
+    q0: FloatArray
+    v0: FloatArray
+    dist: Disturbance
+    lim: FloatArray | None
+    max_speed: float
+    progress: bool
+    meta: dict[str, Any]
+
+
+def _metadata(
     plant: RobotModel,
     controller: Controller,
     reference: Reference,
+    dist: Disturbance,
+    mode: str,
     duration: float,
     t0: float,
     q_init: FloatArray,
     v_init: FloatArray,
-    mode: str,
-    dt: float | None,
-    substeps: int,
-    dist: Disturbance,
     lim: FloatArray | None,
-    noise: MeasurementNoise | None,
-    delay: int,
-    log_dt: float | None,
-    method: str,
-    rtol: float,
-    atol: float,
-    max_speed: float,
-    progress: bool,
-    metadata: dict[str, Any] | None,
-) -> Result:
-    meta: dict[str, Any] = {
+) -> dict[str, Any]:
+    return {
         "robot": plant.name,
         "robot_spec": controller.robot.spec,
         "plant_spec": plant.spec,
@@ -255,74 +273,6 @@ def _dispatch(
         "versions": package_versions(),
         "status": "complete",
     }
-    if mode == "sampled":
-        h = controller.dt if dt is None else positive_scalar("dt", dt, "[s]")
-        if h is None:
-            raise ParameterError(
-                "sampled-data simulation needs a control period: pass dt= or build the controller with dt"
-            )
-        if controller.dt is not None and abs(h - controller.dt) > 1e-15 * h:
-            raise ParameterError(
-                f"dt = {h!r} differs from the controller's period {controller.dt!r}; the controller's operators are "
-                "built for its own period: rebuild it with this dt"
-            )
-        if int(substeps) != substeps or substeps < 1:
-            raise ParameterError(f"substeps = {substeps!r} must be a positive integer")
-        if int(delay) != delay or delay < 0:
-            raise ParameterError(f"delay = {delay!r} must be a non-negative integer number of control periods")
-        meta.update(
-            dt_s=h,
-            substeps=int(substeps),
-            delay_samples=int(delay),
-            noise=None if noise is None else noise.to_dict(),
-            integrator="rk4",
-        )
-        if metadata:
-            meta.update(metadata)
-        return _simulate_sampled(
-            plant,
-            controller,
-            reference,
-            duration,
-            t0,
-            q_init,
-            v_init,
-            h,
-            int(substeps),
-            dist,
-            lim,
-            noise,
-            int(delay),
-            max_speed,
-            progress,
-            meta,
-        )
-    if mode == "continuous":
-        if noise is not None or delay:
-            raise ParameterError("noise and delay are sampled-data effects; use mode='sampled' for them")
-        ld = 1e-3 if log_dt is None else positive_scalar("log_dt", log_dt, "[s]")
-        meta.update(log_dt_s=ld, integrator=method, rtol=rtol, atol=atol)
-        if metadata:
-            meta.update(metadata)
-        return _simulate_continuous(
-            plant,
-            controller,
-            reference,
-            duration,
-            t0,
-            q_init,
-            v_init,
-            ld,
-            dist,
-            lim,
-            method,
-            rtol,
-            atol,
-            max_speed,
-            progress,
-            meta,
-        )
-    raise ParameterError(f"mode = {mode!r} must be 'sampled' or 'continuous'")
 
 
 def _diverged(q: FloatArray, v: FloatArray, tau: FloatArray, max_speed: float, robot: RobotModel) -> str | None:
@@ -341,24 +291,10 @@ def _diverged(q: FloatArray, v: FloatArray, tau: FloatArray, max_speed: float, r
     return None
 
 
-def _simulate_sampled(
-    plant: RobotModel,
-    ctrl: Controller,
-    reference: Reference,
-    duration: float,
-    t0: float,
-    q: FloatArray,
-    v: FloatArray,
-    h: float,
-    substeps: int,
-    dist: Disturbance,
-    lim: FloatArray | None,
-    noise: MeasurementNoise | None,
-    delay: int,
-    max_speed: float,
-    progress: bool,
-    meta: dict[str, Any],
-) -> Result:
+def _simulate_sampled(run: _Run, h: float, substeps: int, noise: MeasurementNoise | None, delay: int) -> Result:
+    plant, ctrl, reference, dist, lim = run.plant, run.ctrl, run.reference, run.dist, run.lim
+    duration, t0, q, v = run.duration, run.t0, run.q0, run.v0
+    max_speed, progress, meta = run.max_speed, run.progress, run.meta
     n = round(duration / h) + 1
     nq, nv = plant.nq, plant.nv
     T: FloatArray = t0 + h * np.arange(n, dtype=np.float64)
@@ -533,24 +469,10 @@ class _Stop(Exception):
         self.t, self.y, self.reason = t, y, reason
 
 
-def _simulate_continuous(
-    plant: RobotModel,
-    ctrl: Controller,
-    reference: Reference,
-    duration: float,
-    t0: float,
-    q_init: FloatArray,
-    v_init: FloatArray,
-    log_dt: float,
-    dist: Disturbance,
-    lim: FloatArray | None,
-    method: str,
-    rtol: float,
-    atol: float,
-    max_speed: float,
-    progress: bool,
-    meta: dict[str, Any],
-) -> Result:
+def _simulate_continuous(run: _Run, log_dt: float, method: str, rtol: float, atol: float) -> Result:
+    plant, ctrl, reference, dist, lim = run.plant, run.ctrl, run.reference, run.dist, run.lim
+    duration, t0, q_init, v_init = run.duration, run.t0, run.q0, run.v0
+    max_speed, progress, meta = run.max_speed, run.progress, run.meta
     from scipy.integrate import solve_ivp
 
     nv = plant.nv
