@@ -1,6 +1,7 @@
 """Per-control-step cost of the sampled-data closed loop, with baselines measured in the same process.
 
-Case: the paper's method 1 (Oustaloup operators, momentum NDO), 1 kHz control, one RK4 plant step per
+Case: the paper's method 1 (Oustaloup operators, momentum NDO; compiled step, and the composed parts with
+``fast=False`` beside it), 1 kHz control, one RK4 plant step per
 control step, 10 s by default. Baselines measured here, in this process:
 
 - ``floor``: the Pinocchio calls one step needs and nothing else (crba, Coriolis matrix, gravity,
@@ -129,17 +130,21 @@ def main() -> None:
             ref, q0, v0 = SinusoidReference(np.zeros(robot.nv), 0.3, 0.25), None, None
         dist = SinusoidalDisturbance(robot.nv, 3.0 if name == "two_link" else 0.0, 1.0)
 
-        def run(robot=robot, ref=ref, q0=q0, v0=v0, dist=dist) -> None:
-            simulate(robot, method1(robot, h), ref, duration=args.duration, q0=q0, v0=v0, disturbance=dist)
+        def run(robot=robot, ref=ref, q0=q0, v0=v0, dist=dist, fast=True) -> None:
+            ctrl = method1(robot, h, fast=fast)
+            simulate(robot, ctrl, ref, duration=args.duration, q0=q0, v0=v0, disturbance=dist)
 
         steps = round(args.duration / h) + 1
+        run()  # compile the numba step once (cached on disk afterwards)
         per_step = best_of(run, args.repeat) / steps
+        composed = best_of(lambda run=run: run(fast=False), args.repeat) / steps
         floor = floor_cost(robot, 2000)
         row = {
             "robot": name,
             "nv": robot.nv,
             "nq": robot.nq,
             "us_per_step": per_step * 1e6,
+            "composed_parts_us_per_step": composed * 1e6,
             "floor_us_per_step": floor * 1e6,
             "ratio_to_floor": per_step / floor,
         }
@@ -149,10 +154,11 @@ def main() -> None:
     rows[0]["numpy_closed_form_us_per_step"] = numpy_us
     rows[0]["speedup_vs_numpy"] = numpy_us / rows[0]["us_per_step"]
     print(f"sampled-data method 1, {args.duration:g} s at 1 kHz, one RK4 plant step per control step")
-    print(f"{'robot':10s} {'nv':>3s} {'us/step':>9s} {'floor us':>9s} {'x floor':>8s}")
+    print(f"{'robot':10s} {'nv':>3s} {'us/step':>9s} {'parts us':>9s} {'floor us':>9s} {'x floor':>8s}")
     for r in rows:
         print(
-            f"{r['robot']:10s} {r['nv']:3d} {r['us_per_step']:9.1f} {r['floor_us_per_step']:9.1f} "
+            f"{r['robot']:10s} {r['nv']:3d} {r['us_per_step']:9.1f} {r['composed_parts_us_per_step']:9.1f} "
+            f"{r['floor_us_per_step']:9.1f} "
             f"{r['ratio_to_floor']:8.2f}"
         )
     speedup = rows[0]["speedup_vs_numpy"]

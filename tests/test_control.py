@@ -355,3 +355,34 @@ def test_stability_message_for_accurate_schemes(two_link):
     """For GL the message says no practical period helps (g grows like dt^-(1-alpha))."""
     with pytest.raises(fnftsm.StabilityError, match="no practical control period"):
         method1(two_link, 1e-3, scheme="gl")
+
+
+# ---------------------------------------------------------------- compiled fast path
+@pytest.mark.parametrize(
+    "kwargs",
+    [{}, {"semantics": "caputo"}, {"paper_literal": True}, {"observer": "none"}, {"k3": 0.0, "c": [30.0, 80.0]}],
+)
+def test_fused_step_equals_composed_parts(two_link, kwargs):
+    """The compiled step gives the composed parts' numbers (paper case, 1 s at 1 kHz, with saturation)."""
+    pytest.importorskip("numba")
+    fast = method1(two_link, 1e-3, **kwargs)
+    slow = method1(two_link, 1e-3, fast=False, **kwargs)
+    assert fast._fused is not None and slow._fused is None
+    kw = dict(duration=1.0, q0=PAPER_Q0, v0=PAPER_V0, disturbance=SinusoidalDisturbance(2, 3.0, 1.0),
+              torque_limit="urdf")
+    a = simulate(two_link, fast, PaperReference(), **kw)
+    b = simulate(two_link, slow, PaperReference(), **kw)
+    # same operations in the same order up to the summation order of two dot products
+    np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(a.tau_hat, b.tau_hat, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(a.signals["bracket"], b.signals["bracket"], rtol=1e-9, atol=1e-9)
+
+
+def test_fused_step_on_seven_joints(panda):
+    """The compiled step and the parts agree on the Panda too (a 7-channel operator state)."""
+    pytest.importorskip("numba")
+    ref = SinusoidReference(np.zeros(7), 0.3, 0.25)
+    dist = SinusoidalDisturbance(7, 0.5, 1.0)
+    a = simulate(panda, method1(panda, 1e-3), ref, duration=0.5, disturbance=dist)
+    b = simulate(panda, method1(panda, 1e-3, fast=False), ref, duration=0.5, disturbance=dist)
+    np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-10)

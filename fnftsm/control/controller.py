@@ -180,6 +180,8 @@ class SlidingModeController(Controller):
         torque_limit: effort limit [N m] or None.
         allow_unstable: run a configuration that fails the stability check (expert override).
         name: display name.
+        fast: use the compiled step of :mod:`fnftsm.control._fused` when the parts allow it and
+            numba is installed (same numbers as the composed parts; ``False`` forces the parts).
     """
 
     def __init__(
@@ -193,6 +195,7 @@ class SlidingModeController(Controller):
         torque_limit: ArrayLike | None = None,
         allow_unstable: bool = False,
         name: str = "smc",
+        fast: bool = True,
     ) -> None:
         super().__init__(robot, dt, torque_limit)
         self.surface = surface
@@ -205,6 +208,10 @@ class SlidingModeController(Controller):
         self.allow_unstable = bool(allow_unstable)
         self._fractional = isinstance(surface, FractionalNFTSMSurface)
         self.check_stability()
+        # The paper's composition has a compiled step (numba, when installed): same numbers, ~3x faster.
+        from fnftsm.control._fused import fused_step_for
+
+        self._fused = fused_step_for(self) if fast else None
 
     # -- stability
     def velocity_gain(self) -> float:
@@ -267,6 +274,8 @@ class SlidingModeController(Controller):
         self.surface.reset(e0, de0)
         self.reaching.reset()
         self.observer.reset(self.robot.mass_matrix_unchecked(q0), v0)
+        if self._fused is not None:
+            self._fused.reset()
         self.signals = {}
 
     def _step(self, t: float, q: FloatArray, v: FloatArray, ref: Ref) -> FloatArray:
@@ -276,6 +285,8 @@ class SlidingModeController(Controller):
         e = q_ref - q if robot.is_euclidean else robot.difference_unchecked(q, q_ref)
         de = v_ref - v
         M0, C0, G0 = self._dynamics(q, v)
+        if self._fused is not None:
+            return self._fused.step(e, de, a_ref, M0, C0, G0, v)
         surface = self.surface
         s = surface.value(e, de)
         reach = self.reaching.value(s)

@@ -176,6 +176,7 @@ def method1(
     torque_limit: ArrayLike | None = None,
     allow_unstable: bool = False,
     name: str = "method1",
+    fast: bool = True,
     **scheme_options: Any,
 ) -> SlidingModeController:
     """The paper's method 1, eq. (31): fractional NFTSM surface (12) + tanh super-twisting (16) + NDO (18).
@@ -205,6 +206,7 @@ def method1(
         torque_limit: effort limit [N m] or None.
         allow_unstable: override the sampled-data stability check.
         name: display name.
+        fast: allow the compiled step (numba) when installed; False forces the composed parts.
         **scheme_options: further options of :func:`fnftsm.fractional.derivative` (e.g. ``variant``).
     """
     nv = robot.nv
@@ -241,6 +243,7 @@ def method1(
         torque_limit=torque_limit,
         allow_unstable=allow_unstable,
         name=name,
+        fast=fast,
     )
     ctrl.operator_params = info  # type: ignore[attr-defined]
     return ctrl
