@@ -368,8 +368,9 @@ def test_fused_step_equals_composed_parts(two_link, kwargs):
     fast = method1(two_link, 1e-3, **kwargs)
     slow = method1(two_link, 1e-3, fast=False, **kwargs)
     assert fast._fused is not None and slow._fused is None
-    kw = dict(duration=1.0, q0=PAPER_Q0, v0=PAPER_V0, disturbance=SinusoidalDisturbance(2, 3.0, 1.0),
-              torque_limit="urdf")
+    kw = dict(
+        duration=1.0, q0=PAPER_Q0, v0=PAPER_V0, disturbance=SinusoidalDisturbance(2, 3.0, 1.0), torque_limit="urdf"
+    )
     a = simulate(two_link, fast, PaperReference(), **kw)
     b = simulate(two_link, slow, PaperReference(), **kw)
     # same operations in the same order up to the summation order of two dot products
