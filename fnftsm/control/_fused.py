@@ -131,12 +131,14 @@ class FusedStep:
     """The compiled step of one controller; build with :func:`fused_step_for`."""
 
     def __init__(self, ctrl: Any, kernel: Any) -> None:
+        from fnftsm.control.observers import MomentumObserver
+
         s, r, o = ctrl.surface, ctrl.reaching, ctrl.observer
         self.kernel = kernel
         self.ctrl = ctrl
         self.da, self.db = s.d_alpha, s.d_1ma
         nv, dt = ctrl.nv, float(ctrl.dt)
-        self.obs_on = type(o).__name__ == "MomentumObserver"
+        self.obs_on = isinstance(o, MomentumObserver)
         c = o.c if self.obs_on else np.zeros(nv)
         ed = np.exp(-c * dt)
         self.P = np.vstack([s.a, s.b, r.k1, r.k3, r.k2 * dt, ed, (1.0 - ed) / dt, 0.5 * (1.0 - ed), np.zeros(nv)])
