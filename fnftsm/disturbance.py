@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -14,22 +15,27 @@ from fnftsm.errors import ParameterError
 FloatArray = NDArray[np.float64]
 
 
-class Disturbance:
+class Disturbance(ABC):
     """Base class: a callable ``tau_d(t, q, v)`` [N m] of shape (nv,) with a JSON description.
 
-    Subclasses that depend on time only set ``time_only = True`` and implement
-    :meth:`evaluate_many`; the simulator then evaluates them once, vectorized, before the loop.
+    Subclasses that depend on time only set ``time_only = True``; the simulator then evaluates
+    them once, vectorized (:meth:`evaluate_many`), before the loop.
     """
 
     time_only: bool = False
 
-    def evaluate_many(self, t: FloatArray) -> FloatArray:
-        """Values at times t (N,) as (N, nv); only for ``time_only`` disturbances."""
-        raise NotImplementedError
-
+    @abstractmethod
     def __call__(self, t: float, q: FloatArray, v: FloatArray) -> FloatArray:
         """Disturbance torque at time t [s] and state (q, v)."""
-        raise NotImplementedError
+
+    def evaluate_many(self, t: FloatArray) -> FloatArray:
+        """Values at times t (N,) as (N, nv) for a time-only disturbance (subclasses vectorize it)."""
+        if not self.time_only:
+            raise ParameterError(
+                f"{type(self).__name__} depends on the state (time_only = False): call it at (t, q, v)"
+            )
+        empty = np.zeros(0)
+        return np.array([self(float(ti), empty, empty) for ti in np.asarray(t, dtype=float)])
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-friendly description for metadata."""

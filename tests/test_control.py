@@ -364,7 +364,6 @@ def test_stability_message_for_accurate_schemes(two_link):
 )
 def test_fused_step_equals_composed_parts(two_link, kwargs):
     """The compiled step gives the composed parts' numbers (paper case, 1 s at 1 kHz, with saturation)."""
-    pytest.importorskip("numba")
     fast = method1(two_link, 1e-3, **kwargs)
     slow = method1(two_link, 1e-3, fast=False, **kwargs)
     assert fast._fused is not None and slow._fused is None
@@ -381,7 +380,6 @@ def test_fused_step_equals_composed_parts(two_link, kwargs):
 
 def test_fused_step_on_seven_joints(panda):
     """The compiled step and the parts agree on the Panda too (a 7-channel operator state)."""
-    pytest.importorskip("numba")
     ref = SinusoidReference(np.zeros(7), 0.3, 0.25)
     dist = SinusoidalDisturbance(7, 0.5, 1.0)
     a = simulate(panda, method1(panda, 1e-3), ref, duration=0.5, disturbance=dist)
