@@ -148,6 +148,7 @@ class FusedStep:
         self.deca = np.ascontiguousarray(self.da._decay_flat[:: self.da.channels])
         self.decb = np.ascontiguousarray(self.db._decay_flat[:: self.db.channels])
         self.have_prev = False
+        self._lim: FloatArray | None = None
 
     def reset(self) -> None:
         """Zero the state (the operators are reset by the surface)."""
@@ -171,9 +172,11 @@ class FusedStep:
             for op in (da, db):
                 np.copyto(op._z_flat, 0.0, where=np.abs(op._z_flat) < _TINY)
         lim = ctrl.torque_limit
-        if lim is not None:
-            self.P[8] = lim
-        self.sc[4] = 0.0 if lim is None else 1.0
+        if lim is not self._lim:  # the limit changes between runs, not between steps
+            self._lim = lim
+            if lim is not None:
+                self.P[8] = lim
+            self.sc[4] = 0.0 if lim is None else 1.0
         out = self.kernel(
             e,
             de,

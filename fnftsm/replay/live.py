@@ -27,6 +27,7 @@ from typing import Any
 from fnftsm.dynamics import RobotModel
 from fnftsm.dynamics import visual as vz
 from fnftsm.errors import FnftsmError, ParameterError
+from fnftsm.replay.recorder import _check_positive
 from fnftsm.replay.scene import ReplayScene, node_matrix
 from fnftsm.result import Result
 
@@ -69,10 +70,8 @@ class LiveReplay:
         spacing: float | None = None,
         ee_frame: str | None = None,
     ) -> None:
-        if not (isinstance(fps, (int, float)) and not isinstance(fps, bool) and math.isfinite(fps) and fps > 0):
-            raise ParameterError(f"fps = {fps!r} must be a finite number > 0")
-        if not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout > 0):
-            raise ParameterError(f"timeout = {timeout!r} s must be a finite number > 0")
+        _check_positive("fps", fps)
+        _check_positive("timeout", timeout)
         self.scene = ReplayScene(
             results,
             robots=robots,
