@@ -106,6 +106,54 @@ class SimulationDiverged(FnftsmError, RuntimeError):
         )
 
 
+class OutputError(FnftsmError, OSError):
+    """An output file or directory cannot be written.
+
+    Attributes:
+        path: the file or directory.
+        reason: what is wrong with it.
+    """
+
+    def __init__(self, path: Any, reason: str, fix: str) -> None:
+        self.path = str(path)
+        self.reason = reason
+        self.fix = fix
+        super().__init__(f"output {self.path!r} {reason}; {fix}")
+
+    def __str__(self) -> str:
+        return f"output {self.path!r} {self.reason}; {self.fix}"
+
+
+class MissingDependencyError(FnftsmError, ImportError):
+    """An optional dependency is not installed; the message names the extra that brings it.
+
+    Attributes:
+        package: the missing import name.
+        extra: the fnftsm extra to install (``pip install "fnftsm[extra]"``).
+        feature: what needs it.
+    """
+
+    def __init__(self, package: str, extra: str, feature: str) -> None:
+        self.package = package
+        self.extra = extra
+        self.feature = feature
+        super().__init__(
+            f"{feature} needs {package}, which is not installed; install it with "
+            f'pip install "fnftsm[{extra}]" (or pip install {package})',
+            name=package,
+        )
+
+
+def require(module: str, extra: str, feature: str, package: str | None = None) -> Any:
+    """Import ``module`` or raise :class:`MissingDependencyError` naming ``extra``."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        raise MissingDependencyError(package or module.split(".")[0], extra, feature) from exc
+
+
 class FnftsmWarning(UserWarning):
     """Base class of fnftsm's warnings."""
 

@@ -1,0 +1,269 @@
+"""Atomic file writing: every file fnftsm writes goes through this module.
+
+A write lands in a temporary file next to its target (same directory, so the final rename
+stays on one file system), is flushed and fsynced, then renamed over the target. On any
+exception, ``KeyboardInterrupt`` included, the temporary file is removed and the target is
+left as it was: a reader sees either the old complete file or the new complete file.
+
+:func:`atomic_group` extends this to several files that belong together (a run's ``run.npz``
+and ``metrics.json``): all of them are staged first and renamed together at the end, with
+SIGINT and SIGTERM held off during the renames, so an interrupt never leaves a mix of old
+and new files.
+
+Temporary files are named ``.<target name>.<pid>.<random>.part``. A temporary left behind by a
+process that was killed with SIGKILL (which nothing can catch) is removed by the next write
+to the same target once its process is gone.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import secrets
+import signal
+import tempfile
+import threading
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import IO, Any
+
+from fnftsm.errors import OutputError
+
+__all__ = [
+    "atomic_group",
+    "atomic_open",
+    "atomic_path",
+    "atomic_write",
+    "atomic_write_json",
+    "check_writable",
+]
+
+_SUFFIX = ".part"
+
+
+def _temp_name(target: Path) -> Path:
+    return target.with_name(f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}{_SUFFIX}")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _remove_stale(target: Path) -> None:
+    """Remove temporaries of ``target`` left by processes that no longer exist."""
+    try:
+        entries = list(target.parent.glob(f".{target.name}.*{_SUFFIX}"))
+    except OSError:
+        return
+    for entry in entries:
+        parts = entry.name[len(target.name) + 2 : -len(_SUFFIX)].split(".")
+        if len(parts) != 2 or not parts[0].isdigit():
+            continue
+        pid = int(parts[0])
+        if pid != os.getpid() and not _pid_alive(pid):
+            with contextlib.suppress(OSError):
+                entry.unlink()
+
+
+def _fsync_dir(directory: Path) -> None:
+    with contextlib.suppress(OSError):
+        fd = os.open(directory, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _prepare(path: str | os.PathLike[str]) -> Path:
+    target = Path(path)
+    if target.is_dir():
+        raise OutputError(target, "is a directory", "give a file name inside it")
+    parent = target.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(parent, f"cannot be created ({exc.strerror or exc})", "choose a writable location") from exc
+    _remove_stale(target)
+    return target
+
+
+def _unlink_quietly(path: Path) -> None:
+    with contextlib.suppress(OSError):
+        path.unlink()
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yield a temporary path to write ``path`` through; rename it over ``path`` on success.
+
+    For libraries that write to a path themselves (``numpy.savez``, ``Figure.savefig``). The
+    file written to the temporary path is fsynced and renamed over the target when the block
+    ends without an exception; otherwise it is removed and the target is untouched.
+
+    Raises:
+        OutputError: the target's directory cannot be created or written.
+    """
+    target = _prepare(path)
+    tmp = _temp_name(target)
+    try:
+        yield tmp
+        if not tmp.exists():
+            raise OutputError(target, "was not written by the block", "write to the yielded temporary path")
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, target)
+    except BaseException:
+        _unlink_quietly(tmp)
+        raise
+    _fsync_dir(target.parent)
+
+
+@contextlib.contextmanager
+def atomic_open(path: str | os.PathLike[str], mode: str = "wb", encoding: str | None = None) -> Iterator[IO[Any]]:
+    """Open a temporary file for writing that replaces ``path`` when the block ends cleanly.
+
+    Args:
+        path: the target file.
+        mode: ``"wb"`` or ``"w"`` (text, UTF-8 unless ``encoding`` says otherwise).
+        encoding: text encoding for mode ``"w"``.
+    """
+    if mode not in {"w", "wb"}:
+        raise ValueError(f"mode = {mode!r}: atomic_open writes whole files, use 'w' or 'wb'")
+    with atomic_path(path) as tmp:
+        try:
+            fh: IO[Any] = open(tmp, mode, encoding=(encoding or "utf-8") if mode == "w" else None)
+        except OSError as exc:
+            raise OutputError(
+                tmp.parent, f"is not writable ({exc.strerror or exc})", "choose a writable location"
+            ) from exc
+        with fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+
+
+def atomic_write(path: str | os.PathLike[str], data: bytes | str, encoding: str = "utf-8") -> Path:
+    """Write ``data`` (bytes, or text encoded with ``encoding``) to ``path`` atomically; return the path."""
+    raw = data.encode(encoding) if isinstance(data, str) else data
+    try:
+        with atomic_open(path, "wb") as fh:
+            fh.write(raw)
+    except OSError as exc:
+        raise OutputError(
+            Path(path), f"could not be written ({exc.strerror or exc})", "free disk space or choose another location"
+        ) from exc
+    return Path(path)
+
+
+def atomic_write_json(path: str | os.PathLike[str], obj: Any, *, indent: int | None = 2, **kwargs: Any) -> Path:
+    """Serialize ``obj`` to JSON (strict: NaN and inf are refused) and write it atomically."""
+    kwargs.setdefault("allow_nan", False)
+    text = json.dumps(obj, indent=indent, **kwargs)
+    return atomic_write(path, text + "\n")
+
+
+def check_writable(directory: str | os.PathLike[str]) -> Path:
+    """Create ``directory`` if needed and check that files can be written in it, before any work is done.
+
+    Raises:
+        OutputError: naming the directory, the reason and the fix.
+    """
+    d = Path(directory)
+    if d.exists() and not d.is_dir():
+        raise OutputError(d, "exists and is not a directory", "give a directory path for the outputs")
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=d, prefix=".fnftsm-write-check.", suffix=_SUFFIX):
+            pass
+    except OSError as exc:
+        raise OutputError(d, f"is not writable ({exc.strerror or exc})", "choose a writable output directory") from exc
+    return d
+
+
+class _Group:
+    """Files staged by :func:`atomic_group`, renamed together at its end."""
+
+    def __init__(self, directory: Path) -> None:
+        self.directory = directory
+        self.staged: list[tuple[Path, Path]] = []
+
+    def path(self, name: str) -> Path:
+        """A temporary path for the file ``name`` of the group (write it completely)."""
+        target = _prepare(self.directory / name)
+        if any(t == target for t, _ in self.staged):
+            raise ValueError(f"{name!r} is staged twice in this group")
+        tmp = _temp_name(target)
+        self.staged.append((target, tmp))
+        return tmp
+
+    def write(self, name: str, data: bytes | str) -> Path:
+        """Stage ``data`` as the file ``name``."""
+        tmp = self.path(name)
+        tmp.write_bytes(data.encode("utf-8") if isinstance(data, str) else data)
+        return self.directory / name
+
+    def write_json(self, name: str, obj: Any, *, indent: int | None = 2, **kwargs: Any) -> Path:
+        """Stage ``obj`` as JSON in the file ``name``."""
+        kwargs.setdefault("allow_nan", False)
+        return self.write(name, json.dumps(obj, indent=indent, **kwargs) + "\n")
+
+
+@contextlib.contextmanager
+def _signals_deferred() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM until the block ends (main thread, POSIX); elsewhere a no-op."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    mask = {signal.SIGINT, signal.SIGTERM}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, mask)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+@contextlib.contextmanager
+def atomic_group(directory: str | os.PathLike[str]) -> Iterator[_Group]:
+    """Stage several files in ``directory`` and rename them into place together.
+
+    ``with atomic_group(out) as g: result.save(g.path("run.npz")); g.write_json("metrics.json", m)``.
+    Nothing replaces an existing file until every file of the group is written; on any exception
+    every temporary is removed and the directory keeps its earlier files.
+    """
+    d = check_writable(directory)
+    group = _Group(d)
+    try:
+        yield group
+        for _, tmp in group.staged:
+            if not tmp.exists():
+                raise OutputError(tmp, "was staged but never written", "write every path the group hands out")
+            fd = os.open(tmp, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        with _signals_deferred():
+            for target, tmp in group.staged:
+                os.replace(tmp, target)
+    except BaseException:
+        for _, tmp in group.staged:
+            _unlink_quietly(tmp)
+        raise
+    _fsync_dir(d)
+
+
+def write_with(path: str | os.PathLike[str], writer: Callable[[Path], Any]) -> Path:
+    """Call ``writer(tmp_path)`` and move its file to ``path`` atomically; return ``path``."""
+    with atomic_path(path) as tmp:
+        writer(tmp)
+    return Path(path)
