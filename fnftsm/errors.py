@@ -106,6 +106,27 @@ class SimulationDiverged(FnftsmError, RuntimeError):
         )
 
 
+class SimulationInterrupted(FnftsmError, KeyboardInterrupt):
+    """A simulation was stopped by SIGINT or SIGTERM; the part computed so far is kept.
+
+    Derives from ``KeyboardInterrupt`` so that ``except Exception`` does not swallow it.
+
+    Attributes:
+        time: simulated time of the last completed sample [s].
+        signal_name: ``"SIGINT"`` or ``"SIGTERM"`` (or ``"KeyboardInterrupt"`` when unknown).
+        result: the partial :class:`fnftsm.Result` (``metadata["status"] == "interrupted"``), or None.
+    """
+
+    def __init__(self, time: float, signal_name: str = "KeyboardInterrupt", result: Any = None) -> None:
+        self.time = float(time)
+        self.signal_name = signal_name
+        self.result = result
+        super().__init__(
+            f"simulation interrupted ({signal_name}) at t = {self.time:.6g} s; the partial result up to this "
+            "time is in the exception's .result attribute"
+        )
+
+
 class OutputError(FnftsmError, OSError):
     """An output file or directory cannot be written.
 
