@@ -14,117 +14,107 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import numba
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
-_KERNEL: Any = None
 _FLUSH_EVERY = 4096
 _TINY = 1e-290
 
 
-def _compile() -> Any:
-    """The numba kernel, compiled (and cached on disk) at first use; None without numba."""
-    global _KERNEL
-    if _KERNEL is not None:
-        return _KERNEL
-    try:
-        import numba
-    except ImportError:
-        return None
+# The kernels live at module level so that numba's on-disk cache finds them again in the next process
+# (a jitted closure over another dispatcher gets a new cache key in every process).
+@numba.njit(cache=True)
+def op_step(buf: Any, decay: Any, weights: Any, x: Any, x0: Any, rl: bool, n: int) -> Any:  # pragma: no cover
+    ns = buf.shape[0] - 1
+    y = np.empty(buf.shape[1])
+    for j in range(buf.shape[1]):
+        if n > 0:
+            u_prev = buf[ns, j]
+            for i in range(ns):
+                buf[i, j] = buf[i, j] * decay[i] + u_prev
+        if rl:
+            buf[ns, j] = x[j]
+        else:
+            if n == 0:
+                x0[j] = x[j]
+            buf[ns, j] = x[j] - x0[j]
+        acc = 0.0
+        for i in range(ns + 1):
+            acc += weights[i] * buf[i, j]
+        y[j] = acc
+    return y
 
-    @numba.njit(cache=True)
-    def op_step(buf: Any, decay: Any, weights: Any, x: Any, x0: Any, rl: bool, n: int) -> Any:  # pragma: no cover
-        ns = buf.shape[0] - 1
-        y = np.empty(buf.shape[1])
-        for j in range(buf.shape[1]):
-            if n > 0:
-                u_prev = buf[ns, j]
-                for i in range(ns):
-                    buf[i, j] = buf[i, j] * decay[i] + u_prev
-            if rl:
-                buf[ns, j] = x[j]
-            else:
-                if n == 0:
-                    x0[j] = x[j]
-                buf[ns, j] = x[j] - x0[j]
-            acc = 0.0
-            for i in range(ns + 1):
-                acc += weights[i] * buf[i, j]
-            y[j] = acc
-        return y
-
-    @numba.njit(cache=True)
-    def kernel(  # pragma: no cover - compiled
-        e: Any,
-        de: Any,
-        a_ref: Any,
-        M0: Any,
-        C0: Any,
-        G0: Any,
-        v: Any,
-        bufa: Any,
-        deca: Any,
-        wa: Any,
-        x0a: Any,
-        bufb: Any,
-        decb: Any,
-        wb: Any,
-        x0b: Any,
-        P: Any,
-        sc: Any,
-        S: Any,
-        n: int,
-        have_prev: bool,
-    ) -> Any:
-        # P rows: a, b, k1, k3, k2 dt, e^{-ch}, (1 - e^{-ch}) / h, (1 - e^{-ch}) / 2, limit
-        # sc: q/p, eps, paper_literal, observer on, limit on, RL semantics
-        # S rows: integral, tau_hat, p_prev, (C0^T v - G0)_prev, tau_prev
-        nv = e.shape[0]
-        ratio, eps = sc[0], sc[1]
-        literal, obs_on, use_lim, rl = sc[2] != 0.0, sc[3] != 0.0, sc[4] != 0.0, sc[5] != 0.0
-        out = np.empty((6, nv))  # tau, tau_cmd, s, D^alpha e, bracket, u
-        da = op_step(bufa, deca, wa, e, x0a, rl, n)
-        br = np.empty(nv)
+@numba.njit(cache=True)
+def kernel(  # pragma: no cover - compiled
+    e: Any,
+    de: Any,
+    a_ref: Any,
+    M0: Any,
+    C0: Any,
+    G0: Any,
+    v: Any,
+    bufa: Any,
+    deca: Any,
+    wa: Any,
+    x0a: Any,
+    bufb: Any,
+    decb: Any,
+    wb: Any,
+    x0b: Any,
+    P: Any,
+    sc: Any,
+    S: Any,
+    n: int,
+    have_prev: bool,
+) -> Any:
+    # P rows: a, b, k1, k3, k2 dt, e^{-ch}, (1 - e^{-ch}) / h, (1 - e^{-ch}) / 2, limit
+    # sc: q/p, eps, paper_literal, observer on, limit on, RL semantics
+    # S rows: integral, tau_hat, p_prev, (C0^T v - G0)_prev, tau_prev
+    nv = e.shape[0]
+    ratio, eps = sc[0], sc[1]
+    literal, obs_on, use_lim, rl = sc[2] != 0.0, sc[3] != 0.0, sc[4] != 0.0, sc[5] != 0.0
+    out = np.empty((6, nv))  # tau, tau_cmd, s, D^alpha e, bracket, u
+    da = op_step(bufa, deca, wa, e, x0a, rl, n)
+    br = np.empty(nv)
+    for j in range(nv):
+        pw = P[1, j] * abs(e[j]) ** (ratio - 1.0)
+        s = da[j] + (P[0, j] + pw) * e[j]
+        phi = np.tanh(s / eps)
+        reach = (P[2, j] * np.sqrt(abs(s))) * phi + (S[0, j] + P[3, j] * s)
+        term = ratio * pw
+        if literal:
+            term = term * np.sign(e[j])
+        br[j] = reach + (P[0, j] + term) * de[j]
+        S[0, j] += P[4, j] * phi
+        out[2, j] = s
+        out[3, j] = da[j]
+        out[4, j] = br[j]
+    u = op_step(bufb, decb, wb, br, x0b, rl, n)
+    p = M0 @ v
+    ctvg = v @ C0 - G0
+    if obs_on and have_prev:
         for j in range(nv):
-            pw = P[1, j] * abs(e[j]) ** (ratio - 1.0)
-            s = da[j] + (P[0, j] + pw) * e[j]
-            phi = np.tanh(s / eps)
-            reach = (P[2, j] * np.sqrt(abs(s))) * phi + (S[0, j] + P[3, j] * s)
-            term = ratio * pw
-            if literal:
-                term = term * np.sign(e[j])
-            br[j] = reach + (P[0, j] + term) * de[j]
-            S[0, j] += P[4, j] * phi
-            out[2, j] = s
-            out[3, j] = da[j]
-            out[4, j] = br[j]
-        u = op_step(bufb, decb, wb, br, x0b, rl, n)
-        p = M0 @ v
-        ctvg = v @ C0 - G0
-        if obs_on and have_prev:
-            for j in range(nv):
-                S[1, j] = (
-                    P[5, j] * S[1, j]
-                    + P[6, j] * (p[j] - S[2, j])
-                    - P[7, j] * (ctvg[j] + S[3, j])
-                    - (1.0 - P[5, j]) * S[4, j]
-                )
-        tau_cmd = M0 @ (a_ref + u) + (C0 @ v + G0 - S[1])
-        for j in range(nv):
-            t = tau_cmd[j]
-            if use_lim:
-                t = min(max(t, -P[8, j]), P[8, j])
-            out[0, j] = t
-            out[1, j] = tau_cmd[j]
-            out[5, j] = u[j]
-            S[2, j] = p[j]
-            S[3, j] = ctvg[j]
-            S[4, j] = t
-        return out
+            S[1, j] = (
+                P[5, j] * S[1, j]
+                + P[6, j] * (p[j] - S[2, j])
+                - P[7, j] * (ctvg[j] + S[3, j])
+                - (1.0 - P[5, j]) * S[4, j]
+            )
+    tau_cmd = M0 @ (a_ref + u) + (C0 @ v + G0 - S[1])
+    for j in range(nv):
+        t = tau_cmd[j]
+        if use_lim:
+            t = min(max(t, -P[8, j]), P[8, j])
+        out[0, j] = t
+        out[1, j] = tau_cmd[j]
+        out[5, j] = u[j]
+        S[2, j] = p[j]
+        S[3, j] = ctvg[j]
+        S[4, j] = t
+    return out
 
-    _KERNEL = kernel
-    return kernel
 
 
 class FusedStep:
@@ -230,5 +220,4 @@ def fused_step_for(ctrl: Any) -> FusedStep | None:
         return None
     if not (isinstance(r, SuperTwisting) and r.smooth) or not isinstance(o, MomentumObserver | NullObserver):
         return None
-    kernel = _compile()
-    return None if kernel is None else FusedStep(ctrl, kernel)
+    return FusedStep(ctrl, kernel)

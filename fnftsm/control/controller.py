@@ -157,6 +157,15 @@ class Controller(ABC):
     def params(self) -> dict[str, Any]:
         """JSON-friendly parameters (for result metadata)."""
 
+    @property
+    def path(self) -> str:
+        """Which implementation runs the sampled step: ``"compiled"`` (numba) or ``"composed"`` (Python parts)."""
+        return "composed"
+
+    def describe(self) -> dict[str, Any]:
+        """What this controller is and how it runs: name, class, execution path and parameters."""
+        return {"name": self.name, "class": type(self).__name__, "path": self.path, "params": self.params()}
+
 
 class SlidingModeController(Controller):
     """Sliding-mode controller composed of a surface, a reaching law and an observer.
@@ -212,6 +221,11 @@ class SlidingModeController(Controller):
         from fnftsm.control._fused import fused_step_for
 
         self._fused = fused_step_for(self) if fast else None
+
+    @property
+    def path(self) -> str:
+        """``"compiled"`` when the compiled step runs, else ``"composed"``."""
+        return "composed" if self._fused is None else "compiled"
 
     # -- stability
     def velocity_gain(self) -> float:
