@@ -13,8 +13,8 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 import numba
+import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
