@@ -21,7 +21,8 @@ from fnftsm._validation import as_vector, per_joint, positive_scalar
 from fnftsm.control.controller import Controller
 from fnftsm.disturbance import Disturbance, FunctionDisturbance, MeasurementNoise, NoDisturbance
 from fnftsm.dynamics import RobotModel
-from fnftsm.errors import FnftsmWarning, ParameterError, ShapeError, SimulationDiverged
+from fnftsm.dynamics.integrator import PlantIntegrator, log_row
+from fnftsm.errors import FnftsmWarning, ParameterError, ShapeError, SimulationDiverged, SimulationInterrupted
 from fnftsm.reference import Reference
 from fnftsm.result import Result, package_versions
 
@@ -99,6 +100,7 @@ def simulate(
     mode: str = "sampled",
     dt: float | None = None,
     substeps: int = 1,
+    integrator: str = "auto",
     disturbance: Disturbance | Callable[[float, FloatArray, FloatArray], ArrayLike] | None = None,
     torque_limit: ArrayLike | str | None = None,
     noise: MeasurementNoise | None = None,
@@ -125,9 +127,15 @@ def simulate(
             ``"continuous"`` (controller states integrated with the plant by ``solve_ivp``).
         dt: control period [s] (default: the controller's).
         substeps: RK4 plant steps per control period (sampled mode).
+        integrator: plant step (sampled mode): ``"rk4"``, ``"rk4_implicit_friction"`` (joint
+            friction by implicit half steps around RK4, stable however stiff the URDF's damping and
+            Coulomb friction are) or ``"auto"`` (the implicit scheme when explicit RK4 would be
+            near its stability limit); see :mod:`fnftsm.dynamics.integrator`. Recorded in the
+            metadata as ``integrator``.
         disturbance: ``tau_d(t, q, v)`` added to the applied torque (paper eq. 8), or None.
-        torque_limit: None, ``"urdf"`` (the plant's effort limits) or limits [N m]; the
-            controller is told the same limit so that its observer sees the applied torque.
+        torque_limit: None, ``"urdf"`` (the plant's effort limits) or limits [N m] (default: the
+            controller's own limit); the controller is told the same limit (``step_unchecked``)
+            so that its observer sees the applied torque.
         noise: Gaussian measurement noise on q and v (sampled mode only).
         delay: measurement delay in whole control periods (sampled mode only).
         log_dt: logging period [s] (continuous mode; default 1e-3 s).
@@ -147,6 +155,8 @@ def simulate(
     Raises:
         SimulationDiverged: non-finite values, |v| > max_speed or |coordinate| > 1e3; its
             ``result`` holds the run up to that time.
+        SimulationInterrupted: KeyboardInterrupt (SIGINT) during a sampled run: it stops at the
+            current step; ``result`` holds the completed periods (metadata status "interrupted").
     """
     if not isinstance(plant, RobotModel):
         raise ParameterError(f"plant must be a fnftsm.RobotModel, got {type(plant)!r}")
@@ -180,12 +190,11 @@ def simulate(
             FnftsmWarning,
             stacklevel=2,
         )
-    # The controller saturates to the limit in effect so that its observer sees the applied torque;
-    # a limit given here holds for this run only.
+    # The limit the actuators apply in this run (given here, else the controller's own); the controller
+    # saturates to it too (passed to step_unchecked) so that its observer sees the applied torque.
+    if lim is None:
+        lim = controller.torque_limit
     previous_limit = controller.torque_limit
-    if lim is not None:
-        controller.set_torque_limit(lim)
-    lim = controller.torque_limit
     try:
         meta = _metadata(plant, controller, reference, dist, mode, duration, t0, q_init, v_init, lim)
         run = _Run(plant, controller, reference, duration, t0, q_init, v_init, dist, lim, max_speed, progress, meta)
@@ -204,19 +213,21 @@ def simulate(
                 raise ParameterError(f"substeps = {substeps!r} must be a positive integer")
             if int(delay) != delay or delay < 0:
                 raise ParameterError(f"delay = {delay!r} must be a non-negative integer number of control periods")
+            plant_step = _plant_integrator(run, h, int(substeps), integrator)
             meta.update(
                 dt_s=h,
                 substeps=int(substeps),
                 delay_samples=int(delay),
                 noise=None if noise is None else noise.to_dict(),
-                integrator="rk4",
+                **plant_step.metadata(),
                 **(metadata or {}),
             )
-            return _simulate_sampled(run, h, int(substeps), noise, int(delay))
+            return _simulate_sampled(run, h, int(substeps), noise, int(delay), plant_step)
         if mode == "continuous":
             if noise is not None or delay:
                 raise ParameterError("noise and delay are sampled-data effects; use mode='sampled' for them")
             ld = 1e-3 if log_dt is None else positive_scalar("log_dt", log_dt, "[s]")
+            controller.torque_limit = lim  # continuous time saturates to the controller's own limit
             meta.update(log_dt_s=ld, integrator=method, rtol=rtol, atol=atol, **(metadata or {}))
             return _simulate_continuous(run, ld, method, rtol, atol)
         raise ParameterError(f"mode = {mode!r} must be 'sampled' or 'continuous'")
@@ -240,6 +251,29 @@ class _Run:
     max_speed: float
     progress: bool
     meta: dict[str, Any]
+
+
+def _plant_integrator(run: _Run, h: float, substeps: int, scheme: str) -> PlantIntegrator:
+    """The plant step of a sampled run; time-only disturbances are evaluated on its stage grid here."""
+    dist = run.dist
+    grid = None
+    if dist.time_only:
+        n = round(run.duration / h) + 1
+        hs = h / substeps
+        times = run.t0 + hs * np.arange((n - 1) * substeps + 1, dtype=np.float64)
+        mids = dist.evaluate_many(times[:-1] + 0.5 * hs) if n > 1 else np.zeros((0, run.plant.nv))
+        grid = (dist.evaluate_many(times), mids)
+    return PlantIntegrator(run.plant, h, substeps, scheme, q0=run.q0, disturbance=dist, grid=grid)
+
+
+_VERSIONS: dict[str, str | None] = {}
+
+
+def _versions() -> dict[str, str | None]:
+    # installed-package metadata costs ~4 ms to read: once per process
+    if not _VERSIONS:
+        _VERSIONS.update(package_versions())
+    return dict(_VERSIONS)
 
 
 def _metadata(
@@ -270,7 +304,7 @@ def _metadata(
         "v0": v_init.tolist(),
         "torque_limit_Nm": None if lim is None else lim.tolist(),
         "joint_names": plant.joint_names,
-        "versions": package_versions(),
+        "versions": _versions(),
         "status": "complete",
     }
 
@@ -291,38 +325,34 @@ def _diverged(q: FloatArray, v: FloatArray, tau: FloatArray, max_speed: float, r
     return None
 
 
-def _simulate_sampled(run: _Run, h: float, substeps: int, noise: MeasurementNoise | None, delay: int) -> Result:
+#: Result fields filled from controller signals of the same name (every other signal goes to Result.signals).
+FIELD_SIGNALS = ("tau_cmd", "tau_hat", "s")
+
+
+def _simulate_sampled(
+    run: _Run, h: float, substeps: int, noise: MeasurementNoise | None, delay: int, plant_step: PlantIntegrator
+) -> Result:
     plant, ctrl, reference, dist, lim = run.plant, run.ctrl, run.reference, run.dist, run.lim
     duration, t0, q, v = run.duration, run.t0, run.q0, run.v0
     max_speed, progress, meta = run.max_speed, run.progress, run.meta
     n = round(duration / h) + 1
     nq, nv = plant.nq, plant.nv
     T: FloatArray = t0 + h * np.arange(n, dtype=np.float64)
-    Q = np.full((n, nq), np.nan)
-    V = np.full((n, nv), np.nan)
-    TAU = np.zeros((n, nv))
-    TAUC = np.zeros((n, nv))
-    TH = np.zeros((n, nv))
-    S = np.zeros((n, nv))
-    extra: dict[str, FloatArray] = {}
+    names = tuple(ctrl.signal_names)
+    nsig = len(names)
+    # One packed row per control period: [q (nq), v (nv), tau (nv), the controller's signals (nsig x nv)].
+    width = nq + 2 * nv + nsig * nv
+    LOG = np.full((n, width), np.nan)
 
     euclid = plant.is_euclidean
-    fd1, fd2, fd3, fd4 = plant.forward_dynamics_functions(4)
-    integ = plant.integrate_unchecked
-    hs = h / substeps
-    # The reference is evaluated once, vectorized (the controller reads rows of these arrays).
+    # Reference (and time-only disturbances, on the stage grid) evaluated once, vectorized, before the loop.
     coords, VR, AR = reference.evaluate_many(T)
     QR = coords if euclid else np.array([plant.configuration(c) for c in coords])
-    # Time-only disturbances too, at the RK4 stage times t_k + j hs (j = 0 .. substeps, and midpoints).
-    time_only = dist.time_only
-    if time_only:
-        grid = t0 + hs * np.arange((n - 1) * substeps + 1, dtype=np.float64)
-        D_grid = dist.evaluate_many(grid)
-        D_mid = dist.evaluate_many(grid[:-1] + 0.5 * hs) if n > 1 else np.zeros((0, nv))
     rng = np.random.default_rng(noise.seed) if noise is not None else None
     q_std = noise.q_std if noise is not None else 0.0
     v_std = noise.v_std if noise is not None else 0.0
     buffer: deque[tuple[FloatArray, FloatArray]] = deque(maxlen=delay + 1)
+    integ = plant.integrate_unchecked
 
     def measure(qk: FloatArray, vk: FloatArray) -> tuple[FloatArray, FloatArray]:
         if rng is not None:
@@ -344,121 +374,99 @@ def _simulate_sampled(run: _Run, h: float, substeps: int, noise: MeasurementNois
     bar = _Progress(n, progress, f"simulate {ctrl.name}")
     wall = _time.perf_counter()
     failure: str | None = None
-    k_done = n
-    step = ctrl._step
-    half, sixth = 0.5 * hs, hs / 6.0
-    # divergence bounds on squared norms: one dot product per array and step (NaN fails every comparison)
-    v2max, q2max = max_speed**2, MAX_COORDINATE**2
-    sinks: list[tuple[str, FloatArray]] | None = None
-    for k in range(n):
-        t = T[k]
-        if noisy:
-            qm, vm = measure(q, v) if k else (qm, vm)
-        else:
-            qm, vm = q, v
-        tau = step(t, qm, vm, (QR[k], VR[k], AR[k]))  # saturated by the controller (it was told the limit)
-        if lim is not None:  # the actuator saturates whatever a custom controller returns
-            tau = np.clip(tau, -lim, lim)
-        sig = ctrl.signals
-        if sinks is None:  # the signals this controller logs, known after its first step
-            sinks = [(key, arr) for key, arr in (("tau_cmd", TAUC), ("tau_hat", TH), ("s", S)) if key in sig]
-            for key in ("dalpha_e", "bracket", "u"):
-                if key in sig:
-                    extra[key] = np.zeros((n, nv))
-                    sinks.append((key, extra[key]))
-            if "tau_cmd" not in sig:
-                TAUC = TAU  # nothing saturates the request: tau_cmd is tau
-        Q[k] = q
-        V[k] = v
-        TAU[k] = tau
-        for key, arr in sinks:
-            arr[k] = sig[key]
-        if not (v.dot(v) <= v2max and q.dot(q) <= q2max and tau.dot(tau) < math.inf):
-            failure = _diverged(q, v, tau, max_speed, plant)
-            if failure is not None:
-                k_done = k + 1
+    interrupted = False
+    k_done = 0
+    step = ctrl.step_unchecked
+    signal_values = ctrl.signal_values
+    advance = plant_step.step
+    # divergence bounds on squared norms, checked while packing the row (NaN fails every comparison)
+    v2max, q2max = max_speed**2, (MAX_COORDINATE**2 if euclid else math.inf)
+    k = 0
+    try:
+        for k in range(n):
+            t = T[k]
+            if noisy:
+                qm, vm = measure(q, v) if k else (qm, vm)
+            else:
+                qm, vm = q, v
+            tau = step(t, qm, vm, (QR[k], VR[k], AR[k]), lim)  # saturated by the controller (told the limit)
+            if lim is not None:  # the actuator saturates whatever a custom controller returns
+                tau = np.clip(tau, -lim, lim)
+            ok = log_row(LOG[k], q, v, tau, signal_values(), v2max, q2max)
+            k_done = k + 1
+            if not ok:
+                failure = _diverged(q, v, tau, max_speed, plant)
+                if failure is not None:
+                    break
+            if k == n - 1:
                 break
-        if k == n - 1:
-            break
-        # RK4 plant steps over one control period, torque held, disturbance at the stage times.
-        # Each stage has its own ABA function (own pin.Data), so no stage result needs a copy.
-        for j in range(substeps):
-            ts = t + j * hs
-            if time_only:
-                g = k * substeps + j
-                d1, dm, d4 = D_grid[g], D_mid[g], D_grid[g + 1]
-            else:
-                d1 = dist(ts, q, v)
-            a1 = fd1(q, v, tau + d1)
-            if euclid:
-                q2 = q + half * v
-                v2 = v + half * a1
-                if time_only:
-                    tau_m = tau + dm
-                    a2 = fd2(q2, v2, tau_m)
-                    q3 = q + half * v2
-                    v3 = v + half * a2
-                    a3 = fd3(q3, v3, tau_m)
-                    q4 = q + hs * v3
-                    v4 = v + hs * a3
-                    a4 = fd4(q4, v4, tau + d4)
-                else:
-                    a2 = fd2(q2, v2, tau + dist(ts + half, q2, v2))
-                    q3 = q + half * v2
-                    v3 = v + half * a2
-                    a3 = fd3(q3, v3, tau + dist(ts + half, q3, v3))
-                    q4 = q + hs * v3
-                    v4 = v + hs * a3
-                    a4 = fd4(q4, v4, tau + dist(ts + hs, q4, v4))
-                q = q + sixth * (v + 2.0 * (v2 + v3) + v4)
-            else:
-                q2 = integ(q, half * v)
-                v2 = v + half * a1
-                a2 = fd2(q2, v2, tau + (dm if time_only else dist(ts + half, q2, v2)))
-                q3 = integ(q, half * v2)
-                v3 = v + half * a2
-                a3 = fd3(q3, v3, tau + (dm if time_only else dist(ts + half, q3, v3)))
-                q4 = integ(q, hs * v3)
-                v4 = v + hs * a3
-                a4 = fd4(q4, v4, tau + (d4 if time_only else dist(ts + hs, q4, v4)))
-                q = integ(q, sixth * (v + 2.0 * (v2 + v3) + v4))
-            v = v + sixth * (a1 + 2.0 * (a2 + a3) + a4)
-        if progress and k % 500 == 0:
-            bar.update(k)
-    # Derived arrays, vectorized after the loop: errors and the true disturbance at the samples.
-    kd = k_done
-    if euclid:
-        E = QR[:kd] - Q[:kd]
-    else:
-        E = np.array([plant.difference_unchecked(Q[i], QR[i]) for i in range(kd)])
-    if time_only:
-        TD = D_grid[: (kd - 1) * substeps + 1 : substeps].copy()
-    else:
-        TD = np.array([dist(T[i], Q[i], V[i]) for i in range(kd)])
+            q, v = advance(q, v, tau, t, k)
+            if progress and k % 500 == 0:
+                bar.update(k)
+    except KeyboardInterrupt:
+        interrupted = True
     bar.close()
     meta["wall_time_s"] = _time.perf_counter() - wall
-    signals = {key: arr[:k_done] for key, arr in extra.items()}
-    result = Result(
-        t=T[:k_done],
-        q=Q[:k_done],
-        v=V[:k_done],
-        tau=TAU[:k_done],
-        tau_cmd=TAUC[:k_done],
-        q_ref=QR[:k_done],
-        v_ref=VR[:k_done],
-        a_ref=AR[:k_done],
-        e=E[:k_done],
-        tau_dist=TD[:k_done],
-        tau_hat=TH[:k_done],
-        s=S[:k_done],
-        signals=signals,
-        metadata=meta,
-    )
+    if plant_step.implicit:
+        meta["friction_newton_iterations"] = plant_step.newton_iterations
+    result = _sampled_result(run, T, LOG, QR, VR, AR, names, k_done, substeps, plant_step)
+    if interrupted:
+        t_stop = float(T[k_done - 1]) if k_done else t0
+        result.metadata.update(status="interrupted", interrupted_at_s=t_stop)
+        raise SimulationInterrupted(t_stop, "SIGINT", result)
     if failure is not None:
         t_fail = float(T[k_done - 1])
         result.metadata.update(status="diverged", diverged_at_s=t_fail, divergence=failure)
-        raise SimulationDiverged(t_fail, failure, Q[k_done - 1].tolist(), V[k_done - 1].tolist(), result)
+        raise SimulationDiverged(t_fail, failure, result.q[-1].tolist(), result.v[-1].tolist(), result)
     return result
+
+
+def _sampled_result(
+    run: _Run,
+    T: FloatArray,
+    LOG: FloatArray,
+    QR: FloatArray,
+    VR: FloatArray,
+    AR: FloatArray,
+    names: tuple[str, ...],
+    kd: int,
+    substeps: int,
+    plant_step: PlantIntegrator,
+) -> Result:
+    """Unpack the log rows of the first ``kd`` periods into a Result (errors and true disturbance vectorized)."""
+    plant, dist = run.plant, run.dist
+    nq, nv = plant.nq, plant.nv
+    rows = LOG[:kd]
+    Q = np.ascontiguousarray(rows[:, :nq])
+    V = np.ascontiguousarray(rows[:, nq : nq + nv])
+    TAU = np.ascontiguousarray(rows[:, nq + nv : nq + 2 * nv])
+    base = nq + 2 * nv
+    sig = {name: np.ascontiguousarray(rows[:, base + i * nv : base + (i + 1) * nv]) for i, name in enumerate(names)}
+    if plant.is_euclidean:
+        E = QR[:kd] - Q
+    else:
+        E = np.array([plant.difference_unchecked(Q[i], QR[i]) for i in range(kd)]).reshape(kd, nv)
+    if plant_step.grid is not None:
+        TD = plant_step.grid[0][: (kd - 1) * substeps + 1 : substeps].copy() if kd else np.zeros((0, nv))
+    else:
+        TD = np.array([dist(T[i], Q[i], V[i]) for i in range(kd)]).reshape(kd, nv)
+    zeros = np.zeros((kd, nv))
+    return Result(
+        t=T[:kd],
+        q=Q,
+        v=V,
+        tau=TAU,
+        tau_cmd=sig.pop("tau_cmd", TAU),  # nothing saturates the request: tau_cmd is tau
+        q_ref=QR[:kd],
+        v_ref=VR[:kd],
+        a_ref=AR[:kd],
+        e=E,
+        tau_dist=TD,
+        tau_hat=sig.pop("tau_hat", zeros),
+        s=sig.pop("s", zeros),
+        signals=sig,
+        metadata=run.meta,
+    )
 
 
 class _Stop(Exception):

@@ -366,7 +366,7 @@ def test_fused_step_equals_composed_parts(two_link, kwargs):
     """The compiled step gives the composed parts' numbers (paper case, 1 s at 1 kHz, with saturation)."""
     fast = method1(two_link, 1e-3, **kwargs)
     slow = method1(two_link, 1e-3, fast=False, **kwargs)
-    assert fast._fused is not None and slow._fused is None
+    assert fast.path == "compiled" and slow.path == "composed"
     kw = dict(
         duration=1.0, q0=PAPER_Q0, v0=PAPER_V0, disturbance=SinusoidalDisturbance(2, 3.0, 1.0), torque_limit="urdf"
     )

@@ -4,7 +4,7 @@ from fnftsm.control.baselines import ComputedTorque, boundary_layer_smc
 from fnftsm.control.controller import Controller, SlidingModeController
 from fnftsm.control.methods import FOMCON_BAND, make_observer, method1, method2, method3, stable_upper_corner
 from fnftsm.control.observers import DisturbanceObserver, InverseInertiaObserver, MomentumObserver, NullObserver
-from fnftsm.control.reaching import BoundaryLayer, ReachingLaw, SuperTwisting
+from fnftsm.control.reaching import BoundaryLayer, PowerRate, ReachingLaw, SuperTwisting
 from fnftsm.control.surfaces import FractionalNFTSMSurface, LinearSurface, NFTSMSurface, SlidingSurface
 
 __all__ = [
@@ -19,6 +19,7 @@ __all__ = [
     "MomentumObserver",
     "NFTSMSurface",
     "NullObserver",
+    "PowerRate",
     "ReachingLaw",
     "SlidingModeController",
     "SlidingSurface",

@@ -33,7 +33,10 @@ class ComputedTorque(Controller):
         torque_limit: effort limit [N m] or None.
         allow_unstable: run even if dt * kd >= 2 (expert override, with a warning).
         name: display name.
+        friction_compensation: add the nominal joint friction F0(v) as a feedforward (None: when declared).
     """
+
+    signal_names = ("tau_cmd", "tau_hat", "u")
 
     def __init__(
         self,
@@ -47,8 +50,9 @@ class ComputedTorque(Controller):
         torque_limit: ArrayLike | None = None,
         allow_unstable: bool = False,
         name: str | None = None,
+        friction_compensation: bool | None = None,
     ) -> None:
-        super().__init__(robot, dt, torque_limit)
+        super().__init__(robot, dt, torque_limit, friction_compensation=friction_compensation)
         nv = robot.nv
         self.kp = per_joint("kp", kp, nv, positive=True)
         self.kd = per_joint("kd", kd, nv, positive=True)
@@ -63,7 +67,9 @@ class ComputedTorque(Controller):
         """Kd: the sampled loop needs dt * Kd < 2."""
         return float(np.max(self.kd))
 
-    def _terms(self, q: FloatArray, v: FloatArray, ref: Ref, integral: FloatArray, tau_hat_fn: Any) -> Any:
+    def _terms(
+        self, q: FloatArray, v: FloatArray, ref: Ref, integral: FloatArray, tau_hat_fn: Any, lim: Any = False
+    ) -> Any:
         q_ref, v_ref, a_ref = ref
         e = self.robot.difference_unchecked(q, q_ref)
         de = v_ref - v
@@ -71,10 +77,15 @@ class ComputedTorque(Controller):
         M0 = r.mass_matrix_unchecked(q)
         C0 = np.array(r.coriolis_matrix_unchecked(q, v))
         G0 = np.array(r.gravity_unchecked(q))
+        if self.friction_compensation:  # the known non-inertial torque G0(q) + F0(v), for the law and the observer
+            G0 = G0 + r.friction_unchecked(v)
         u = self.kp * e + self.kd * de + self.ki * integral
         tau_hat = tau_hat_fn(M0, C0, G0, v)
         tau_cmd = M0 @ (a_ref + u) + C0 @ v + G0 - tau_hat
-        tau = self._saturate(tau_cmd)
+        if lim is False:  # continuous time: the controller's own limit
+            tau = self._saturate(tau_cmd)
+        else:
+            tau = tau_cmd if lim is None else np.clip(tau_cmd, -lim, lim)
         self._tau_cmd = tau_cmd
         return e, M0, C0, G0, u, tau_hat, tau
 
@@ -82,13 +93,14 @@ class ComputedTorque(Controller):
         self._integral = np.zeros(self.nv)
         self.observer.reset(self.robot.mass_matrix_unchecked(q0), v0)
 
-    def _step(self, t: float, q: FloatArray, v: FloatArray, ref: Ref) -> FloatArray:
+    def _step(self, t: float, q: FloatArray, v: FloatArray, ref: Ref, lim: FloatArray | None) -> FloatArray:
+        dt = self._require_dt()
         e, _, _, _, u, tau_hat, tau = self._terms(
-            q, v, ref, self._integral, lambda M0, C0, G0, v: self.observer.estimate(M0, C0, G0, v, self._require_dt())
+            q, v, ref, self._integral, lambda M0, C0, G0, v: self.observer.estimate(M0, C0, G0, v, dt), lim
         )
         self.observer.applied(tau)
-        self._integral = self._integral + self._require_dt() * e
-        self.signals = {"tau_hat": tau_hat, "u": u, "e": e, "s": np.zeros(self.nv), "tau_cmd": self._tau_cmd}
+        self._integral = self._integral + dt * e
+        self.signals = {"tau_cmd": self._tau_cmd, "tau_hat": tau_hat, "u": u}
         return tau
 
     @property
@@ -122,6 +134,7 @@ class ComputedTorque(Controller):
             "kd": self.kd.tolist(),
             "ki": self.ki.tolist(),
             "torque_limit": None if self.torque_limit is None else self.torque_limit.tolist(),
+            "friction_compensation": self.friction_compensation,
             **self.observer.params(),
         }
 
@@ -137,11 +150,14 @@ def boundary_layer_smc(
     observer: DisturbanceObserver | None = None,
     torque_limit: ArrayLike | None = None,
     allow_unstable: bool = False,
+    fast: bool = True,
+    friction_compensation: bool | None = None,
 ) -> SlidingModeController:
     """Classic sliding mode control with a boundary layer (Slotine's sat(s / phi)).
 
     ``s = de + lam e``, ``u = lam de + k sat(s / phi) + eta s``: inside the layer the error
-    dynamics are linear with poles at ``-lam`` and ``-(eta + k / phi)``.
+    dynamics are linear with poles at ``-lam`` and ``-(eta + k / phi)``. ``fast`` and
+    ``friction_compensation`` as for :class:`~fnftsm.control.SlidingModeController`.
     """
     nv = robot.nv
     return SlidingModeController(
@@ -153,4 +169,6 @@ def boundary_layer_smc(
         torque_limit=torque_limit,
         allow_unstable=allow_unstable,
         name="bl_smc",
+        fast=fast,
+        friction_compensation=friction_compensation,
     )

@@ -4,7 +4,10 @@ Sampled data (one call per control period, as a ros2_control effort controller d
 
     ctrl.reset(t0, q0, v0, ref0)
     tau = ctrl.step(t, q, v, ref)          # ref = (q_ref [nq], v_ref [nv], a_ref [nv])
-    ctrl.signals["s"], ctrl.signals["tau_hat"], ...
+    ctrl.signals["s"], ctrl.signals["tau_hat"], ...   # the names in ctrl.signal_names
+
+A simulator calls ``step_unchecked(t, q, v, ref, torque_limit)`` instead: no input checks, and the
+limit the actuators apply in this run passed explicitly.
 
 Continuous time (controller states integrated together with the plant)::
 
@@ -46,8 +49,19 @@ class Controller(ABC):
     """
 
     name = "controller"
+    #: Names of the signals (each shape (nv,)) the controller exposes after every step in
+    #: ``signals``; a simulator logs each of them (``tau_cmd``, ``tau_hat`` and ``s`` into the
+    #: result's fields of those names, the others into ``Result.signals``).
+    signal_names: tuple[str, ...] = ()
 
-    def __init__(self, robot: RobotModel, dt: float | None, torque_limit: ArrayLike | None = None) -> None:
+    def __init__(
+        self,
+        robot: RobotModel,
+        dt: float | None,
+        torque_limit: ArrayLike | None = None,
+        *,
+        friction_compensation: bool | None = None,
+    ) -> None:
         if not isinstance(robot, RobotModel):
             raise ParameterError(f"robot must be a fnftsm.RobotModel (from fnftsm.load_robot), got {type(robot)!r}")
         self.robot = robot
@@ -60,6 +74,9 @@ class Controller(ABC):
         self.torque_limit: FloatArray | None = None
         self.set_torque_limit(torque_limit)
         self.signals: dict[str, FloatArray] = {}
+        self._signal_buffer: FloatArray | None = None
+        # Known joint friction of the nominal model, compensated as a feedforward (on by default when declared).
+        self.friction_compensation = robot.has_friction if friction_compensation is None else bool(friction_compensation)
 
     def set_torque_limit(self, limit: ArrayLike | None) -> None:
         """Set the actuator limit [N m] the controller saturates to (None: no limit)."""
@@ -97,13 +114,48 @@ class Controller(ABC):
         """One control period: read the state, return the (saturated) effort [N m], shape (nv,)."""
         self._require_dt()
         qq, vv, rr = self._check_state(q, v, ref)
-        return self._step(float(t), qq, vv, rr)
+        return self._step(float(t), qq, vv, rr, self.torque_limit)
+
+    def step_unchecked(
+        self, t: float, q: FloatArray, v: FloatArray, ref: Ref, torque_limit: FloatArray | None
+    ) -> FloatArray:
+        """One control period without input checks (simulator hot path).
+
+        Args:
+            t: time [s].
+            q: configuration, float64 of shape (nq,).
+            v: velocity, float64 of shape (nv,).
+            ref: ``(q_ref, v_ref, a_ref)``, float64 arrays.
+            torque_limit: the limit [N m] the actuators apply in this run (the controller saturates
+                to it so that its observer sees the applied torque), or None.
+
+        Returns:
+            The saturated effort [N m], shape (nv,); ``signals`` holds the step's signals.
+        """
+        return self._step(t, q, v, ref, torque_limit)
+
+    def signal_values(self) -> FloatArray:
+        """The last step's signals packed in ``signal_names`` order, shape (len(signal_names), nv).
+
+        The array is reused by the next call (copy to keep).
+        """
+        buf = self._signal_buffer
+        if buf is None or buf.shape[0] != len(self.signal_names):
+            buf = self._signal_buffer = np.zeros((len(self.signal_names), self.nv))
+        sig = self.signals
+        for i, key in enumerate(self.signal_names):
+            buf[i] = sig[key]
+        return buf
+
+    def nominal_friction(self, v: FloatArray) -> FloatArray | None:
+        """The nominal model's joint friction at v [N m] when compensated, else None (hot path)."""
+        return self.robot.friction_unchecked(v) if self.friction_compensation else None
 
     @abstractmethod
     def _reset(self, t0: float, q0: FloatArray, v0: FloatArray, ref0: Ref) -> None: ...
 
     @abstractmethod
-    def _step(self, t: float, q: FloatArray, v: FloatArray, ref: Ref) -> FloatArray: ...
+    def _step(self, t: float, q: FloatArray, v: FloatArray, ref: Ref, lim: FloatArray | None) -> FloatArray: ...
 
     # -- continuous time
     @property
@@ -189,8 +241,15 @@ class SlidingModeController(Controller):
         torque_limit: effort limit [N m] or None.
         allow_unstable: run a configuration that fails the stability check (expert override).
         name: display name.
-        fast: use the compiled step of :mod:`fnftsm.control._fused` when the parts allow it and
-            numba is installed (same numbers as the composed parts; ``False`` forces the parts).
+        fast: run the compiled step assembled from the parts' compiled forms when every part has
+            one (same numbers as the composed parts); ``False`` forces the composed parts.
+            ``path`` and :meth:`describe` say which runs, and why.
+        friction_compensation: add the nominal model's joint friction ``F0(v)`` (viscous and
+            Coulomb, from the URDF) as a feedforward; None (default): on when the model declares
+            friction. The observer then sees ``G0 + F0(v)`` as the known part of the dynamics.
+
+    The known terms of the nominal model enter as ``G0 <- G0(q) + F0(v)`` everywhere (torque law
+    and observer), so a disturbance observer estimates only what the model does not know.
     """
 
     def __init__(
@@ -205,8 +264,9 @@ class SlidingModeController(Controller):
         allow_unstable: bool = False,
         name: str = "smc",
         fast: bool = True,
+        friction_compensation: bool | None = None,
     ) -> None:
-        super().__init__(robot, dt, torque_limit)
+        super().__init__(robot, dt, torque_limit, friction_compensation=friction_compensation)
         self.surface = surface
         self.reaching = reaching
         self.observer = observer if observer is not None else NullObserver(robot.nv)
@@ -216,16 +276,31 @@ class SlidingModeController(Controller):
         self.name = name
         self.allow_unstable = bool(allow_unstable)
         self._fractional = isinstance(surface, FractionalNFTSMSurface)
+        self.signal_names = ("tau_cmd", "tau_hat", "s", "u", *surface.signal_names)
         self.check_stability()
-        # The paper's composition has a compiled step (numba, when installed): same numbers, ~3x faster.
-        from fnftsm.control._fused import fused_step_for
+        # The compiled step, assembled from the parts' compiled forms (None: a part has none).
+        self._compiled: Any = None
+        self.path_reason = "fast=False"
+        if fast:
+            from fnftsm.control._kernels import compiled_law_for
 
-        self._fused = fused_step_for(self) if fast else None
+            self._compiled, self.path_reason = compiled_law_for(self)
 
     @property
     def path(self) -> str:
-        """``"compiled"`` when the compiled step runs, else ``"composed"``."""
-        return "composed" if self._fused is None else "compiled"
+        """``"compiled"`` when the compiled step runs, else ``"composed"`` (``path_reason`` says why)."""
+        return "composed" if self._compiled is None else "compiled"
+
+    def describe(self) -> dict[str, Any]:
+        """Name, class, parts, execution path and why, parameters."""
+        d = super().describe()
+        d["parts"] = {
+            "surface": type(self.surface).__name__,
+            "reaching": type(self.reaching).__name__,
+            "observer": type(self.observer).__name__,
+        }
+        d["path_reason"] = self.path_reason
+        return d
 
     # -- stability
     def velocity_gain(self) -> float:
@@ -279,8 +354,12 @@ class SlidingModeController(Controller):
     def _dynamics(self, q: FloatArray, v: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         # C0 and G0 are views into this model's pin.Data, valid for the rest of the step: every use
         # below happens before the next Pinocchio call on this model (no copies on the hot path).
+        # With friction compensation the third term is G0(q) + F0(v), the known non-inertial torque.
         r = self.robot
-        return r.mass_matrix_unchecked(q), r.coriolis_matrix_unchecked(q, v), r.gravity_unchecked(q)
+        M0, C0, G0 = r.mass_matrix_unchecked(q), r.coriolis_matrix_unchecked(q, v), r.gravity_unchecked(q)
+        if self.friction_compensation:
+            G0 = G0 + r.friction_unchecked(v)
+        return M0, C0, G0
 
     def _reset(self, t0: float, q0: FloatArray, v0: FloatArray, ref0: Ref) -> None:
         e0 = self.robot.difference_unchecked(q0, ref0[0])
@@ -288,19 +367,34 @@ class SlidingModeController(Controller):
         self.surface.reset(e0, de0)
         self.reaching.reset()
         self.observer.reset(self.robot.mass_matrix_unchecked(q0), v0)
-        if self._fused is not None:
-            self._fused.reset()
-        self.signals = {}
+        if self._compiled is not None:
+            self._compiled.reset()
+            self.signals = self._compiled.signal_views
+        else:
+            self.signals = {}
 
-    def _step(self, t: float, q: FloatArray, v: FloatArray, ref: Ref) -> FloatArray:
+    def step(self, t: float, q: ArrayLike, v: ArrayLike, ref: Any) -> FloatArray:
+        """One control period: read the state, return the (saturated) effort [N m], shape (nv,) (a new array)."""
+        return np.array(super().step(t, q, v, ref))
+
+    def signal_values(self) -> FloatArray:
+        """The last step's signals in ``signal_names`` order, shape (len(signal_names), nv) (reused buffer)."""
+        if self._compiled is not None:
+            return self._compiled.signal_values()  # type: ignore[no-any-return]
+        return super().signal_values()
+
+    def _step(self, t: float, q: FloatArray, v: FloatArray, ref: Ref, lim: FloatArray | None) -> FloatArray:
         # Hot path: one call per control period; no checks (step() did them), no copies.
         q_ref, v_ref, a_ref = ref
         robot = self.robot
+        M0, C0, G0 = self._dynamics(q, v)
+        if self._compiled is not None:  # the compiled path computes e = x_ref - x itself
+            if robot.is_euclidean:
+                return self._compiled.step(q_ref, q, ref, v, M0, C0, G0, lim)  # type: ignore[no-any-return]
+            e = robot.difference_unchecked(q, q_ref)
+            return self._compiled.step(e, np.zeros_like(e), ref, v, M0, C0, G0, lim)  # type: ignore[no-any-return]
         e = q_ref - q if robot.is_euclidean else robot.difference_unchecked(q, q_ref)
         de = v_ref - v
-        M0, C0, G0 = self._dynamics(q, v)
-        if self._fused is not None:
-            return self._fused.step(e, de, a_ref, M0, C0, G0, v)
         surface = self.surface
         s = surface.value(e, de)
         reach = self.reaching.value(s)
@@ -308,12 +402,10 @@ class SlidingModeController(Controller):
         dt: float = self.dt  # type: ignore[assignment]  # step() checked it
         tau_hat = self.observer.estimate(M0, C0, G0, v, dt)
         tau_cmd = M0 @ (a_ref + u) + (C0 @ v + G0 - tau_hat)
-        tau = tau_cmd if self.torque_limit is None else np.clip(tau_cmd, -self.torque_limit, self.torque_limit)
+        tau = tau_cmd if lim is None else np.clip(tau_cmd, -lim, lim)
         self.observer.applied(tau)
         self.reaching.advance(s, dt)
-        self.signals = {"s": s, "tau_hat": tau_hat, "u": u, "e": e, "tau_cmd": tau_cmd}
-        if self._fractional:
-            self.signals.update(surface.extra_signals())
+        self.signals = {"tau_cmd": tau_cmd, "tau_hat": tau_hat, "s": s, "u": u, **surface.extra_signals()}
         return tau
 
     # -- continuous time: x = [surface states, reaching states, observer states]
@@ -373,6 +465,8 @@ class SlidingModeController(Controller):
             "name": self.name,
             "dt": self.dt,
             "torque_limit": None if self.torque_limit is None else self.torque_limit.tolist(),
+            "friction_compensation": self.friction_compensation,
+            "path": self.path,
             **self.surface.params(),
             **self.reaching.params(),
             **self.observer.params(),

@@ -177,6 +177,7 @@ def method1(
     allow_unstable: bool = False,
     name: str = "method1",
     fast: bool = True,
+    friction_compensation: bool | None = None,
     **scheme_options: Any,
 ) -> SlidingModeController:
     """The paper's method 1, eq. (31): fractional NFTSM surface (12) + tanh super-twisting (16) + NDO (18).
@@ -206,7 +207,9 @@ def method1(
         torque_limit: effort limit [N m] or None.
         allow_unstable: override the sampled-data stability check.
         name: display name.
-        fast: allow the compiled step (numba) when installed; False forces the composed parts.
+        fast: run the compiled step assembled from the parts (same numbers); False forces the composed parts.
+        friction_compensation: compensate the nominal joint friction (URDF viscous + Coulomb) as a
+            feedforward; None (default): when the URDF declares friction.
         **scheme_options: further options of :func:`fnftsm.fractional.derivative` (e.g. ``variant``).
     """
     nv = robot.nv
@@ -244,6 +247,7 @@ def method1(
         allow_unstable=allow_unstable,
         name=name,
         fast=fast,
+        friction_compensation=friction_compensation,
     )
     ctrl.operator_params = info  # type: ignore[attr-defined]
     return ctrl
@@ -274,6 +278,8 @@ def method2(
     observer: str | DisturbanceObserver = "momentum",
     torque_limit: ArrayLike | None = None,
     name: str = "method2",
+    fast: bool = True,
+    friction_compensation: bool | None = None,
 ) -> SlidingModeController:
     """The paper's method 2, eq. (32): NFTSM surface (11) + tanh super-twisting (16) + NDO (18).
 
@@ -290,6 +296,8 @@ def method2(
         observer: ``"momentum"``, ``"inverse_inertia"``, ``"none"`` or an observer object.
         torque_limit: effort limit [N m] or None.
         name: display name.
+        fast: run the compiled step assembled from the parts (same numbers); False forces the composed parts.
+        friction_compensation: compensate the nominal joint friction as a feedforward (None: when declared).
     """
     nv = robot.nv
     if dt is not None:
@@ -302,4 +310,6 @@ def method2(
         dt=dt,
         torque_limit=torque_limit,
         name=name,
+        fast=fast,
+        friction_compensation=friction_compensation,
     )

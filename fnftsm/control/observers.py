@@ -21,6 +21,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fnftsm import _compiled
+from fnftsm._compiled import CompiledPart, behaviour_unchanged
 from fnftsm._validation import per_joint
 from fnftsm.errors import ParameterError
 
@@ -69,6 +71,10 @@ class DisturbanceObserver(ABC):
     def params(self) -> dict[str, Any]:
         """JSON-friendly parameters."""
 
+    def compiled_form(self, dt: float) -> CompiledPart | None:
+        """The compiled form of this observer for a control period dt [s], or None (composed path only)."""
+        return None
+
 
 class NullObserver(DisturbanceObserver):
     """No observer: tau_hat = 0."""
@@ -83,6 +89,12 @@ class NullObserver(DisturbanceObserver):
     def params(self) -> dict[str, Any]:
         """Parameters."""
         return {"observer": "none"}
+
+    def compiled_form(self, dt: float) -> CompiledPart | None:
+        """Kind OBSERVER_NONE (tau_hat = 0)."""
+        if not behaviour_unchanged(self, NullObserver, ("estimate", "applied", "reset")):
+            return None
+        return CompiledPart(_compiled.OBSERVER_NONE, _compiled.rows(self.nv))
 
 
 class MomentumObserver(DisturbanceObserver):
@@ -159,6 +171,14 @@ class MomentumObserver(DisturbanceObserver):
     def params(self) -> dict[str, Any]:
         """Parameters."""
         return {"observer": "momentum", "c": self.c.tolist()}
+
+    def compiled_form(self, dt: float) -> CompiledPart | None:
+        """Kind OBSERVER_MOMENTUM, rows e^(-c dt), (1 - e^(-c dt)) / dt, (1 - e^(-c dt)) / 2; seven state rows."""
+        if not behaviour_unchanged(self, MomentumObserver, ("estimate", "applied", "reset")):
+            return None
+        ed = np.exp(-self.c * dt)
+        params = _compiled.rows(self.nv, ed, (1.0 - ed) / dt, 0.5 * (1.0 - ed))
+        return CompiledPart(_compiled.OBSERVER_MOMENTUM, params, state_rows=7)
 
 
 class InverseInertiaObserver(DisturbanceObserver):

@@ -13,7 +13,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fnftsm import _compiled
+from fnftsm._compiled import CompiledPart, behaviour_unchanged
 from fnftsm._validation import per_joint, positive_scalar
+from fnftsm.errors import ParameterError
 
 FloatArray = NDArray[np.float64]
 
@@ -56,6 +59,10 @@ class ReachingLaw(ABC):
     @abstractmethod
     def params(self) -> dict[str, Any]:
         """JSON-friendly parameters."""
+
+    def compiled_form(self, dt: float) -> CompiledPart | None:
+        """The compiled form of this law for a control period dt [s], or None (composed path only)."""
+        return None
 
 
 class SuperTwisting(ReachingLaw):
@@ -136,6 +143,13 @@ class SuperTwisting(ReachingLaw):
         """d/dt ∫ k2 phi(s) dt = k2 phi(s)."""
         return self.k2 * self._phi(s)
 
+    def compiled_form(self, dt: float) -> CompiledPart | None:
+        """Kind REACHING_SUPER_TWISTING, rows k1, k2, k3, eps, smooth; one state row (the integral)."""
+        if not behaviour_unchanged(self, SuperTwisting, ("value", "advance", "reset", "_phi")):
+            return None
+        params = _compiled.rows(self.nv, self.k1, self.k2, self.k3, self.eps, float(self.smooth))
+        return CompiledPart(_compiled.REACHING_SUPER_TWISTING, params, state_rows=1)
+
     def params(self) -> dict[str, Any]:
         """Parameters."""
         return {
@@ -174,3 +188,51 @@ class BoundaryLayer(ReachingLaw):
     def params(self) -> dict[str, Any]:
         """Parameters."""
         return {"reaching": "boundary_layer", "k": self.k.tolist(), "phi": self.phi.tolist(), "eta": self.eta.tolist()}
+
+    def compiled_form(self, dt: float) -> CompiledPart | None:
+        """Kind REACHING_BOUNDARY_LAYER, rows k, phi, eta; stateless."""
+        if not behaviour_unchanged(self, BoundaryLayer, ("value", "advance", "reset")):
+            return None
+        return CompiledPart(_compiled.REACHING_BOUNDARY_LAYER, _compiled.rows(self.nv, self.k, self.phi, self.eta))
+
+
+class PowerRate(ReachingLaw):
+    """Power-rate reaching law (Gao and Hung, 1993) with a linear term: ``R = k |s|^rho sign(s) + eta s``.
+
+    ``0 < rho < 1`` reaches ``s = 0`` in finite time without the discontinuity of ``sign``
+    (``rho -> 0``) or the slow tail of a linear law (``rho = 1``). It is the worked example of
+    ``docs/develop.md`` ("Add a part and keep it fast").
+
+    Args:
+        nv: number of joints.
+        k: gain [(unit of s)^(1 - rho) / s], > 0.
+        rho: exponent, 0 < rho < 1.
+        eta: linear gain [1/s], >= 0.
+    """
+
+    def __init__(self, nv: int, k: ArrayLike = 5.0, rho: float = 0.5, eta: ArrayLike = 10.0) -> None:
+        super().__init__(nv)
+        self.k = per_joint("k", k, nv, positive=True)
+        r = float(rho)
+        if not 0.0 < r < 1.0:
+            raise ParameterError(f"rho = {rho!r} must satisfy 0 < rho < 1 (finite-time reaching without chattering)")
+        self.rho = r
+        self.eta = per_joint("eta", eta, nv, nonnegative=True)
+
+    def value(self, s: FloatArray) -> FloatArray:
+        """R = k |s|^rho sign(s) + eta s."""
+        return self.k * np.abs(s) ** self.rho * np.sign(s) + self.eta * s
+
+    def slope(self) -> FloatArray:
+        """dR/ds at s = 0 is infinite for rho < 1 (no linear gain there)."""
+        return np.full(self.nv, np.inf)
+
+    def params(self) -> dict[str, Any]:
+        """Parameters."""
+        return {"reaching": "power_rate", "k": self.k.tolist(), "rho": self.rho, "eta": self.eta.tolist()}
+
+    def compiled_form(self, dt: float) -> CompiledPart | None:
+        """Kind REACHING_POWER_RATE, rows k, rho, eta; stateless."""
+        if not behaviour_unchanged(self, PowerRate, ("value", "advance", "reset")):
+            return None
+        return CompiledPart(_compiled.REACHING_POWER_RATE, _compiled.rows(self.nv, self.k, self.rho, self.eta))

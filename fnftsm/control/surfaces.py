@@ -19,6 +19,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fnftsm import _compiled
+from fnftsm._compiled import CompiledPart, behaviour_unchanged
 from fnftsm._validation import per_joint
 from fnftsm.errors import ParameterError
 
@@ -30,6 +32,8 @@ class SlidingSurface(ABC):
 
     #: number of continuous-time states per joint
     n_states: int = 0
+    #: internal signals (each shape (nv,)) of the last step that :meth:`extra_signals` returns
+    signal_names: tuple[str, ...] = ()
 
     def __init__(self, nv: int) -> None:
         self.nv = int(nv)
@@ -52,6 +56,10 @@ class SlidingSurface(ABC):
     def extra_signals(self) -> dict[str, FloatArray]:
         """Internal signals of the last step worth logging (none by default)."""
         return {}
+
+    def compiled_form(self, dt: float) -> CompiledPart | None:
+        """The compiled form of this surface for a control period dt [s], or None (composed path only)."""
+        return None
 
     # continuous-time form (stateless surfaces: trivial)
     def cont_init(self, e0: FloatArray, de0: FloatArray) -> FloatArray:
@@ -106,6 +114,12 @@ class LinearSurface(SlidingSurface):
         """Parameters."""
         return {"surface": "linear", "lam": self.lam.tolist()}
 
+    def compiled_form(self, dt: float) -> CompiledPart | None:
+        """Kind SURFACE_LINEAR, rows lam (None when a subclass changes value, control or reset)."""
+        if not behaviour_unchanged(self, LinearSurface, ("value", "control", "reset")):
+            return None
+        return CompiledPart(_compiled.SURFACE_LINEAR, _compiled.rows(self.nv, self.lam))
+
 
 class NFTSMSurface(SlidingSurface):
     """Non-singular fast terminal sliding surface, paper eq. (11): ``s = e + lambda |de|^gamma sign(de)``.
@@ -141,6 +155,12 @@ class NFTSMSurface(SlidingSurface):
     def params(self) -> dict[str, Any]:
         """Parameters."""
         return {"surface": "nftsm", "lam": self.lam.tolist(), "gamma": self.gamma}
+
+    def compiled_form(self, dt: float) -> CompiledPart | None:
+        """Kind SURFACE_NFTSM, rows lam, gamma (None when a subclass changes value, control or reset)."""
+        if not behaviour_unchanged(self, NFTSMSurface, ("value", "control", "reset")):
+            return None
+        return CompiledPart(_compiled.SURFACE_NFTSM, _compiled.rows(self.nv, self.lam, self.gamma))
 
 
 class FractionalNFTSMSurface(SlidingSurface):
@@ -251,9 +271,24 @@ class FractionalNFTSMSurface(SlidingSurface):
         """The bracket under D^(1-alpha) at the last step."""
         return self._bracket
 
+    signal_names = ("dalpha_e", "bracket")
+
     def extra_signals(self) -> dict[str, FloatArray]:
         """D^alpha e and the bracket under D^(1-alpha) of the last step."""
         return {"dalpha_e": self._dalpha_e, "bracket": self._bracket}
+
+    def compiled_form(self, dt: float) -> CompiledPart | None:
+        """Kind SURFACE_FRACTIONAL, rows a, b, q/p, paper_literal; ``arrays`` = both operators' compiled forms.
+
+        None when a subclass changes how s, u or the bracket are computed; an operator without a
+        compiled form appears as None in ``arrays`` (the controller then runs the composed parts).
+        """
+        methods = ("value", "control", "reset", "_power", "_bracket_of", "_terminal")
+        if not behaviour_unchanged(self, FractionalNFTSMSurface, methods):
+            return None
+        forms = tuple(getattr(op, "compiled_form", lambda: None)() for op in (self.d_alpha, self.d_1ma))
+        params = _compiled.rows(self.nv, self.a, self.b, self.ratio, float(self.paper_literal))
+        return CompiledPart(_compiled.SURFACE_FRACTIONAL, params, arrays=forms)
 
     # -- sampled data
     def reset(self, e0: FloatArray, de0: FloatArray) -> None:

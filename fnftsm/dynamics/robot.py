@@ -132,7 +132,9 @@ class RobotModel:
         self._neutral = pin.neutral(self._model)
         self._euclidean = self._model.nq == self._model.nv
         # Cached for the hot path; a RobotModel's friction is fixed at construction.
-        self._has_friction = bool(np.any(self._model.damping != 0) or np.any(self.coulomb != 0))
+        self._damping = np.array(self._model.damping, dtype=float)
+        self._has_coulomb = bool(np.any(self.coulomb != 0))
+        self._has_friction = bool(np.any(self._damping != 0) or self._has_coulomb)
         # Recent Pinocchio bindings return CRBA's matrix symmetrized; older ones only its upper triangle.
         try:
             probe = np.array(pin.crba(self._model, self._data, pin.randomConfiguration(self._model)))
@@ -367,8 +369,29 @@ class RobotModel:
         return pin.nonLinearEffects(self._model, self._data, q, v)
 
     def friction_unchecked(self, v: FloatArray) -> FloatArray:
-        """Joint friction without input checks (hot path)."""
-        return self._model.damping * v + self.coulomb * np.tanh(v / self.coulomb_velocity)
+        """Joint friction without input checks (hot path); the Coulomb term is skipped when it is zero."""
+        if self._has_coulomb:
+            return self._damping * v + self.coulomb * np.tanh(v / self.coulomb_velocity)
+        return self._damping * v
+
+    def friction_parameters(self) -> tuple[FloatArray, FloatArray, float]:
+        """``(damping [N m s/rad], coulomb [N m], coulomb_velocity [rad/s])`` as used by :meth:`friction` (copies)."""
+        return self._damping.copy(), self.coulomb.copy(), self.coulomb_velocity
+
+    def friction_stiffness(self, q: ArrayLike) -> float:
+        """Largest eigenvalue of ``M(q)^-1 dF/dv`` at v = 0 [1/s], ``dF/dv = damping + coulomb / coulomb_velocity``.
+
+        The rate at which joint friction alone damps the velocity: an explicit integrator step of
+        length h is stable only when ``h`` times this rate is below its stability limit (about 2.8
+        for RK4), so it decides whether the simulator must treat friction implicitly.
+        """
+        if not self._has_friction:
+            return 0.0
+        M = self.mass_matrix(q)
+        root = np.sqrt(self._damping + self.coulomb / self.coulomb_velocity)
+        # eig(M^-1 J) = eig(J^1/2 M^-1 J^1/2), symmetric
+        sym = root[:, None] * np.linalg.solve(M, np.diag(root))
+        return float(np.max(np.linalg.eigvalsh(0.5 * (sym + sym.T))))
 
     def forward_dynamics_unchecked(self, q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray:
         """ABA without input checks (hot path); returns Pinocchio's buffer (copy to keep)."""
@@ -383,22 +406,45 @@ class RobotModel:
         accelerations need no copies; a buffer is overwritten by the next call of the same function.
         Joint friction is included as in :meth:`forward_dynamics`.
         """
-        model = self._model
+        funcs: list[Any] = []
+        friction = self.friction_unchecked
+        for f in self.aba_functions(count):
+            if self._has_friction:
+
+                def g(q: FloatArray, v: FloatArray, tau: FloatArray, f: Any = f) -> FloatArray:
+                    return f(q, v, tau - friction(v))
+
+                funcs.append(g)
+            else:
+                funcs.append(f)
+        return funcs
+
+    def aba_functions(self, count: int) -> list[Any]:
+        """``count`` independent ABA functions ``f(q, v, tau) -> a`` *without* joint friction, own ``pin.Data`` each.
+
+        For integrators that handle friction themselves (compiled, or implicitly); each function
+        returns its own buffer, overwritten by its next call.
+        """
+        model, aba = self._model, pin.aba
         funcs: list[Any] = []
         for _ in range(count):
             data = model.createData()
-            if self._has_friction:
 
-                def f(q: FloatArray, v: FloatArray, tau: FloatArray, data: Any = data) -> FloatArray:
-                    return pin.aba(model, data, q, v, tau - self.friction_unchecked(v))
-
-            else:
-
-                def f(q: FloatArray, v: FloatArray, tau: FloatArray, data: Any = data) -> FloatArray:
-                    return pin.aba(model, data, q, v, tau)
+            def f(q: FloatArray, v: FloatArray, tau: FloatArray, data: Any = data) -> FloatArray:
+                return aba(model, data, q, v, tau)
 
             funcs.append(f)
         return funcs
+
+    def mass_matrix_function(self) -> Any:
+        """A function ``M(q)`` (full, symmetric) with its own ``pin.Data``, for integrators (hot path)."""
+        model, data, crba, full = self._model, self._model.createData(), pin.crba, self._crba_full
+
+        def mass(q: FloatArray) -> FloatArray:
+            M = crba(model, data, q)
+            return np.array(M) if full else np.triu(M) + np.triu(M, 1).T
+
+        return mass
 
     def integrate_unchecked(self, q: FloatArray, dv: FloatArray) -> FloatArray:
         """``q ⊕ dv`` without input checks (hot path)."""

@@ -29,6 +29,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from fnftsm import _compiled
+from fnftsm._compiled import CompiledPart, behaviour_unchanged
 from fnftsm.errors import ParameterError
 from fnftsm.fractional.base import FloatArray, FractionalOperator, check_order
 
@@ -310,6 +312,11 @@ class OustaloupOperator(FractionalOperator):
         self._urow = self._buf[n]
         self._decay_flat = np.repeat(e, ch)
         self._x0 = np.zeros(ch)
+        # what the compiled step reads (compiled_form): rows decay e (padded), weights, [rl flag]
+        self._coef = np.zeros((3, n + 1))
+        self._coef[0, :n] = e
+        self._coef[1] = self._weights
+        self._coef[2, 0] = float(self._rl)
 
     @property
     def gain(self) -> float:
@@ -339,6 +346,26 @@ class OustaloupOperator(FractionalOperator):
             np.subtract(x, self._x0, self._urow)
         self._n = n + 1
         return self._weights.dot(self._buf)
+
+    def compiled_form(self) -> CompiledPart | None:
+        """What a compiled step needs to run this operator exactly as :meth:`step_unchecked` does.
+
+        Kind OPERATOR_OUSTALOUP; ``arrays`` = (coefficients (3, n_states + 1): decay rates e (padded),
+        output weights, Riemann–Liouville flag; the operator's own buffer (n_states + 1, channels),
+        updated in place; its Caputo offset x0 (channels,)); ``on_step`` counts the sample. None for a
+        subclass that changes :meth:`step_unchecked` or :meth:`reset`.
+        """
+        if not behaviour_unchanged(self, OustaloupOperator, ("step_unchecked", "reset")):
+            return None
+        return CompiledPart(
+            _compiled.OPERATOR_OUSTALOUP,
+            np.zeros((0, self._channels)),
+            arrays=(self._coef, self._buf, self._x0),
+            on_step=self._count_sample,
+        )
+
+    def _count_sample(self) -> None:
+        self._n += 1
 
     def reset(self) -> None:
         """Return to rest."""
