@@ -353,7 +353,7 @@ class Result:
 
     # ------------------------------------------------------------------------------ I/O
 
-    def save(self, path: str | os.PathLike[str], *, compress: bool = True) -> Path:
+    def save(self, path: str | os.PathLike[str], *, compress: bool = False) -> Path:
         """Save to one ``.npz`` file.
 
         Arrays are stored under their attribute names (``t``, ``q``, ..., ``s``), each signal
@@ -362,7 +362,7 @@ class Result:
 
         Args:
             path: file path; ``.npz`` is appended if the name does not end with it.
-            compress: use zip deflate compression (lossless).
+            compress: use zip deflate compression (lossless; about 1.45x smaller, ~40x slower to write).
 
         Returns:
             The path written.

@@ -332,7 +332,7 @@ FIELD_SIGNALS = ("tau_cmd", "tau_hat", "s")
 def _simulate_sampled(
     run: _Run, h: float, substeps: int, noise: MeasurementNoise | None, delay: int, plant_step: PlantIntegrator
 ) -> Result:
-    plant, ctrl, reference, dist, lim = run.plant, run.ctrl, run.reference, run.dist, run.lim
+    plant, ctrl, reference, lim = run.plant, run.ctrl, run.reference, run.lim
     duration, t0, q, v = run.duration, run.t0, run.q0, run.v0
     max_speed, progress, meta = run.max_speed, run.progress, run.meta
     n = round(duration / h) + 1

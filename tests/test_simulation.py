@@ -253,3 +253,52 @@ def test_continuous_nan_keeps_partial_result(two_link):
     err = info.value
     assert "non-finite" in err.check and err.time > 0.5
     assert len(err.result) > 100 and err.result.t[-1] < err.time
+
+
+def test_keyboard_interrupt_keeps_partial_result(two_link):
+    """A KeyboardInterrupt (SIGINT) stops the sampled loop at the current step with the partial Result."""
+
+    def dist(t, q, v):
+        if t >= 0.05:
+            raise KeyboardInterrupt
+        return np.zeros(2)
+
+    with pytest.raises(fnftsm.errors.SimulationInterrupted) as info:
+        simulate(two_link, method1(two_link, 1e-3), PaperReference(), duration=1.0, disturbance=dist)
+    err = info.value
+    res = err.result
+    assert res.metadata["status"] == "interrupted"
+    # the plant step over [0.049, 0.05] s evaluates the disturbance at 0.05 s (its last RK4 stage) and is
+    # interrupted there: the samples up to 0.049 s are complete and kept
+    np.testing.assert_allclose(res.t[-1], 0.049, rtol=0, atol=1e-12)
+    assert err.time == pytest.approx(0.049) and err.signal_name == "SIGINT"
+    assert np.all(np.isfinite(res.q)) and len(res.t) == 50
+
+
+class _Logged(ComputedTorque):
+    """A controller that declares one more signal."""
+
+    signal_names = (*ComputedTorque.signal_names, "kp_e")
+
+    def _step(self, t, q, v, ref, lim):
+        tau = super()._step(t, q, v, ref, lim)
+        self.signals["kp_e"] = self.kp * (ref[0] - q)
+        return tau
+
+
+def test_declared_signals_reach_the_result(two_link):
+    """Every signal a controller declares in signal_names is logged: fields by name, the rest in signals."""
+    res = simulate(two_link, _Logged(two_link, 1e-3), SinusoidReference(np.zeros(2), 0.2, 0.5), duration=0.05)
+    np.testing.assert_allclose(res.signals["kp_e"], 400.0 * res.e, rtol=1e-12, atol=1e-12)
+    assert set(res.signals) == {"kp_e", "u"}
+
+
+def test_step_unchecked_uses_the_limit_it_is_given(two_link):
+    """step_unchecked saturates to the limit passed in, not the controller's own (none here)."""
+    ctrl = method1(two_link, 1e-3)
+    q, v = np.array([0.0, 1.0]), np.array([3.0, 0.0])
+    ref = PaperReference().evaluate(0.0)
+    ctrl.reset(0.0, q, v, ref)
+    tau = ctrl.step_unchecked(0.0, q, v, ref, np.array([1.0, 2.0]))
+    assert ctrl.torque_limit is None
+    assert np.all(np.abs(tau) <= [1.0, 2.0]) and np.max(np.abs(ctrl.signals["tau_cmd"])) > 2.0

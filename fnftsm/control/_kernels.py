@@ -323,7 +323,9 @@ class CompiledLaw:
             return self.out[self._sig_slice]
         return self.out[self._order]
 
-    def step(self, x_ref: FloatArray, x: FloatArray, ref: Any, v: FloatArray, M0: Any, C0: Any, G0: Any, lim: Any) -> Any:
+    def step(
+        self, x_ref: FloatArray, x: FloatArray, ref: Any, v: FloatArray, M0: Any, C0: Any, G0: Any, lim: Any
+    ) -> Any:
         """One control period: the applied torque (a buffer overwritten by the next step)."""
         if lim is not self._lim:  # the limit changes between runs, not between steps
             self._lim = lim
@@ -331,7 +333,9 @@ class CompiledLaw:
                 self.P[self.kinds[K_P_LIMIT]] = lim
             self.kinds[K_LIMIT] = 0 if lim is None else 1
         ca, ba, xa, cb, bb, xb = self.ops
-        control_step(self.kinds, x_ref, x, ref[1], ref[2], v, M0, C0, G0, self.P, self.S, ca, ba, xa, cb, bb, xb, self.out)
+        control_step(
+            self.kinds, x_ref, x, ref[1], ref[2], v, M0, C0, G0, self.P, self.S, ca, ba, xa, cb, bb, xb, self.out
+        )
         for f in self._on_step:
             f()
         return self.out[OUT_TAU]

@@ -33,7 +33,7 @@ class ComputedTorque(Controller):
         torque_limit: effort limit [N m] or None.
         allow_unstable: run even if dt * kd >= 2 (expert override, with a warning).
         name: display name.
-        friction_compensation: add the nominal joint friction F0(v) as a feedforward (None: when declared).
+        friction_compensation: add the nominal joint friction F0(v_ref) as a feedforward (None: when declared).
     """
 
     signal_names = ("tau_cmd", "tau_hat", "u")
@@ -77,8 +77,8 @@ class ComputedTorque(Controller):
         M0 = r.mass_matrix_unchecked(q)
         C0 = np.array(r.coriolis_matrix_unchecked(q, v))
         G0 = np.array(r.gravity_unchecked(q))
-        if self.friction_compensation:  # the known non-inertial torque G0(q) + F0(v), for the law and the observer
-            G0 = G0 + r.friction_unchecked(v)
+        if self.friction_compensation:  # G0(q) + F0(v_ref), for the law and the observer
+            G0 = self.known_torque(G0, v_ref)
         u = self.kp * e + self.kd * de + self.ki * integral
         tau_hat = tau_hat_fn(M0, C0, G0, v)
         tau_cmd = M0 @ (a_ref + u) + C0 @ v + G0 - tau_hat

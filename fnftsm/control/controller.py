@@ -76,7 +76,9 @@ class Controller(ABC):
         self.signals: dict[str, FloatArray] = {}
         self._signal_buffer: FloatArray | None = None
         # Known joint friction of the nominal model, compensated as a feedforward (on by default when declared).
-        self.friction_compensation = robot.has_friction if friction_compensation is None else bool(friction_compensation)
+        self.friction_compensation = (
+            robot.has_friction if friction_compensation is None else bool(friction_compensation)
+        )
 
     def set_torque_limit(self, limit: ArrayLike | None) -> None:
         """Set the actuator limit [N m] the controller saturates to (None: no limit)."""
@@ -147,9 +149,17 @@ class Controller(ABC):
             buf[i] = sig[key]
         return buf
 
-    def nominal_friction(self, v: FloatArray) -> FloatArray | None:
-        """The nominal model's joint friction at v [N m] when compensated, else None (hot path)."""
-        return self.robot.friction_unchecked(v) if self.friction_compensation else None
+    def known_torque(self, G0: FloatArray, v_ref: FloatArray) -> FloatArray:
+        """``G0 + F0(v_ref)``: gravity plus the nominal joint friction at the reference velocity [N m].
+
+        With friction compensation on, controllers use this in place of G0 in the torque law and
+        in the observer's model. The friction is evaluated at the *reference* velocity: fed back
+        from the measured velocity, F0 would be a velocity gain ``M0^-1 dF0/dv`` (the smoothed
+        Coulomb term makes it 1e5 1/s on URDFs that declare friction), which no sampled loop
+        at 1 kHz can stabilise; at v_ref it is a feedforward, and the plant's own friction
+        acting on ``v - v_ref`` is extra damping (docs/simulation.md, "Known friction").
+        """
+        return G0 + self.robot.friction_unchecked(v_ref)
 
     @abstractmethod
     def _reset(self, t0: float, q0: FloatArray, v0: FloatArray, ref0: Ref) -> None: ...
@@ -244,12 +254,12 @@ class SlidingModeController(Controller):
         fast: run the compiled step assembled from the parts' compiled forms when every part has
             one (same numbers as the composed parts); ``False`` forces the composed parts.
             ``path`` and :meth:`describe` say which runs, and why.
-        friction_compensation: add the nominal model's joint friction ``F0(v)`` (viscous and
-            Coulomb, from the URDF) as a feedforward; None (default): on when the model declares
-            friction. The observer then sees ``G0 + F0(v)`` as the known part of the dynamics.
+        friction_compensation: add the nominal model's joint friction ``F0(v_ref)`` (viscous and
+            Coulomb, from the URDF, at the reference velocity) as a feedforward; None (default): on
+            when the model declares friction. See :meth:`Controller.known_torque`.
 
-    The known terms of the nominal model enter as ``G0 <- G0(q) + F0(v)`` everywhere (torque law
-    and observer), so a disturbance observer estimates only what the model does not know.
+    With friction compensation the known terms enter as ``G0 <- G0(q) + F0(v_ref)`` in the torque
+    law and in the observer's model alike.
     """
 
     def __init__(
@@ -354,12 +364,8 @@ class SlidingModeController(Controller):
     def _dynamics(self, q: FloatArray, v: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         # C0 and G0 are views into this model's pin.Data, valid for the rest of the step: every use
         # below happens before the next Pinocchio call on this model (no copies on the hot path).
-        # With friction compensation the third term is G0(q) + F0(v), the known non-inertial torque.
         r = self.robot
-        M0, C0, G0 = r.mass_matrix_unchecked(q), r.coriolis_matrix_unchecked(q, v), r.gravity_unchecked(q)
-        if self.friction_compensation:
-            G0 = G0 + r.friction_unchecked(v)
-        return M0, C0, G0
+        return r.mass_matrix_unchecked(q), r.coriolis_matrix_unchecked(q, v), r.gravity_unchecked(q)
 
     def _reset(self, t0: float, q0: FloatArray, v0: FloatArray, ref0: Ref) -> None:
         e0 = self.robot.difference_unchecked(q0, ref0[0])
@@ -380,7 +386,7 @@ class SlidingModeController(Controller):
     def signal_values(self) -> FloatArray:
         """The last step's signals in ``signal_names`` order, shape (len(signal_names), nv) (reused buffer)."""
         if self._compiled is not None:
-            return self._compiled.signal_values()  # type: ignore[no-any-return]
+            return self._compiled.signal_values()
         return super().signal_values()
 
     def _step(self, t: float, q: FloatArray, v: FloatArray, ref: Ref, lim: FloatArray | None) -> FloatArray:
@@ -388,11 +394,13 @@ class SlidingModeController(Controller):
         q_ref, v_ref, a_ref = ref
         robot = self.robot
         M0, C0, G0 = self._dynamics(q, v)
+        if self.friction_compensation:
+            G0 = self.known_torque(G0, v_ref)
         if self._compiled is not None:  # the compiled path computes e = x_ref - x itself
             if robot.is_euclidean:
-                return self._compiled.step(q_ref, q, ref, v, M0, C0, G0, lim)  # type: ignore[no-any-return]
+                return self._compiled.step(q_ref, q, ref, v, M0, C0, G0, lim)
             e = robot.difference_unchecked(q, q_ref)
-            return self._compiled.step(e, np.zeros_like(e), ref, v, M0, C0, G0, lim)  # type: ignore[no-any-return]
+            return self._compiled.step(e, np.zeros_like(e), ref, v, M0, C0, G0, lim)
         e = q_ref - q if robot.is_euclidean else robot.difference_unchecked(q, q_ref)
         de = v_ref - v
         surface = self.surface

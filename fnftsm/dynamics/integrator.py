@@ -6,12 +6,17 @@ The plant is ``M(q) a + C(q, v) v + g(q) + F(v) = tau + tau_d`` with the joint f
 
 - ``"rk4"``: the classic fourth-order Runge–Kutta step of the whole right-hand side, friction
   included (ABA at four stages, the disturbance at the stage times).
-- ``"rk4_implicit_friction"``: Strang splitting. A half step of the friction flow
-  ``M(q) v' = -F(v)`` (q frozen) by implicit Euler, the RK4 step of the friction-free dynamics, and
-  another implicit half step. Implicit Euler of the friction flow is the minimiser of the strictly
-  convex function ``1/2 (w - v)^T M (w - v) / c + sum_i Phi_i(w_i)`` (``Phi_i' = F_i``, ``c = h / 2``),
-  found by damped Newton iterations: unconditionally stable however stiff the friction is. The
-  splitting is second order in the rigid-body part and first order in the friction flow.
+- ``"rk4_implicit_friction"``: the same RK4 stages, but each stage acceleration solves the friction
+  implicitly over the step, ``M(q_i) a_i = tau + tau_d - (C v_i + g)(q_i) - F(v_i + h a_i)``
+  (MuJoCo's implicit damping, per stage, with Coulomb friction included). For a decaying mode of
+  rate r this replaces r by ``r / (1 + h r)``, so ``h r_eff < 1`` and RK4 is stable however stiff
+  the friction; the balance ``F(v) = applied torque`` of a joint held by friction is exact. The
+  equation is the minimum of the strictly convex ``1/2 (w - v)^T M (w - v) / h - f^T w + sum_i
+  Phi_i(w_i)`` (``w = v + h a``, ``Phi_i' = F_i``), found by Newton's method with a line search.
+  The friction term is then first-order accurate (the rigid-body terms keep RK4's order). A
+  Strang splitting (implicit friction half steps around a friction-free RK4 step) was tried and
+  rejected: with friction stiff against the applied torque its fixed point is wrong (a Z1 finger
+  slid at twice the speed the friction balance gives).
 
 Explicit RK4 is stable on a decaying mode only while ``h * rate < 2.79``. URDFs often declare joint
 damping and Coulomb friction that are stiff against small link inertias: ``h`` times the largest
@@ -116,7 +121,8 @@ def _stage_torque(WV: Any, stage: int, cfg: Any) -> None:  # pragma: no cover
 
 @numba.njit(cache=True)
 def _final(WQ: Any, WV: Any, a4: Any, cfg: Any, qn: Any, vn: Any) -> None:  # pragma: no cover
-    # q_n+1 = q + h/6 (v + 2 (v2 + v3) + v4) (euclidean; else qn gets the tangent), v_n+1 = v + h/6 (a1 + 2 (a2 + a3) + a4)
+    # q_n+1 = q + h/6 (v + 2 (v2 + v3) + v4) (euclidean; else qn gets the tangent),
+    # v_n+1 = v + h/6 (a1 + 2 (a2 + a3) + a4)
     sixth = cfg[3] / 6.0
     euclid = cfg[2] != 0.0
     for i in range(WV.shape[1]):
@@ -129,7 +135,8 @@ def _final(WQ: Any, WV: Any, a4: Any, cfg: Any, qn: Any, vn: Any) -> None:  # pr
 
 
 @numba.njit(cache=True)
-def _friction_potential(w: Any, v: Any, A: Any, fr: Any, fk: int, vc: float) -> float:  # pragma: no cover
+def _friction_potential(w: Any, v: Any, A: Any, f: Any, fr: Any, fk: int, vc: float) -> float:  # pragma: no cover
+    # 1/2 (w - v)^T A (w - v) - f^T w + sum_i Phi_i(w_i), Phi_i' = damping_i w + coulomb_i tanh(w / vc)
     n = w.shape[0]
     acc = 0.0
     for i in range(n):
@@ -137,7 +144,7 @@ def _friction_potential(w: Any, v: Any, A: Any, fr: Any, fk: int, vc: float) -> 
         row = 0.0
         for j in range(n):
             row += A[i, j] * (w[j] - v[j])
-        acc += 0.5 * di * row + 0.5 * fr[0, i] * w[i] * w[i]
+        acc += 0.5 * di * row - f[i] * w[i] + 0.5 * fr[0, i] * w[i] * w[i]
         if fk == 2:
             x = abs(w[i] / vc)
             acc += fr[1, i] * vc * (x + math.log1p(math.exp(-2.0 * x)) - _LOG2)
@@ -145,18 +152,30 @@ def _friction_potential(w: Any, v: Any, A: Any, fr: Any, fk: int, vc: float) -> 
 
 
 @numba.njit(cache=True)
-def _implicit_friction(M: Any, v: Any, c: float, fr: Any, fk: int, vc: float, out: Any) -> int:  # pragma: no cover
-    """Implicit Euler step of M w' = -F(w) over c from v: out = argmin of the convex potential; returns iterations."""
+def _implicit_friction(
+    M: Any, v: Any, f: Any, c: float, fr: Any, fk: int, vc: float, out: Any
+) -> int:  # pragma: no cover
+    """Solve ``M (w - v) / c + F(w) = f`` for w (into out); returns the Newton iterations.
+
+    The solution minimises a strictly convex potential (M symmetric positive definite, F monotone),
+    so Newton's method with a backtracking line search converges from any start. Only the upper
+    triangle of M is read (older Pinocchio bindings fill only that).
+    """
     n = v.shape[0]
-    A = M / c
+    A = np.empty((n, n))
+    for i in range(n):
+        for j in range(i, n):
+            A[i, j] = M[i, j] / c
+            A[j, i] = A[i, j]
     w = v.copy()
     g = np.empty(n)
     H = np.empty((n, n))
     it = 0
-    for it in range(1, 101):
+    while it < 100:
+        it += 1
         for i in range(n):
             th = np.tanh(w[i] / vc) if fk == 2 else 0.0
-            gi = fr[0, i] * w[i] + fr[1, i] * th if fk == 2 else fr[0, i] * w[i]
+            gi = fr[0, i] * w[i] + fr[1, i] * th - f[i]
             for j in range(n):
                 gi += A[i, j] * (w[j] - v[j])
                 H[i, j] = A[i, j]
@@ -169,18 +188,33 @@ def _implicit_friction(M: Any, v: Any, c: float, fr: Any, fk: int, vc: float, ou
             w += dw
             break
         # backtracking (Armijo) on the potential: Newton with a line search converges from any start
-        phi0 = _friction_potential(w, v, A, fr, fk, vc)
+        phi0 = _friction_potential(w, v, A, f, fr, fk, vc)
         slope = g @ dw
         s = 1.0
-        while True:
-            wn = w + s * dw
-            if _friction_potential(wn, v, A, fr, fk, vc) <= phi0 + 1e-4 * s * slope or s < 1e-10:
-                break
+        wn = w + dw
+        while _friction_potential(wn, v, A, f, fr, fk, vc) > phi0 + 1e-4 * s * slope and s > 1e-10:
             s *= 0.5
+            wn = w + s * dw
         w = wn
         if s * size <= 1e-13 * scale:
             break
     out[:] = w
+    return it
+
+
+@numba.njit(cache=True)
+def _implicit_acceleration(
+    M: Any, b: Any, v: Any, u: Any, gh: float, fr: Any, fk: int, vc: float, a: Any
+) -> int:  # pragma: no cover
+    """Stage acceleration with the friction implicit over gh: ``M a = u - b - F(v + gh a)``; returns iterations."""
+    n = v.shape[0]
+    f = np.empty(n)
+    for i in range(n):
+        f[i] = u[i] - b[i]
+    w = np.empty(n)
+    it = _implicit_friction(M, v, f, gh, fr, fk, vc, w)
+    for i in range(n):
+        a[i] = (w[i] - v[i]) / gh
     return it
 
 
@@ -255,9 +289,8 @@ class PlantIntegrator:
         self.implicit = scheme == "rk4_implicit_friction" and fk > 0
         self.fk = fk
         self.euclid = bool(plant.is_euclidean)
-        # the implicit scheme keeps friction out of the RK4 stages
+        # the implicit scheme solves friction inside each stage's acceleration, not in the stage torque
         self.cfg = np.array([0.0 if self.implicit else float(fk), self.vc, float(self.euclid), self.hs])
-        self.mass = plant.mass_matrix_function() if self.implicit else None
         self.integ = plant.integrate_unchecked
         nq, nv = plant.nq, plant.nv
         self.WQ = np.zeros((4, nq))
@@ -274,12 +307,15 @@ class PlantIntegrator:
         datas = [model.createData() for _ in range(4)]
         WQ, WV = self.WQ, self.WV
         u = WV[_U]
+        acc = self._implicit_acceleration if self.implicit else pin.aba
         self._stage_args = [
-            (pin.aba, model, datas[0], WQ[0], WV[_V], u),
-            (pin.aba, model, datas[1], WQ[1], WV[_V2], u),
-            (pin.aba, model, datas[2], WQ[2], WV[_V3], u),
-            (pin.aba, model, datas[3], WQ[3], WV[_V4], u),
+            (acc, model, datas[0], WQ[0], WV[_V], u),
+            (acc, model, datas[1], WQ[1], WV[_V2], u),
+            (acc, model, datas[2], WQ[2], WV[_V3], u),
+            (acc, model, datas[3], WQ[3], WV[_V4], u),
         ]
+        self._a = np.zeros(nv)
+        self._crba, self._nle = pin.crba, pin.nonLinearEffects
 
     def metadata(self) -> dict[str, Any]:
         """What the run's metadata records about the plant step."""
@@ -289,34 +325,24 @@ class PlantIntegrator:
             "friction_step_factor": self.hs * self.rate,
         }
 
-    def _half_friction(self, q: FloatArray, v: FloatArray) -> FloatArray:
-        out = np.empty_like(v)
-        self.newton_iterations += _implicit_friction(
-            self.mass(q),  # type: ignore[misc]
-            v,
-            0.5 * self.hs,
-            self.fr,
-            self.fk,
-            self.vc,
-            out,
-        )
-        return out
+    def _implicit_acceleration(self, model: Any, data: Any, q: FloatArray, v: FloatArray, u: FloatArray) -> FloatArray:
+        # M(q) a = u - (C v + g) - F(v + hs a): friction implicit over the step (the stage's ABA replacement)
+        M = self._crba(model, data, q)
+        b = self._nle(model, data, q, v)
+        self.newton_iterations += _implicit_acceleration(M, b, v, u, self.hs, self.fr, self.fk, self.vc, self._a)
+        return self._a
 
     def step(self, q: FloatArray, v: FloatArray, tau: FloatArray, t: float, k: int) -> tuple[FloatArray, FloatArray]:
         """Advance ``(q, v)`` over control period ``k`` (starting at time t [s]) with ``tau`` held; new arrays."""
         for j in range(self.substeps):
-            if self.implicit:
-                v = self._half_friction(q, v)
             q, v = self._rk4(q, v, tau, t + j * self.hs, k * self.substeps + j)
-            if self.implicit:
-                v = self._half_friction(q, v)
         return q, v
 
     def _rk4(self, q: FloatArray, v: FloatArray, tau: FloatArray, ts: float, g: int) -> tuple[FloatArray, FloatArray]:
         # The one RK4 step: ABA at (q, v), (q2, v2), (q3, v3), (q4, v4) at ts, ts + hs/2, ts + hs/2, ts + hs,
         # with the disturbance at those times; stage arithmetic in the compiled helpers above.
         WQ, WV, cfg, grid = self.WQ, self.WV, self.cfg, self.grid
-        (aba, model, d1, q1r, v1r, u), (_, _, d2, q2r, v2r, _), (_, _, d3, q3r, v3r, _), (_, _, d4, q4r, v4r, _) = (
+        (aba, model, d1, _, _, u), (_, _, d2, q2r, v2r, _), (_, _, d3, q3r, v3r, _), (_, _, d4, q4r, v4r, _) = (
             self._stage_args
         )
         euclid = self.euclid
