@@ -1,13 +1,14 @@
 """Per-control-step cost of the sampled-data closed loop, with baselines measured in the same process.
 
 Case: the paper's method 1 (Oustaloup operators, momentum NDO; compiled step, and the composed parts with
-``fast=False`` beside it), 1 kHz control, one RK4 plant step per
-control step, 10 s by default. Baselines measured here, in this process:
+``fast=False`` beside it) and method 2 (compiled), 1 kHz control, one RK4 plant step per control
+step, 10 s by default, on two_link, ur5, kinova, panda and the Unitree Z1 (stiff URDF friction: the
+implicit-friction plant step). Baselines measured here, in this process:
 
 - ``floor``: the Pinocchio calls one step needs and nothing else (crba, Coriolis matrix, gravity,
   four ABA calls): the cost no Python implementation can go below;
 - ``numpy``: a plain numpy implementation of the same loop on the paper's closed-form M, C, G (two-link
-  only): what a user would write by hand (numerics §8 quotes ~100 us per step for it).
+  only): what a user would write by hand (about 100 us per step on an idle machine).
 
 Usage: ``python benchmarks/bench_simulation.py [--duration 10] [--repeat 3] [--out benchmarks/results/simulation.json]``
 """
@@ -24,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 
 import fnftsm
-from fnftsm.control import method1
+from fnftsm.control import method1, method2
 from fnftsm.disturbance import SinusoidalDisturbance
 from fnftsm.reference import PaperReference, SinusoidReference
 from fnftsm.simulation import simulate
@@ -121,7 +122,8 @@ def main() -> None:
     h = 1e-3
     rows = []
     fingers = ["panda_finger_joint1", "panda_finger_joint2"]
-    cases = [("two_link", None), ("ur5", None), ("kinova", None), ("panda", fingers)]
+    cases = [("two_link", None), ("ur5", None), ("kinova", None), ("panda", fingers), ("z1", None)]
+    targets = {"two_link": 15.0, "ur5": 24.0, "panda": 28.0}  # issue 12, us per control step on an idle machine
     for name, lock in cases:
         robot = fnftsm.load_robot(name, lock=lock, geometry=False)
         if name == "two_link":
@@ -130,21 +132,25 @@ def main() -> None:
             ref, q0, v0 = SinusoidReference(np.zeros(robot.nv), 0.3, 0.25), None, None
         dist = SinusoidalDisturbance(robot.nv, 3.0 if name == "two_link" else 0.0, 1.0)
 
-        def run(robot=robot, ref=ref, q0=q0, v0=v0, dist=dist, fast=True) -> None:
-            ctrl = method1(robot, h, fast=fast)
+        def run(robot=robot, ref=ref, q0=q0, v0=v0, dist=dist, fast=True, make=method1) -> None:
+            ctrl = make(robot, h, fast=fast)
             simulate(robot, ctrl, ref, duration=args.duration, q0=q0, v0=v0, disturbance=dist)
 
         steps = round(args.duration / h) + 1
         run()  # compile the numba step once (cached on disk afterwards)
         per_step = best_of(run, args.repeat) / steps
         composed = best_of(lambda run=run: run(fast=False), args.repeat) / steps
+        m2 = best_of(lambda run=run: run(make=method2), args.repeat) / steps
         floor = floor_cost(robot, 2000)
+        meta = simulate(robot, method1(robot, h), ref, duration=0.01, q0=q0, v0=v0).metadata
         row = {
             "robot": name,
             "nv": robot.nv,
             "nq": robot.nq,
             "us_per_step": per_step * 1e6,
             "composed_parts_us_per_step": composed * 1e6,
+            "method2_us_per_step": m2 * 1e6,
+            "integrator": meta["integrator"],
             "floor_us_per_step": floor * 1e6,
             "ratio_to_floor": per_step / floor,
         }
@@ -154,12 +160,19 @@ def main() -> None:
     rows[0]["numpy_closed_form_us_per_step"] = numpy_us
     rows[0]["speedup_vs_numpy"] = numpy_us / rows[0]["us_per_step"]
     print(f"sampled-data method 1, {args.duration:g} s at 1 kHz, one RK4 plant step per control step")
-    print(f"{'robot':10s} {'nv':>3s} {'us/step':>9s} {'parts us':>9s} {'floor us':>9s} {'x floor':>8s}")
+    print(
+        f"{'robot':10s} {'nv':>3s} {'us/step':>9s} {'parts us':>9s} {'m2 us':>8s} {'floor us':>9s} {'x floor':>8s} "
+        f"{'target x floor':>15s}  integrator"
+    )
     for r in rows:
+        # the targets are absolute (idle machine); as a ratio to the floor they survive a loaded machine
+        goal = targets.get(r["robot"])
+        floor_idle = {"two_link": 5.0, "ur5": 11.2, "panda": 12.7}.get(r["robot"])
+        target = f"{goal / floor_idle:15.2f}" if goal and floor_idle else f"{'-':>15s}"
         print(
             f"{r['robot']:10s} {r['nv']:3d} {r['us_per_step']:9.1f} {r['composed_parts_us_per_step']:9.1f} "
-            f"{r['floor_us_per_step']:9.1f} "
-            f"{r['ratio_to_floor']:8.2f}"
+            f"{r['method2_us_per_step']:8.1f} {r['floor_us_per_step']:9.1f} {r['ratio_to_floor']:8.2f} {target}  "
+            f"{r['integrator']}"
         )
     speedup = rows[0]["speedup_vs_numpy"]
     print(f"plain numpy closed-form two-link loop: {numpy_us:.1f} us/step; fnftsm is {speedup:.2f}x faster")
