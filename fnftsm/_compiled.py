@@ -29,14 +29,12 @@ class CompiledPart:
         params: parameters, float rows of shape (rows, nv) (scalars broadcast to a row).
         state_rows: number of state rows (each of shape (nv,)) the compiled function keeps.
         arrays: further arrays the compiled function reads or updates in place (an operator's own state).
-        on_step: called after each compiled step (e.g. an operator counting its samples), or None.
     """
 
     kind: int
     params: FloatArray
     state_rows: int = 0
     arrays: tuple[Any, ...] = field(default=())
-    on_step: Any = None
 
 
 def rows(nv: int, *values: Any) -> FloatArray:

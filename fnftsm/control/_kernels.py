@@ -49,10 +49,35 @@ _TINY = 1e-290
 # Layout of the integer array ``kinds`` (see CompiledLaw)
 K_SURFACE, K_REACHING, K_OBSERVER, K_OPERATOR, K_LIMIT = 0, 1, 2, 3, 4
 K_P_REACHING, K_P_OBSERVER, K_S_REACHING, K_S_OBSERVER = 5, 6, 7, 8
-K_N_A, K_N_B, K_P_LIMIT, K_P_DT = 9, 10, 11, 12
+K_P_LIMIT, K_P_DT = 11, 12
 N_KINDS = 13
 #: Rows of the output: the applied torque, then the signals in SlidingModeController.signal_names order.
 OUT_TAU, OUT_TAU_CMD, OUT_TAU_HAT, OUT_S, OUT_U, OUT_DALPHA_E, OUT_BRACKET = 0, 1, 2, 3, 4, 5, 6
+# Scratch rows after them (no allocation per step): e, de, |e| power, R, phi, a_ref + u, and two products
+_E, _DE, _PW, _R, _PHI, _AU, _W1, _W2 = 7, 8, 9, 10, 11, 12, 13, 14
+N_OUT = 15
+
+
+@numba.njit(cache=True)
+def _matvec(M: Any, x: Any, y: Any) -> None:  # pragma: no cover
+    # y = M x (small matrices: a loop beats a BLAS call)
+    n = x.shape[0]
+    for i in range(M.shape[0]):
+        acc = 0.0
+        for j in range(n):
+            acc += M[i, j] * x[j]
+        y[i] = acc
+
+
+@numba.njit(cache=True)
+def _vecmat(x: Any, M: Any, y: Any) -> None:  # pragma: no cover
+    # y = x^T M
+    n = x.shape[0]
+    for j in range(M.shape[1]):
+        acc = 0.0
+        for i in range(n):
+            acc += x[i] * M[i, j]
+        y[j] = acc
 
 
 # ---------------------------------------------------------------- fractional operators
@@ -171,13 +196,15 @@ def surface_control(
 # ---------------------------------------------------------------- observers
 @numba.njit(cache=True)
 def observer_estimate(
-    kind: int, P: Any, p: int, S: Any, r: int, M0: Any, C0: Any, G0: Any, v: Any, th: Any
+    kind: int, P: Any, p: int, S: Any, r: int, M0: Any, C0: Any, G0: Any, v: Any, th: Any, mom: Any, ctvg: Any
 ) -> None:  # pragma: no cover
     """tau_hat of the observer of this kind (MomentumObserver.estimate); keeps p and C0^T v - G0 in rows r+1, r+2."""
     nv = v.shape[0]
     if kind == _O_MOMENTUM:  # rows e^(-c h), (1 - e^(-c h)) / h, (1 - e^(-c h)) / 2; state tau_hat, p, ctvg, tau, seen
-        mom = M0 @ v
-        ctvg = v @ C0 - G0
+        _matvec(M0, v, mom)
+        _vecmat(v, C0, ctvg)
+        for j in range(nv):
+            ctvg[j] = ctvg[j] - G0[j]
         if S[r + 4, 0] != 0.0:
             for j in range(nv):
                 S[r, j] = (
@@ -223,39 +250,38 @@ def control_step(
     ca: Any,
     ba: Any,
     xa: Any,
+    na: Any,
     cb: Any,
     bb: Any,
     xb: Any,
+    nb: Any,
     out: Any,
 ) -> None:  # pragma: no cover
     """One control period of SlidingModeController._step: e = x_ref - x, de = v_ref - v; writes ``out``."""
     nv = v.shape[0]
-    e = np.empty(nv)
-    de = np.empty(nv)
+    e, de, pw, R, phi = out[_E], out[_DE], out[_PW], out[_R], out[_PHI]
     for j in range(nv):
         e[j] = x_ref[j] - x[j]
         de[j] = v_ref[j] - v[j]
-    pw = np.empty(nv)
-    R = np.empty(nv)
-    phi = np.empty(nv)
     sk, rk, ok, opk = kinds[K_SURFACE], kinds[K_REACHING], kinds[K_OBSERVER], kinds[K_OPERATOR]
     pr, po, sr, so = kinds[K_P_REACHING], kinds[K_P_OBSERVER], kinds[K_S_REACHING], kinds[K_S_OBSERVER]
     dt = P[kinds[K_P_DT], 0]
     s = out[OUT_S]
-    surface_value(sk, P, e, de, pw, s, out[OUT_DALPHA_E], opk, ca, ba, xa, kinds[K_N_A])
+    surface_value(sk, P, e, de, pw, s, out[OUT_DALPHA_E], opk, ca, ba, xa, na[0])
     reaching_value(rk, P, pr, S, sr, s, R, phi)
     u = out[OUT_U]
-    surface_control(sk, P, e, de, pw, R, u, out[OUT_BRACKET], opk, cb, bb, xb, kinds[K_N_B])
-    if sk == _S_FRACTIONAL:
-        kinds[K_N_A] += 1
-        kinds[K_N_B] += 1
+    surface_control(sk, P, e, de, pw, R, u, out[OUT_BRACKET], opk, cb, bb, xb, nb[0])
+    if sk == _S_FRACTIONAL:  # the operators' own sample counts
+        na[0] += 1
+        nb[0] += 1
     th = out[OUT_TAU_HAT]
-    observer_estimate(ok, P, po, S, so, M0, C0, G0, v, th)
-    au = np.empty(nv)
+    m, cv = out[_W1], out[_W2]
+    observer_estimate(ok, P, po, S, so, M0, C0, G0, v, th, m, cv)
+    au = out[_AU]
     for j in range(nv):
         au[j] = a_ref[j] + u[j]
-    m = M0 @ au
-    cv = C0 @ v
+    _matvec(M0, au, m)
+    _matvec(C0, v, cv)
     use_lim = kinds[K_LIMIT] != 0
     lim = P[kinds[K_P_LIMIT]]
     for j in range(nv):
@@ -294,15 +320,14 @@ class CompiledLaw:
         self.kinds = k
         self._lim: Any = False  # the limit last written into P (None is a valid limit)
         if operators is None:
-            dummy = (np.zeros((3, 1)), np.zeros((1, nv)), np.zeros(nv))
+            dummy = (np.zeros((3, 1)), np.zeros((1, nv)), np.zeros(nv), np.zeros(1, dtype=np.int64))
             self.ops: tuple[Any, ...] = dummy + dummy
-            self._on_step: tuple[Any, ...] = ()
         else:
             a, b = operators
             k[K_OPERATOR] = a.kind
             self.ops = tuple(a.arrays) + tuple(b.arrays)
-            self._on_step = tuple(f for f in (a.on_step, b.on_step) if f is not None)
-        self.out = np.zeros((7, nv))
+        self.out = np.zeros((N_OUT, nv))
+        self.tau = self.out[OUT_TAU]
         names = ctrl.signal_names
         rows = {"tau_cmd": OUT_TAU_CMD, "tau_hat": OUT_TAU_HAT, "s": OUT_S, "u": OUT_U}
         rows.update(dalpha_e=OUT_DALPHA_E, bracket=OUT_BRACKET)
@@ -310,17 +335,18 @@ class CompiledLaw:
         # the signal rows of `out` in signal_names order, contiguous (a view when they already are)
         self._sig_slice = slice(order[0], order[-1] + 1) if order == list(range(order[0], order[-1] + 1)) else None
         self._order = order
+        #: the signal rows (a view of the output buffer when contiguous, refreshed by every step)
+        self.signal_view = self.out[self._sig_slice] if self._sig_slice is not None else None
         self.signal_views = {n_: self.out[r] for n_, r in zip(names, order, strict=True)}
 
     def reset(self) -> None:
         """Zero the state (the operators are reset by their surface)."""
         self.S[:] = 0.0
-        self.kinds[K_N_A] = self.kinds[K_N_B] = 0
 
     def signal_values(self) -> FloatArray:
         """The signal rows of the last step (a view of the output buffer when contiguous)."""
-        if self._sig_slice is not None:
-            return self.out[self._sig_slice]
+        if self.signal_view is not None:
+            return self.signal_view
         return self.out[self._order]
 
     def step(
@@ -332,13 +358,30 @@ class CompiledLaw:
             if lim is not None:
                 self.P[self.kinds[K_P_LIMIT]] = lim
             self.kinds[K_LIMIT] = 0 if lim is None else 1
-        ca, ba, xa, cb, bb, xb = self.ops
+        ca, ba, xa, na, cb, bb, xb, nb = self.ops
         control_step(
-            self.kinds, x_ref, x, ref[1], ref[2], v, M0, C0, G0, self.P, self.S, ca, ba, xa, cb, bb, xb, self.out
+            self.kinds,
+            x_ref,
+            x,
+            ref[1],
+            ref[2],
+            v,
+            M0,
+            C0,
+            G0,
+            self.P,
+            self.S,
+            ca,
+            ba,
+            xa,
+            na,
+            cb,
+            bb,
+            xb,
+            nb,
+            self.out,
         )
-        for f in self._on_step:
-            f()
-        return self.out[OUT_TAU]
+        return self.tau
 
 
 def compiled_law_for(ctrl: Any) -> tuple[CompiledLaw | None, str]:

@@ -51,47 +51,51 @@ _LOG2 = math.log(2.0)
 
 
 # ---------------------------------------------------------------- compiled helpers (module level: cached)
-# Work rows. WQ (4, nq): q, q2, q3, q4. WV (15, nv): see below. cfg: [friction kind, coulomb velocity,
-# euclidean, hs]. Friction kind 0: none in the stages, 1: viscous, 2: viscous + Coulomb.
-_V, _TAU, _D1, _DM, _D4, _U, _V2, _V3, _V4, _A1, _A2, _A3, _TAN, _DAMP, _COUL = range(15)
+# One work array W (20, max(nq, nv, 6)), so that each helper call passes few arguments (a numba call
+# costs mostly its arguments): rows q, q2, q3, q4 (first nq columns), then velocity-sized rows (first nv
+# columns), then the configuration row [friction kind, coulomb velocity, euclidean, hs, nv, nq].
+# Friction kind 0: none in the stages, 1: viscous, 2: viscous + Coulomb.
+_Q, _Q2, _Q3, _Q4 = range(4)
+_V, _TAU, _D1, _DM, _D4, _U, _V2, _V3, _V4, _A1, _A2, _A3, _TAN, _DAMP, _COUL, _CFG = range(4, 20)
 
 
 @numba.njit(cache=True)
-def _torque(WV: Any, vrow: int, drow: int, cfg: Any) -> None:  # pragma: no cover
+def _torque(W: Any, vrow: int, drow: int) -> None:  # pragma: no cover
     # u = (tau + d) - F(v), in the order numpy evaluates tau + d - (damping * v + coulomb * tanh(v / vc))
-    fk = cfg[0]
-    vc = cfg[1]
-    for i in range(WV.shape[1]):
-        x = WV[_TAU, i] + WV[drow, i]
-        vi = WV[vrow, i]
+    fk = W[_CFG, 0]
+    vc = W[_CFG, 1]
+    for i in range(int(W[_CFG, 4])):
+        x = W[_TAU, i] + W[drow, i]
+        vi = W[vrow, i]
         if fk == 1.0:
-            x = x - WV[_DAMP, i] * vi
+            x = x - W[_DAMP, i] * vi
         elif fk == 2.0:
-            x = x - (WV[_DAMP, i] * vi + WV[_COUL, i] * np.tanh(vi / vc))
-        WV[_U, i] = x
+            x = x - (W[_DAMP, i] * vi + W[_COUL, i] * np.tanh(vi / vc))
+        W[_U, i] = x
 
 
 @numba.njit(cache=True)
-def _begin(WQ: Any, WV: Any, q: Any, v: Any, tau: Any, D: Any, DM: Any, g: int, cfg: Any) -> None:  # pragma: no cover
+def _begin(W: Any, q: Any, v: Any, tau: Any, D: Any, DM: Any, g: int) -> None:  # pragma: no cover
     # load the step's q, v, tau and (g >= 0) the disturbance at the stage times from the grid; u of stage 1
     for i in range(q.shape[0]):
-        WQ[0, i] = q[i]
+        W[_Q, i] = q[i]
     for i in range(v.shape[0]):
-        WV[_V, i] = v[i]
-        WV[_TAU, i] = tau[i]
+        W[_V, i] = v[i]
+        W[_TAU, i] = tau[i]
         if g >= 0:
-            WV[_D1, i] = D[g, i]
-            WV[_DM, i] = DM[g, i]
-            WV[_D4, i] = D[g + 1, i]
-    _torque(WV, _V, _D1, cfg)
+            W[_D1, i] = D[g, i]
+            W[_DM, i] = DM[g, i]
+            W[_D4, i] = D[g + 1, i]
+    _torque(W, _V, _D1)
 
 
 @numba.njit(cache=True)
-def _stage(WQ: Any, WV: Any, a: Any, stage: int, cfg: Any, torque: bool) -> None:  # pragma: no cover
+def _stage(W: Any, a: Any, stage: int, torque: bool) -> None:  # pragma: no cover
     # keep a (stage 1-3), then the next stage's state: q_s+1 = q + c kq, v_s+1 = v + c a with
     # (c, kq) = (hs/2, v), (hs/2, v2), (hs, v3); non-euclidean plants get the tangent c kq in row _TAN
-    hs = cfg[3]
+    hs = W[_CFG, 3]
     half = 0.5 * hs
+    nv = int(W[_CFG, 4])
     arow = _A1 + stage - 1
     if stage == 1:
         c, kq, vs = half, _V, _V2
@@ -99,39 +103,38 @@ def _stage(WQ: Any, WV: Any, a: Any, stage: int, cfg: Any, torque: bool) -> None
         c, kq, vs = half, _V2, _V3
     else:
         c, kq, vs = hs, _V3, _V4
-    euclid = cfg[2] != 0.0
-    for i in range(WV.shape[1]):
-        WV[arow, i] = a[i]
-        WV[vs, i] = WV[_V, i] + c * a[i]
-    if euclid:
-        for i in range(WQ.shape[1]):
-            WQ[stage, i] = WQ[0, i] + c * WV[kq, i]
+    for i in range(nv):
+        W[arow, i] = a[i]
+        W[vs, i] = W[_V, i] + c * a[i]
+    if W[_CFG, 2] != 0.0:  # euclidean
+        for i in range(nv):
+            W[stage, i] = W[_Q, i] + c * W[kq, i]
     else:
-        for i in range(WV.shape[1]):
-            WV[_TAN, i] = c * WV[kq, i]
+        for i in range(nv):
+            W[_TAN, i] = c * W[kq, i]
     if torque:
-        _torque(WV, vs, _D4 if stage == 3 else _DM, cfg)
+        _torque(W, vs, _D4 if stage == 3 else _DM)
 
 
 @numba.njit(cache=True)
-def _stage_torque(WV: Any, stage: int, cfg: Any) -> None:  # pragma: no cover
+def _stage_torque(W: Any, stage: int) -> None:  # pragma: no cover
     # u of the next stage once its disturbance row was filled (state-dependent disturbances)
-    _torque(WV, (_V2, _V3, _V4)[stage - 1], _D4 if stage == 3 else _DM, cfg)
+    _torque(W, (_V2, _V3, _V4)[stage - 1], _D4 if stage == 3 else _DM)
 
 
 @numba.njit(cache=True)
-def _final(WQ: Any, WV: Any, a4: Any, cfg: Any, qn: Any, vn: Any) -> None:  # pragma: no cover
+def _final(W: Any, a4: Any, qn: Any, vn: Any) -> None:  # pragma: no cover
     # q_n+1 = q + h/6 (v + 2 (v2 + v3) + v4) (euclidean; else qn gets the tangent),
     # v_n+1 = v + h/6 (a1 + 2 (a2 + a3) + a4)
-    sixth = cfg[3] / 6.0
-    euclid = cfg[2] != 0.0
-    for i in range(WV.shape[1]):
-        dq = sixth * (WV[_V, i] + 2.0 * (WV[_V2, i] + WV[_V3, i]) + WV[_V4, i])
+    sixth = W[_CFG, 3] / 6.0
+    euclid = W[_CFG, 2] != 0.0
+    for i in range(int(W[_CFG, 4])):
+        dq = sixth * (W[_V, i] + 2.0 * (W[_V2, i] + W[_V3, i]) + W[_V4, i])
         if euclid:
-            qn[i] = WQ[0, i] + dq
+            qn[i] = W[_Q, i] + dq
         else:
             qn[i] = dq
-        vn[i] = WV[_V, i] + sixth * (WV[_A1, i] + 2.0 * (WV[_A2, i] + WV[_A3, i]) + a4[i])
+        vn[i] = W[_V, i] + sixth * (W[_A1, i] + 2.0 * (W[_A2, i] + W[_A3, i]) + a4[i])
 
 
 @numba.njit(cache=True)
@@ -290,12 +293,11 @@ class PlantIntegrator:
         self.fk = fk
         self.euclid = bool(plant.is_euclidean)
         # the implicit scheme solves friction inside each stage's acceleration, not in the stage torque
-        self.cfg = np.array([0.0 if self.implicit else float(fk), self.vc, float(self.euclid), self.hs])
-        self.integ = plant.integrate_unchecked
         nq, nv = plant.nq, plant.nv
-        self.WQ = np.zeros((4, nq))
-        self.WV = np.zeros((15, nv))
-        self.WV[_DAMP], self.WV[_COUL] = damping, coulomb
+        self.W = np.zeros((20, max(nq, nv, 6)))
+        self.W[_CFG, :6] = [0.0 if self.implicit else float(fk), self.vc, float(self.euclid), self.hs, nv, nq]
+        self.W[_DAMP, :nv], self.W[_COUL, :nv] = damping, coulomb
+        self.integ = plant.integrate_unchecked
         self.dist = disturbance
         self.grid = grid
         self._no_grid = np.zeros((1, nv))
@@ -305,17 +307,20 @@ class PlantIntegrator:
 
         model = plant.model
         datas = [model.createData() for _ in range(4)]
-        WQ, WV = self.WQ, self.WV
-        u = WV[_U]
+        W = self.W
+        u = W[_U, :nv]
         acc = self._implicit_acceleration if self.implicit else pin.aba
         self._stage_args = [
-            (acc, model, datas[0], WQ[0], WV[_V], u),
-            (acc, model, datas[1], WQ[1], WV[_V2], u),
-            (acc, model, datas[2], WQ[2], WV[_V3], u),
-            (acc, model, datas[3], WQ[3], WV[_V4], u),
+            (acc, model, datas[0], W[_Q, :nq], W[_V, :nv], u),
+            (acc, model, datas[1], W[_Q2, :nq], W[_V2, :nv], u),
+            (acc, model, datas[2], W[_Q3, :nq], W[_V3, :nv], u),
+            (acc, model, datas[3], W[_Q4, :nq], W[_V4, :nv], u),
         ]
         self._a = np.zeros(nv)
         self._crba, self._nle = pin.crba, pin.nonLinearEffects
+        self._rk4 = self._build_rk4()
+        if substeps == 1:  # one RK4 step per period: the period's step is the RK4 step itself
+            self.step = self._rk4  # type: ignore[method-assign,assignment]
 
     def metadata(self) -> dict[str, Any]:
         """What the run's metadata records about the plant step."""
@@ -334,50 +339,49 @@ class PlantIntegrator:
 
     def step(self, q: FloatArray, v: FloatArray, tau: FloatArray, t: float, k: int) -> tuple[FloatArray, FloatArray]:
         """Advance ``(q, v)`` over control period ``k`` (starting at time t [s]) with ``tau`` held; new arrays."""
+        rk4 = self._rk4
         for j in range(self.substeps):
-            q, v = self._rk4(q, v, tau, t + j * self.hs, k * self.substeps + j)
+            q, v = rk4(q, v, tau, t + j * self.hs, k * self.substeps + j)
         return q, v
 
-    def _rk4(self, q: FloatArray, v: FloatArray, tau: FloatArray, ts: float, g: int) -> tuple[FloatArray, FloatArray]:
-        # The one RK4 step: ABA at (q, v), (q2, v2), (q3, v3), (q4, v4) at ts, ts + hs/2, ts + hs/2, ts + hs,
-        # with the disturbance at those times; stage arithmetic in the compiled helpers above.
-        WQ, WV, cfg, grid = self.WQ, self.WV, self.cfg, self.grid
-        (aba, model, d1, _, _, u), (_, _, d2, q2r, v2r, _), (_, _, d3, q3r, v3r, _), (_, _, d4, q4r, v4r, _) = (
+    def _build_rk4(self) -> Callable[[FloatArray, FloatArray, FloatArray, float, int], tuple[FloatArray, FloatArray]]:
+        """The one RK4 step as a closure (its many constants as closure cells: the hot path's cheapest form)."""
+        W, grid, dist = self.W, self.grid, self.dist
+        nv = self.plant.nv
+        (acc, model, d1, _, _, u), (_, _, d2, q2r, v2r, _), (_, _, d3, q3r, v3r, _), (_, _, d4, q4r, v4r, _) = (
             self._stage_args
         )
-        euclid = self.euclid
-        if grid is not None:
-            _begin(WQ, WV, q, v, tau, grid[0], grid[1], g, cfg)
-            a = aba(model, d1, q, v, u)
-            _stage(WQ, WV, a, 1, cfg, True)
-            if not euclid:
-                q2r[:] = self.integ(q, WV[_TAN])
-            a = aba(model, d2, q2r, v2r, u)
-            _stage(WQ, WV, a, 2, cfg, True)
-            if not euclid:
-                q3r[:] = self.integ(q, WV[_TAN])
-            a = aba(model, d3, q3r, v3r, u)
-            _stage(WQ, WV, a, 3, cfg, True)
-            if not euclid:
-                q4r[:] = self.integ(q, WV[_TAN])
-            a = aba(model, d4, q4r, v4r, u)
-        else:  # state-dependent disturbance: evaluated in Python at each stage state
-            dist, half, hs = self.dist, 0.5 * self.hs, self.hs
-            WV[_D1] = dist(ts, q, v)  # type: ignore[misc]
-            _begin(WQ, WV, q, v, tau, self._no_grid, self._no_grid, -1, cfg)
-            a = aba(model, d1, q, v, u)
-            for stage, (qr_, vr_, dd, drow, tt) in enumerate(
-                ((q2r, v2r, d2, _DM, ts + half), (q3r, v3r, d3, _DM, ts + half), (q4r, v4r, d4, _D4, ts + hs)), 1
-            ):
-                _stage(WQ, WV, a, stage, cfg, False)
+        euclid, integ, empty = self.euclid, self.integ, np.empty
+        tan = W[_TAN, :nv]
+        D, DM = (grid[0], grid[1]) if grid is not None else (self._no_grid, self._no_grid)
+        half, hs = 0.5 * self.hs, self.hs
+        dist_rows = (_DM, _DM, _D4)
+        stage_times = (half, half, hs)
+        stage_rows = ((q2r, v2r, d2), (q3r, v3r, d3), (q4r, v4r, d4))
+
+        def rk4(q: FloatArray, v: FloatArray, tau: FloatArray, ts: float, g: int) -> tuple[FloatArray, FloatArray]:
+            # ABA (or the implicit-friction acceleration) at (q, v), (q2, v2), (q3, v3), (q4, v4), i.e. at ts,
+            # ts + hs/2, ts + hs/2, ts + hs, with the disturbance at those times; arithmetic in compiled helpers.
+            if grid is not None:
+                _begin(W, q, v, tau, D, DM, g)
+            else:  # state-dependent disturbance: evaluated in Python at each stage state
+                W[_D1, :nv] = dist(ts, q, v)  # type: ignore[misc]
+                _begin(W, q, v, tau, D, DM, -1)
+            a = acc(model, d1, q, v, u)
+            for stage in (1, 2, 3):
+                qs, vs, data = stage_rows[stage - 1]
+                _stage(W, a, stage, grid is not None)
                 if not euclid:
-                    qr_[:] = self.integ(q, WV[_TAN])
-                WV[drow] = dist(tt, qr_, vr_)  # type: ignore[misc]
-                _stage_torque(WV, stage, cfg)
-                a = aba(model, dd, qr_, vr_, u)
-        qn = np.empty_like(q) if euclid else np.empty_like(v)
-        vn = np.empty_like(v)
-        _final(WQ, WV, a, cfg, qn, vn)
-        if not euclid:
-            qn = self.integ(q, qn)
-        return qn, vn
+                    qs[:] = integ(q, tan)
+                if grid is None:
+                    W[dist_rows[stage - 1], :nv] = dist(ts + stage_times[stage - 1], qs, vs)  # type: ignore[misc]
+                    _stage_torque(W, stage)
+                a = acc(model, data, qs, vs, u)
+            qn = empty(q.shape) if euclid else empty(v.shape)
+            vn = empty(v.shape)
+            _final(W, a, qn, vn)
+            if not euclid:
+                qn = integ(q, qn)
+            return qn, vn
+
+        return rk4

@@ -352,7 +352,7 @@ class OustaloupOperator(FractionalOperator):
 
         Kind OPERATOR_OUSTALOUP; ``arrays`` = (coefficients (3, n_states + 1): decay rates e (padded),
         output weights, Riemann–Liouville flag; the operator's own buffer (n_states + 1, channels),
-        updated in place; its Caputo offset x0 (channels,)); ``on_step`` counts the sample. None for a
+        updated in place; its Caputo offset x0 (channels,); its sample count (1,), advanced in place). None for a
         subclass that changes :meth:`step_unchecked` or :meth:`reset`.
         """
         if not behaviour_unchanged(self, OustaloupOperator, ("step_unchecked", "reset")):
@@ -360,12 +360,20 @@ class OustaloupOperator(FractionalOperator):
         return CompiledPart(
             _compiled.OPERATOR_OUSTALOUP,
             np.zeros((0, self._channels)),
-            arrays=(self._coef, self._buf, self._x0),
-            on_step=self._count_sample,
+            arrays=(self._coef, self._buf, self._x0, self._count),
         )
 
-    def _count_sample(self) -> None:
-        self._n += 1
+    # The sample count lives in a one-element array that a compiled step advances in place.
+    @property
+    def _n(self) -> int:
+        return int(self._count[0])
+
+    @_n.setter
+    def _n(self, value: int) -> None:
+        count = self.__dict__.get("_count")
+        if count is None:  # first set by FractionalOperator.__init__
+            count = self._count = np.zeros(1, dtype=np.int64)
+        count[0] = value
 
     def reset(self) -> None:
         """Return to rest."""
