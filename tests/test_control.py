@@ -27,7 +27,7 @@ from fnftsm.metrics import first_reach_time, rmse
 from fnftsm.reference import PaperReference, SinusoidReference
 from fnftsm.simulation import simulate
 
-PAPER_Q0 = [0.0, 1.0]  # [q1, q2] from the paper's [q1 q1' q2 q2'] = [0 3 1 0] (numerics §6)
+PAPER_Q0 = [0.0, 1.0]  # [q1, q2] from the paper's [q1 q1' q2 q2'] = [0 3 1 0] (docs/theory.md)
 PAPER_V0 = [3.0, 0.0]
 
 
@@ -63,7 +63,7 @@ def test_fractional_surface_by_hand():
 
 
 def test_paper_literal_sign_variant():
-    """paper_literal=True multiplies the terminal-derivative term by sign(e) (numerics §6)."""
+    """paper_literal=True multiplies the terminal-derivative term by sign(e) (docs/theory.md)."""
     mk = lambda lit: FractionalNFTSMSurface(  # noqa: E731
         1,
         derivative(0.1, 1e-3, scheme="gl", channels=1),
@@ -188,7 +188,7 @@ def test_gl_method1_override_really_diverges(two_link):
 
 
 def test_band_limited_default_passes_and_wide_band_fails(two_link):
-    """At 1 kHz the default band is stable (factor <= 1); a 100 rad/s corner is refused (numerics §3: it diverges)."""
+    """At 1 kHz the default band is stable (factor <= 1); a 100 rad/s corner is refused (it diverges)."""
     c = method1(two_link, 1e-3)
     # the band is chosen for dt a w_h^0.9 = 1; the first-order-hold operator weighs u_n slightly less than w_h^0.9
     assert 0.95 < c.per_step_factor() <= 1.0
@@ -209,7 +209,7 @@ def test_ctc_stability_check(two_link):
 )
 @pytest.mark.parametrize("mode", ["sampled", "continuous"])
 def test_paper_methods_converge(two_link, factory, reach_max, rmse_max, mode):
-    """Each method converges on the paper case; bounds are ~1.3x numerics §5 (sampled method 2 chatters more)."""
+    """Each method converges on the paper case; bounds are ~1.3x the measured figures (sampled method 2 chatters more)."""
     ctrl = factory(two_link, 1e-3 if mode == "sampled" else None)
     r = paper_run(two_link, ctrl, mode=mode)
     assert np.all(first_reach_time(r, 0.01) < reach_max)
@@ -327,7 +327,7 @@ def test_inverse_inertia_observer_refuses_per_joint_gains():
 
 
 def test_caputo_semantics_converge_slower(two_link):
-    """Caputo operators (no RL kick) leave |e1| ~ 0.017 rad at t = 4 s (numerics §4); RL is done by 0.5 s."""
+    """Caputo operators (no RL kick) leave |e1| ~ 0.017 rad at t = 4 s (docs/theory.md); RL is done by 0.5 s."""
     rl = paper_run(two_link, method1(two_link, None), mode="continuous", duration=4.0)
     caputo = paper_run(two_link, method1(two_link, None, semantics="caputo"), mode="continuous", duration=4.0)
     assert abs(rl.e[-1, 0]) < 1e-3

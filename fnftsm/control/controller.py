@@ -193,7 +193,7 @@ class Controller(ABC):
         return 0.0
 
     def per_step_factor(self) -> float:
-        """``dt * velocity_gain()``: the sampled loop diverges when it reaches 2 (numerics §3)."""
+        """``dt * velocity_gain()``: the sampled loop diverges when it reaches 2 (docs/theory.md)."""
         return 0.0 if self.dt is None else self.dt * self.velocity_gain()
 
     allow_unstable: bool = False
@@ -237,7 +237,7 @@ class SlidingModeController(Controller):
     come from the nominal ``robot``.
 
     On construction with a period ``dt`` the sampled-data stability condition of
-    ``numerics.md`` §3 is checked: the loop's per-step velocity factor
+    ``docs/theory.md`` ("Why method 1 needs a band-limited operator") is checked: the loop's per-step velocity factor
     ``dt * a * g`` (g: weight of the newest sample in the D^(1-alpha) operator) must be below 2.
     Otherwise :class:`StabilityError` explains what would make it stable; ``allow_unstable=True``
     runs it anyway, with a :class:`StabilityOverrideWarning`.
@@ -328,7 +328,7 @@ class SlidingModeController(Controller):
         return 0.0
 
     def check_stability(self) -> None:
-        """Raise :class:`StabilityError` when the sampled loop cannot be stable (numerics §3)."""
+        """Raise :class:`StabilityError` when the sampled loop cannot be stable (docs/theory.md)."""
         if self.dt is None:
             return
         rho = self.per_step_factor()
@@ -353,7 +353,8 @@ class SlidingModeController(Controller):
         msg = (
             f"{self.name}: the sampled loop cannot be stable at dt = {self.dt:g} s: the D^{one_minus_alpha:g} operator "
             f"({scheme}) weighs the newest sample by g = {g:.4g}, so the per-step velocity factor dt * a * g = "
-            f"{self.dt:g} * {a:g} * {g:.4g} = {rho:.3g} is >= {STABILITY_LIMIT:g} (numerics §3: the term a e' inside "
+            f"{self.dt:g} * {a:g} * {g:.4g} = {rho:.3g} is >= {STABILITY_LIMIT:g} (docs/theory.md, 'Why method 1 "
+            f"needs a band-limited operator': the term a e' inside "
             f"D^(1-alpha) is a velocity feedback of gain a g). To make it stable, use a band-limited operator, "
             f"scheme='oustaloup' with upper corner w_h <= {w_h:.3g} rad/s (per-step factor about 1 at this dt), or "
             f"{period}, or lower a; allow_unstable=True runs it anyway."

@@ -4,13 +4,14 @@ Every quantity the paper leaves open is an explicit parameter with a documented 
 
 - observer gain ``c = 50`` [1/s] (momentum form; the paper gives no value),
 - fractional operators: ``scheme="oustaloup"`` (the paper used FOMCON), order ``N = 5``,
-  Riemann–Liouville semantics (what FOMCON's filters started at rest compute; numerics §4),
+  Riemann–Liouville semantics (what FOMCON's filters started at rest compute; docs/theory.md,
+  "Initial-value semantics"),
 - band of the D^(1-alpha) operator: FOMCON's default ``(1e-3, 1e3)`` rad/s in continuous time
   (``dt=None``); in sampled data the widest band whose per-step factor ``dt a w_h^(1-alpha)`` is 1,
   i.e. ``w_h = (1 / (dt a))^(1 / (1 - alpha))`` (22.8 rad/s at 1 kHz with a = 60), shrunk until the
   built operator's per-step factor is 1 (2.0 rad/s for the refined filter, whose high-frequency gain
   is about ten times larger), because a wider
-  one cannot be stable (numerics §3),
+  one cannot be stable (docs/theory.md),
 - band of the D^alpha operator (in s, no stability issue): ``(1e-3, 1e3)`` rad/s, limited to
   0.9 of the Nyquist frequency.
 """
@@ -198,12 +199,13 @@ def method1(
         observer: ``"momentum"``, ``"inverse_inertia"``, ``"none"`` or an observer object.
         scheme: fractional operator realization for sampled data: ``"oustaloup"``, ``"soe"``,
             ``"l1"`` or ``"gl"`` (continuous time always uses Oustaloup filters).
-        semantics: ``"rl"`` or ``"caputo"`` initial-value semantics (numerics §4).
+        semantics: ``"rl"`` or ``"caputo"`` initial-value semantics (docs/theory.md).
         band: Oustaloup band of D^(1-alpha) [rad/s] (default: see the module docstring).
         surface_band: Oustaloup band of D^alpha [rad/s].
         oustaloup_order: Oustaloup order N (2N + 1 poles and zeros).
         refined: use FOMCON's refined Oustaloup filter.
-        paper_literal: keep the paper's extra sign(e) factor (numerics §6); default: correct derivative.
+        paper_literal: keep the paper's extra sign(e) factor (docs/theory.md, "The paper's typo"); default:
+            the correct derivative.
         torque_limit: effort limit [N m] or None.
         allow_unstable: override the sampled-data stability check.
         name: display name.
