@@ -209,7 +209,7 @@ def test_ctc_stability_check(two_link):
 )
 @pytest.mark.parametrize("mode", ["sampled", "continuous"])
 def test_paper_methods_converge(two_link, factory, reach_max, rmse_max, mode):
-    """Each method converges on the paper case; bounds are ~1.3x the measured figures (sampled method 2 chatters more)."""
+    """Each method converges on the paper case; bounds are ~1.3x measured ones (sampled method 2 chatters more)."""
     ctrl = factory(two_link, 1e-3 if mode == "sampled" else None)
     r = paper_run(two_link, ctrl, mode=mode)
     assert np.all(first_reach_time(r, 0.01) < reach_max)
