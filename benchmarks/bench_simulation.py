@@ -32,11 +32,12 @@ from fnftsm.simulation import simulate
 
 
 def best_of(fn, repeat: int) -> float:
+    # CPU time of this process: on a shared machine it is far less disturbed by other processes than wall time
     best = math.inf
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t)
+        best = min(best, time.process_time() - t)
     return best
 
 

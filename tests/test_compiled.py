@@ -203,3 +203,15 @@ def test_develop_recipe_example_runs():
     namespace: dict[str, object] = {}
     exec(compile(match.group(1), str(DOCS), "exec"), namespace)
     assert namespace["fast"].path == "compiled"  # type: ignore[attr-defined]
+
+
+def test_paper_methods_and_boundary_layer_run_compiled(two_link):
+    """Methods 1, 2, 3 and the boundary-layer SMC run compiled by default; fast=False runs the parts."""
+    from fnftsm.control import boundary_layer_smc, method2, method3
+
+    for make in (method1, method2, method3, boundary_layer_smc):
+        assert make(two_link, DT).path == "compiled", make.__name__
+        assert make(two_link, DT, fast=False).describe()["path"] == "composed"
+    # the inverse-inertia observer has no compiled form: composed, and describe() names it
+    ctrl = method1(two_link, DT, observer="inverse_inertia")
+    assert ctrl.path == "composed" and "InverseInertiaObserver" in ctrl.describe()["path_reason"]
