@@ -285,7 +285,6 @@ class SlidingModeController(Controller):
                 raise ParameterError(f"the {what} is built for {part.nv} joints; the robot has nv = {robot.nv}")
         self.name = name
         self.allow_unstable = bool(allow_unstable)
-        self._fractional = isinstance(surface, FractionalNFTSMSurface)
         self.signal_names = ("tau_cmd", "tau_hat", "s", "u", *surface.signal_names)
         self.check_stability()
         # The compiled step, assembled from the parts' compiled forms (None: a part has none).
