@@ -155,6 +155,33 @@ def _friction_potential(w: Any, v: Any, A: Any, f: Any, fr: Any, fk: int, vc: fl
 
 
 @numba.njit(cache=True)
+def _spd_solve(H: Any, g: Any) -> Any:  # pragma: no cover
+    """Solve H x = g for a small symmetric positive-definite H by Cholesky (H is overwritten)."""
+    n = g.shape[0]
+    for j in range(n):
+        d = H[j, j]
+        for k in range(j):
+            d -= H[j, k] * H[j, k]
+        d = math.sqrt(d)
+        H[j, j] = d
+        for i in range(j + 1, n):
+            x = H[i, j]
+            for k in range(j):
+                x -= H[i, k] * H[j, k]
+            H[i, j] = x / d
+    x = g.copy()
+    for i in range(n):  # L y = g
+        for k in range(i):
+            x[i] -= H[i, k] * x[k]
+        x[i] /= H[i, i]
+    for i in range(n - 1, -1, -1):  # L^T x = y
+        for k in range(i + 1, n):
+            x[i] -= H[k, i] * x[k]
+        x[i] /= H[i, i]
+    return x
+
+
+@numba.njit(cache=True)
 def _implicit_friction(
     M: Any, v: Any, f: Any, c: float, fr: Any, fk: int, vc: float, out: Any
 ) -> int:  # pragma: no cover
@@ -184,7 +211,9 @@ def _implicit_friction(
                 H[i, j] = A[i, j]
             g[i] = gi
             H[i, i] += fr[0, i] + (fr[1, i] / vc * (1.0 - th * th) if fk == 2 else 0.0)
-        dw = -np.linalg.solve(H, g)
+        dw = _spd_solve(H, g)
+        for i in range(n):
+            dw[i] = -dw[i]
         size = np.max(np.abs(dw))
         scale = 1.0 + np.max(np.abs(w))
         if size <= 1e-14 * scale:
