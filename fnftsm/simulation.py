@@ -470,7 +470,7 @@ class _Stop(Exception):
 
 
 def _simulate_continuous(run: _Run, log_dt: float, method: str, rtol: float, atol: float) -> Result:
-    plant, ctrl, reference, dist, lim = run.plant, run.ctrl, run.reference, run.dist, run.lim
+    plant, ctrl, reference = run.plant, run.ctrl, run.reference
     duration, t0, q_init, v_init = run.duration, run.t0, run.q0, run.v0
     max_speed, progress, meta = run.max_speed, run.progress, run.meta
     from scipy.integrate import solve_ivp
@@ -478,7 +478,6 @@ def _simulate_continuous(run: _Run, log_dt: float, method: str, rtol: float, ato
     nv = plant.nv
     euclid = plant.is_euclidean
     cfg = plant.configuration
-    fd = plant.forward_dynamics_unchecked
 
     def ref_at(t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         qr, vr, ar = reference.evaluate(t)
@@ -490,21 +489,11 @@ def _simulate_continuous(run: _Run, log_dt: float, method: str, rtol: float, ato
     y0 = np.concatenate([theta0, v_init, xc0])
     t_end = t0 + duration
     bar = _Progress(100, progress, f"simulate {ctrl.name} (continuous)")
-    calls = [0]
-
-    def rhs(t: float, y: FloatArray) -> FloatArray:
-        calls[0] += 1
-        theta, v, xc = y[:nv], y[nv : 2 * nv], y[2 * nv :]
-        q = theta if euclid else cfg(theta)
-        tau, dxc = ctrl.cont_step(t, xc, q, v, ref_at(t))
-        if lim is not None:
-            tau = np.clip(tau, -lim, lim)
-        a = fd(q, v, tau + dist(t, q, v))
-        if not math.isfinite(float(a.sum()) + float(tau.sum())):
-            raise _Stop(t, y.copy(), "the state or the torque became non-finite (NaN or inf)")
-        if progress and calls[0] % 2000 == 0:
-            bar.update(int(100 * (t - t0) / duration))
-        return np.concatenate([v, a, dxc])
+    # Batched: the solver hands the right-hand side all columns of a finite-difference Jacobian at once
+    # (vectorized=True) and the log is computed in one pass; state by state is the reference form.
+    batched = bool(getattr(ctrl, "cont_fast", True)) and ctrl.cont_batchable
+    meta["continuous_evaluation"] = "batched" if batched else "state by state"
+    rhs, calls = (_batched_rhs if batched else _single_rhs)(run, ref_at, bar)
 
     def too_fast(t: float, y: FloatArray) -> float:
         return max_speed - float(np.max(np.abs(y[nv : 2 * nv])))
@@ -517,7 +506,17 @@ def _simulate_continuous(run: _Run, log_dt: float, method: str, rtol: float, ato
 
     def integrate(t_stop: float, te: FloatArray) -> Any:
         with np.errstate(over="ignore", invalid="ignore"):
-            return solve_ivp(rhs, (t0, t_stop), y0, method=method, t_eval=te, rtol=rtol, atol=atol, events=too_fast)
+            return solve_ivp(
+                rhs,
+                (t0, t_stop),
+                y0,
+                method=method,
+                t_eval=te,
+                rtol=rtol,
+                atol=atol,
+                events=too_fast,
+                vectorized=batched,
+            )
 
     wall = _time.perf_counter()
     try:
@@ -551,42 +550,18 @@ def _simulate_continuous(run: _Run, log_dt: float, method: str, rtol: float, ato
     bar.close()
     meta["wall_time_s"] = _time.perf_counter() - wall
     meta["rhs_calls"] = calls[0]
+    meta["rhs_batches"] = calls[1]
     T = np.concatenate(times)
     Y = np.concatenate(states, axis=1).T
+    with np.errstate(over="ignore", invalid="ignore"):  # samples past a divergence may overflow
+        log = (_log_batched if batched else _log_single)(run, T, Y, ref_at)
     m = T.size
-    nq = plant.nq
-    Q = np.zeros((m, nq))
+    Q, TAU, TAUC, QR, VR, AR, E, TD, TH, S, extra = (log[k_] for k_ in _LOG_KEYS)
     V = Y[:, nv : 2 * nv].copy() if m else np.zeros((0, nv))
-    TAU = np.zeros((m, nv))
-    TAUC = np.zeros((m, nv))
-    QR = np.zeros((m, nq))
-    VR = np.zeros((m, nv))
-    AR = np.zeros((m, nv))
-    E = np.zeros((m, nv))
-    TD = np.zeros((m, nv))
-    TH = np.zeros((m, nv))
-    S = np.zeros((m, nv))
-    extra: dict[str, FloatArray] = {}
-    for k in range(m):
-        theta, v, xc = Y[k, :nv], Y[k, nv : 2 * nv], Y[k, 2 * nv :]
-        q = theta.copy() if euclid else cfg(theta)
-        ref = ref_at(T[k])
-        tau, _ = ctrl.cont_step(T[k], xc, q, v, ref)
-        TAUC[k] = ctrl.signals.get("tau_cmd", tau)
-        Q[k], TAU[k], QR[k], VR[k], AR[k] = q, tau, ref[0], ref[1], ref[2]
-        E[k] = plant.difference_unchecked(q, ref[0])
-        TD[k] = dist(T[k], q, v)
-        sig = ctrl.signals
-        TH[k] = sig.get("tau_hat", 0.0)
-        S[k] = sig.get("s", 0.0)
-        for key in ("dalpha_e", "bracket", "u"):
-            if key in sig:
-                extra.setdefault(key, np.zeros((m, nv)))[k] = sig[key]
-        if failure is None:
-            why = _diverged(q, v, tau, max_speed, plant)
-            if why is not None:
-                failure, m, t_fail, y_fail = why, k + 1, float(T[k]), Y[k]
-                break
+    if failure is None:
+        k_bad = _first_divergence(Q, V, TAU, max_speed, plant)
+        if k_bad is not None:
+            failure, m, t_fail, y_fail = k_bad[1], k_bad[0] + 1, float(T[k_bad[0]]), Y[k_bad[0]]
     cut = slice(0, m)
     result = Result(
         t=T[cut],
@@ -611,3 +586,165 @@ def _simulate_continuous(run: _Run, log_dt: float, method: str, rtol: float, ato
         vf = vf_arr.tolist()
         raise SimulationDiverged(t_fail, failure, qf, vf, result)
     return result
+
+
+_LOG_KEYS = ("q", "tau", "tau_cmd", "q_ref", "v_ref", "a_ref", "e", "tau_dist", "tau_hat", "s", "extra")
+_EXTRA_SIGNALS = ("dalpha_e", "bracket", "u")
+
+
+def _single_rhs(run: _Run, ref_at: Callable[[float], Any], bar: _Progress) -> tuple[Any, list[int]]:
+    """The reference right-hand side: one state per call through ``cont_step``; counters [states, calls]."""
+    plant, ctrl, dist, lim, progress = run.plant, run.ctrl, run.dist, run.lim, run.progress
+    nv, euclid, cfg, fd = plant.nv, plant.is_euclidean, plant.configuration, plant.forward_dynamics_unchecked
+    t0, duration = run.t0, run.duration
+    calls = [0, 0]
+
+    def rhs(t: float, y: FloatArray) -> FloatArray:
+        calls[0] += 1
+        calls[1] += 1
+        theta, v, xc = y[:nv], y[nv : 2 * nv], y[2 * nv :]
+        q = theta if euclid else cfg(theta)
+        tau, dxc = ctrl.cont_step(t, xc, q, v, ref_at(t))
+        if lim is not None:
+            tau = np.clip(tau, -lim, lim)
+        a = fd(q, v, tau + dist(t, q, v))
+        if not math.isfinite(float(a.sum()) + float(tau.sum())):
+            raise _Stop(t, y.copy(), "the state or the torque became non-finite (NaN or inf)")
+        if progress and calls[0] % 2000 == 0:
+            bar.update(int(100 * (t - t0) / duration))
+        return np.concatenate([v, a, dxc])
+
+    return rhs, calls
+
+
+def _batched_rhs(run: _Run, ref_at: Callable[[float], Any], bar: _Progress) -> tuple[Any, list[int]]:
+    """The right-hand side at k states at once, y of shape (n, k) (``solve_ivp(vectorized=True)``).
+
+    A finite-difference Jacobian of the paper case asks for 52 states at one time in one call. The
+    controller evaluates them with one pass of its composed law (``cont_step_many``); the nominal
+    model's M0, C0, G0 and a state-dependent disturbance are computed once per distinct (q, v): the
+    columns that perturb controller states share the base point's. The plant's ABA runs per column.
+    """
+    plant, ctrl, dist, lim, progress = run.plant, run.ctrl, run.dist, run.lim, run.progress
+    nv, euclid, cfg, fd = plant.nv, plant.is_euclidean, plant.configuration, plant.forward_dynamics_unchecked
+    t0, duration = run.t0, run.duration
+    from fnftsm.control._continuous import unique_rows
+
+    calls = [0, 0]
+    single, _ = _single_rhs(run, ref_at, bar)
+
+    def rhs(t: float, y: FloatArray) -> FloatArray:
+        if y.shape[1] == 1:  # the solver's own steps: one state, the reference form is the cheapest
+            calls[0] += 1
+            calls[1] += 1
+            return single(t, y[:, 0])[:, None]
+        Y = np.ascontiguousarray(y.T)  # (k, n): one state per row
+        k, n = Y.shape
+        before = calls[0]
+        calls[0] += k
+        calls[1] += 1
+        theta, v, xc = Y[:, :nv], Y[:, nv : 2 * nv], Y[:, 2 * nv :]
+        q = theta if euclid else np.array([cfg(row) for row in theta])
+        tau, dxc = ctrl.cont_step_many(t, xc, q, v, ref_at(t))
+        if lim is not None:
+            tau = np.clip(tau, -lim, lim)
+        if dist.time_only:
+            tau_in = tau + dist(t, q[0], v[0])
+        else:
+            first, inv = unique_rows(q, v)
+            tau_in = tau + np.array([dist(t, q[j], v[j]) for j in first])[inv]
+        out = np.empty((k, n))
+        out[:, :nv] = v
+        for j in range(k):
+            out[j, nv : 2 * nv] = fd(q[j], v[j], tau_in[j])
+        out[:, 2 * nv :] = dxc
+        if not math.isfinite(float(out[:, nv : 2 * nv].sum()) + float(tau.sum())):
+            bad = ~(np.isfinite(out[:, nv : 2 * nv]).all(axis=1) & np.isfinite(tau).all(axis=1))
+            j = int(np.argmax(bad))
+            raise _Stop(t, Y[j].copy(), "the state or the torque became non-finite (NaN or inf)")
+        if progress and calls[0] // 2000 > before // 2000:
+            bar.update(int(100 * (t - t0) / duration))
+        return out.T
+
+    return rhs, calls
+
+
+def _log_single(run: _Run, T: FloatArray, Y: FloatArray, ref_at: Callable[[float], Any]) -> dict[str, Any]:
+    """The logged signals, re-running ``cont_step`` at each sample (the reference form)."""
+    plant, ctrl, dist = run.plant, run.ctrl, run.dist
+    nv, nq, euclid, cfg = plant.nv, plant.nq, plant.is_euclidean, plant.configuration
+    m = T.size
+    out: dict[str, Any] = {key: np.zeros((m, nq if key in ("q", "q_ref") else nv)) for key in _LOG_KEYS[:-1]}
+    extra: dict[str, FloatArray] = {}
+    for k in range(m):
+        theta, v, xc = Y[k, :nv], Y[k, nv : 2 * nv], Y[k, 2 * nv :]
+        q = theta.copy() if euclid else cfg(theta)
+        ref = ref_at(T[k])
+        tau, _ = ctrl.cont_step(T[k], xc, q, v, ref)
+        sig = ctrl.signals
+        out["tau_cmd"][k] = sig.get("tau_cmd", tau)
+        out["q"][k], out["tau"][k], out["q_ref"][k], out["v_ref"][k], out["a_ref"][k] = q, tau, ref[0], ref[1], ref[2]
+        out["e"][k] = plant.difference_unchecked(q, ref[0])
+        out["tau_dist"][k] = dist(T[k], q, v)
+        out["tau_hat"][k] = sig.get("tau_hat", 0.0)
+        out["s"][k] = sig.get("s", 0.0)
+        for key in _EXTRA_SIGNALS:
+            if key in sig:
+                extra.setdefault(key, np.zeros((m, nv)))[k] = sig[key]
+    out["extra"] = extra
+    return out
+
+
+def _log_batched(run: _Run, T: FloatArray, Y: FloatArray, ref_at: Callable[[float], Any]) -> dict[str, Any]:
+    """The logged signals in one pass over all samples (``cont_step_many``, ``evaluate_many``)."""
+    plant, ctrl, dist, reference = run.plant, run.ctrl, run.dist, run.reference
+    nv, euclid, cfg = plant.nv, plant.is_euclidean, plant.configuration
+    m = T.size
+    if m == 0:
+        return _log_single(run, T, Y, ref_at)
+    theta, V, X = Y[:, :nv], Y[:, nv : 2 * nv], Y[:, 2 * nv :]
+    Q = theta.copy() if euclid else np.array([cfg(row) for row in theta])
+    QR, VR, AR = reference.evaluate_many(T)
+    if not euclid:
+        QR = np.array([cfg(row) for row in QR])
+    tau, _ = ctrl.cont_step_many(T, np.ascontiguousarray(X), Q, V, (QR, VR, AR))
+    sig = ctrl.signals
+    zero = np.zeros((m, nv))
+    if euclid:
+        E = QR - Q
+    else:
+        E = np.array([plant.difference_unchecked(Q[k], QR[k]) for k in range(m)])
+    if dist.time_only:
+        TD = np.asarray(dist.evaluate_many(T), dtype=np.float64)
+    else:
+        TD = np.array([dist(float(T[k]), Q[k], V[k]) for k in range(m)])
+    return {
+        "q": Q,
+        "tau": tau,
+        "tau_cmd": np.asarray(sig.get("tau_cmd", tau)),
+        "q_ref": QR,
+        "v_ref": VR,
+        "a_ref": AR,
+        "e": E,
+        "tau_dist": TD,
+        "tau_hat": np.broadcast_to(sig.get("tau_hat", zero), (m, nv)).copy(),
+        "s": np.broadcast_to(sig.get("s", zero), (m, nv)).copy(),
+        "extra": {key: np.asarray(sig[key]) for key in _EXTRA_SIGNALS if key in sig},
+    }
+
+
+def _first_divergence(
+    Q: FloatArray, V: FloatArray, TAU: FloatArray, max_speed: float, robot: RobotModel
+) -> tuple[int, str] | None:
+    """The first logged sample that fails :func:`_diverged` and its reason, or None."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        suspect = ~(np.isfinite(Q.sum(axis=1)) & np.isfinite(V.sum(axis=1)) & np.isfinite(TAU.sum(axis=1)))
+        if V.size:
+            suspect |= np.abs(V).max(axis=1) > max_speed
+        if robot.is_euclidean and Q.size:
+            suspect |= np.abs(Q).max(axis=1) > MAX_COORDINATE
+    for k in np.flatnonzero(suspect):
+        why = _diverged(Q[k], V[k], TAU[k], max_speed, robot)
+        if why is not None:
+            return int(k), why
+    return None

@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fnftsm._validation import as_vector, per_joint
+from fnftsm.control._continuous import batch_ready, matvec, nominal_dynamics
 from fnftsm.control.observers import DisturbanceObserver, NullObserver
 from fnftsm.control.reaching import ReachingLaw
 from fnftsm.control.surfaces import FractionalNFTSMSurface, LinearSurface, SlidingSurface
@@ -125,6 +126,35 @@ class Controller(ABC):
         """Effort and state derivative ``(tau, dx/dt)`` at time t (no input checks: simulator hot path)."""
         raise ParameterError(f"{self.name} has no continuous-time form; use sampled-data simulation (mode='sampled')")
 
+    #: Continuous time: let the simulator evaluate batches of states at once (Jacobian columns, logged
+    #: samples) when :attr:`cont_batchable`; False evaluates them one by one through :meth:`cont_step`.
+    cont_fast: bool = True
+
+    @property
+    def cont_batchable(self) -> bool:
+        """Whether :meth:`cont_step_many` evaluates a batch in one pass (else it loops over :meth:`cont_step`)."""
+        return False
+
+    def cont_step_many(
+        self, t: float | FloatArray, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref
+    ) -> tuple[FloatArray, FloatArray]:
+        """:meth:`cont_step` at k states: x (k, n_states), q (k, nq), v (k, nv), ref rows (k or 1, ...).
+
+        ``t`` is one time or one per state (k,). Returns ``tau`` (k, nv) and ``dx/dt`` (k, n_states);
+        ``signals`` then holds (k, nv) arrays. This generic form calls :meth:`cont_step` per state.
+        """
+        k = x.shape[0]
+        ts = np.broadcast_to(np.asarray(t, dtype=np.float64), (k,))
+        refs = [np.broadcast_to(r, (k, np.shape(r)[-1])) for r in ref]
+        tau = np.empty((k, self.nv))
+        dx = np.empty((k, x.shape[1]))
+        rows: list[dict[str, FloatArray]] = []
+        for j in range(k):
+            tau[j], dx[j] = self.cont_step(float(ts[j]), x[j], q[j], v[j], (refs[0][j], refs[1][j], refs[2][j]))
+            rows.append({key: np.array(val, dtype=np.float64) for key, val in self.signals.items()})
+        self.signals = {key: np.stack([r[key] for r in rows]) for key in (rows[0] if rows else {})}
+        return tau, dx
+
     # -- stability
     def velocity_gain(self) -> float:
         """Largest linear gain from the velocity error to the acceleration correction [1/s] (0: none)."""
@@ -181,7 +211,9 @@ class SlidingModeController(Controller):
         allow_unstable: run a configuration that fails the stability check (expert override).
         name: display name.
         fast: use the compiled step of :mod:`fnftsm.control._fused` when the parts allow it and
-            numba is installed (same numbers as the composed parts; ``False`` forces the parts).
+            numba is installed (same numbers as the composed parts; ``False`` forces the parts). In
+            continuous time ``False`` also makes the simulator evaluate states one by one through
+            :meth:`cont_step` instead of in batches (:attr:`cont_fast`).
     """
 
     def __init__(
@@ -212,6 +244,7 @@ class SlidingModeController(Controller):
         from fnftsm.control._fused import fused_step_for
 
         self._fused = fused_step_for(self) if fast else None
+        self.cont_fast = bool(fast)  # continuous time: batched evaluations (False: state by state, the reference)
 
     # -- stability
     def velocity_gain(self) -> float:
@@ -315,6 +348,7 @@ class SlidingModeController(Controller):
         return slice(0, a), slice(a, b), slice(b, self.n_states)
 
     def _cont_init(self, t0: float, q0: FloatArray, v0: FloatArray, ref0: Ref) -> FloatArray:
+        self._batch_reason = batch_ready(self)  # checked once per run (parts may have been swapped)
         e0 = self.robot.difference_unchecked(q0, ref0[0])
         de0 = ref0[1] - v0
         xs = self.surface.cont_init(e0, de0)
@@ -330,27 +364,78 @@ class SlidingModeController(Controller):
     def cont_step(
         self, t: float, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref
     ) -> tuple[FloatArray, FloatArray]:
-        """Effort and controller-state derivative at time t."""
+        """Effort and controller-state derivative at time t (the reference form: one state)."""
         q_ref, v_ref, a_ref = ref
         e = self.robot.difference_unchecked(q, q_ref)
         de = v_ref - v
         M0, C0, G0 = self._dynamics(q, v)
+        tau, dx, self.signals = self.cont_law(x, e, de, a_ref, v, M0, C0, G0)
+        return tau, dx
+
+    def cont_law(
+        self,
+        x: FloatArray,
+        e: FloatArray,
+        de: FloatArray,
+        a_ref: FloatArray,
+        v: FloatArray,
+        M0: FloatArray,
+        C0: FloatArray,
+        G0: FloatArray,
+    ) -> tuple[FloatArray, FloatArray, dict[str, FloatArray]]:
+        """The composed continuous-time law from the parts: ``(tau, dx/dt, signals)``.
+
+        Every argument may carry leading batch axes (x (k, n_states), e (k, nv), M0 (k, nv, nv), ...):
+        one state for :meth:`cont_step`, k states for :meth:`cont_step_many`, with the same code.
+        """
         ss, sr, so = self._slices()
-        xs, xr, xo = x[ss], x[sr], x[so]
+        xs, xr, xo = x[..., ss], x[..., sr], x[..., so]
         s = self.surface.cont_value(xs, e, de)
         reach = self.reaching.cont_value(xr, s)
         u = self.surface.cont_control(xs, e, de, reach)
         tau_hat = self.observer.cont_estimate(xo, M0, v)
-        tau_cmd = M0 @ (a_ref + u) + C0 @ v + G0 - tau_hat
+        tau_cmd = matvec(M0, a_ref + u) + matvec(C0, v) + G0 - tau_hat
         tau = self._saturate(tau_cmd)
         dx = np.concatenate(
             [
                 self.surface.cont_derivative(xs, e, de, reach),
                 self.reaching.cont_derivative(xr, s),
                 self.observer.cont_derivative(xo, M0, C0, G0, v, tau),
-            ]
+            ],
+            axis=-1,
         )
-        self.signals = {"s": s, "tau_hat": tau_hat, "u": u, "e": e, "tau_cmd": tau_cmd, **self.surface.extra_signals()}
+        signals = {"s": s, "tau_hat": tau_hat, "u": u, "e": e, "tau_cmd": tau_cmd, **self.surface.extra_signals()}
+        return tau, dx, signals
+
+    @property
+    def cont_batchable(self) -> bool:
+        """True when every part is batch-capable and overrides none of its class's methods."""
+        self._batch_reason = batch_ready(self)
+        return self._batch_reason is None
+
+    def cont_step_many(
+        self, t: float | FloatArray, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref
+    ) -> tuple[FloatArray, FloatArray]:
+        """:meth:`cont_step` at k states in one pass of :meth:`cont_law` (see :meth:`Controller.cont_step_many`).
+
+        Pinocchio runs once per distinct configuration (M0, G0) and (configuration, velocity) (C0):
+        in a finite-difference Jacobian only the columns that perturb q or v need new calls.
+        """
+        reason = getattr(self, "_batch_reason", "unchecked")
+        if reason == "unchecked":
+            reason = None if self.cont_batchable else self._batch_reason
+        if reason is not None or x.shape[0] == 1:  # one state: cont_step needs fewer numpy calls
+            return super().cont_step_many(t, x, q, v, ref)
+        q_ref, v_ref, a_ref = ref
+        robot = self.robot
+        if robot.is_euclidean:
+            e = q_ref - q
+        else:
+            qr = np.broadcast_to(q_ref, q.shape)
+            e = np.array([robot.difference_unchecked(q[j], qr[j]) for j in range(q.shape[0])])
+        de = v_ref - v
+        M0, C0, G0 = nominal_dynamics(robot, q, v)
+        tau, dx, self.signals = self.cont_law(x, e, de, a_ref, v, M0, C0, G0)
         return tau, dx
 
     def params(self) -> dict[str, Any]:

@@ -11,6 +11,8 @@ and ``dM0/dt = C0 + C0^T``,
 gives ``tau_hat' = c (tau_d - tau_hat)`` exactly, needs no acceleration and no M0^-1.
 The paper's eq. (19) asks for ``dp/dt = L M0 q''``, which no p(q, q') satisfies with L = c I and
 configuration-dependent M0 unless the Mdot term is carried, as here.
+
+The continuous-time methods accept leading batch axes (v of shape (k, nv), M0 of shape (k, nv, nv)).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fnftsm._validation import per_joint
+from fnftsm.control._continuous import matvec, solve, tmatvec
 from fnftsm.errors import ParameterError
 
 FloatArray = NDArray[np.float64]
@@ -56,14 +59,14 @@ class DisturbanceObserver(ABC):
         return np.zeros(self.n_states * self.nv)
 
     def cont_estimate(self, x: FloatArray, M0: FloatArray, v: FloatArray) -> FloatArray:
-        """tau_hat from the continuous-time state."""
-        return np.zeros(self.nv)
+        """tau_hat from the continuous-time state (shape of v)."""
+        return np.zeros_like(v)
 
     def cont_derivative(
         self, x: FloatArray, M0: FloatArray, C0: FloatArray, G0: FloatArray, v: FloatArray, tau: FloatArray
     ) -> FloatArray:
-        """Time derivative of the continuous-time state."""
-        return np.zeros(0)
+        """Time derivative of the continuous-time state (same shape as x)."""
+        return np.zeros_like(x)
 
     @abstractmethod
     def params(self) -> dict[str, Any]:
@@ -148,13 +151,13 @@ class MomentumObserver(DisturbanceObserver):
 
     def cont_estimate(self, x: FloatArray, M0: FloatArray, v: FloatArray) -> FloatArray:
         """tau_hat = z + c M0 v."""
-        return x + self.c * (M0 @ v)
+        return x + self.c * matvec(M0, v)
 
     def cont_derivative(
         self, x: FloatArray, M0: FloatArray, C0: FloatArray, G0: FloatArray, v: FloatArray, tau: FloatArray
     ) -> FloatArray:
         """Z' = -c z + c (G0 - C0^T v - tau - c M0 v)."""
-        return -self.c * x + self.c * (G0 - C0.T @ v - tau - self.c * (M0 @ v))
+        return -self.c * x + self.c * (G0 - tmatvec(C0, v) - tau - self.c * matvec(M0, v))
 
     def params(self) -> dict[str, Any]:
         """Parameters."""
@@ -217,8 +220,8 @@ class InverseInertiaObserver(DisturbanceObserver):
 
     def _dz(self, z: FloatArray, M0: FloatArray, C0: FloatArray, G0: FloatArray, v: FloatArray, tau: FloatArray) -> Any:
         # z' = -L z + L (C0 v + G0 - tau - p), L = c M0^-1, p = c v
-        rhs = -z + C0 @ v + G0 - tau - self._c * v
-        return np.linalg.solve(M0, self._c * rhs)
+        rhs = -z + matvec(C0, v) + G0 - tau - self._c * v
+        return solve(M0, self._c * rhs)
 
     def cont_init(self, M0: FloatArray, v0: FloatArray) -> FloatArray:
         """Z(0) = -c v0."""

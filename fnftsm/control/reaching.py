@@ -2,7 +2,8 @@
 
 A reaching law returns ``R`` with ``ds/dt = -R``. The super-twisting laws carry the integral
 ``∫ k2 phi(s) dt`` as their state: sampled-data laws accumulate it with the control period,
-continuous-time use exposes it as a state for the simulator's integrator.
+continuous-time use exposes it as a state for the simulator's integrator. The continuous-time
+methods accept leading batch axes (s of shape (k, nv)).
 """
 
 from __future__ import annotations
@@ -41,8 +42,8 @@ class ReachingLaw(ABC):
         return self.value(s)
 
     def cont_derivative(self, x: FloatArray, s: FloatArray) -> FloatArray:
-        """Time derivative of the continuous-time state."""
-        return np.zeros(0)
+        """Time derivative of the continuous-time state (same shape as x)."""
+        return np.zeros_like(x)
 
     @property
     def integral(self) -> FloatArray:

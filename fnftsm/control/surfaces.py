@@ -8,7 +8,8 @@ returns the acceleration correction ``u`` of the control law ``tau = M0 (a_ref +
 Sampled-data use: ``reset()``, then per control period ``value(e, de)`` followed by
 ``control(e, de, R)`` (fractional surfaces step their operators there). Continuous-time use:
 ``n_states``, ``cont_init``, ``cont_value``, ``cont_control`` and ``cont_derivative`` expose the
-operator states for a simulator that integrates them together with the plant.
+operator states for a simulator that integrates them together with the plant; they accept leading
+batch axes (e of shape (k, nv), x of shape (k, n_states * nv)) to evaluate many states at once.
 """
 
 from __future__ import annotations
@@ -67,8 +68,8 @@ class SlidingSurface(ABC):
         return self.control(e, de, reach)
 
     def cont_derivative(self, x: FloatArray, e: FloatArray, de: FloatArray, reach: FloatArray) -> FloatArray:
-        """Time derivative of the continuous-time state."""
-        return np.zeros(0)
+        """Time derivative of the continuous-time state (same shape as x)."""
+        return np.zeros_like(x)
 
 
 def _odd_positive_int(name: str, value: Any) -> int:
@@ -287,8 +288,10 @@ class FractionalNFTSMSurface(SlidingSurface):
         return np.zeros(self.n_states * self.nv)
 
     def _split(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        xa = x[: self.nv * self._na].reshape(self.nv, self._na)
-        xb = x[self.nv * self._na :].reshape(self.nv, self._nb)
+        # x: (..., n_states * nv) with optional leading batch axes (see fnftsm.control._continuous)
+        lead = x.shape[:-1]
+        xa = x[..., : self.nv * self._na].reshape(*lead, self.nv, self._na)
+        xb = x[..., self.nv * self._na :].reshape(*lead, self.nv, self._nb)
         return xa, xb
 
     def _alpha_input(self, e: FloatArray) -> FloatArray:
@@ -318,7 +321,8 @@ class FractionalNFTSMSurface(SlidingSurface):
         xa, xb = self._split(x)
         da = self.cont_alpha.derivative(xa, self._alpha_input(e))
         db = self.cont_1ma.derivative(xb, self._bracket_input(self._bracket))
-        return np.concatenate([np.ravel(da), np.ravel(db)])
+        lead = x.shape[:-1]
+        return np.concatenate([da.reshape(*lead, -1), db.reshape(*lead, -1)], axis=-1)
 
     def params(self) -> dict[str, Any]:
         """Parameters."""
