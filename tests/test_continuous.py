@@ -1,0 +1,258 @@
+"""Continuous time: the batched evaluation (Jacobian columns, log) against the state-by-state reference."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+import fnftsm
+from fnftsm.control import (
+    Controller,
+    SlidingModeController,
+    SuperTwisting,
+    boundary_layer_smc,
+    method1,
+    method2,
+    method3,
+)
+from fnftsm.control._continuous import unique_rows
+from fnftsm.disturbance import ConstantDisturbance, FunctionDisturbance, SinusoidalDisturbance
+from fnftsm.reference import PaperReference, SinusoidReference
+from fnftsm.simulation import _batched_rhs, _log_batched, _log_single, _Progress, _Run, _single_rhs, simulate
+
+# The batched and the state-by-state forms run the same numpy expressions on differently shaped
+# arrays; only the summation order inside matrix products may differ, by a few ulp.
+RTOL = 1e-12
+
+
+def _compositions(robot: fnftsm.RobotModel) -> dict[str, SlidingModeController]:
+    nv = robot.nv
+    return {
+        "method1": method1(robot, None),
+        "method1_caputo": method1(robot, None, semantics="caputo"),
+        "method1_refined_literal": method1(robot, None, refined=True, paper_literal=True),
+        "method1_inverse_inertia": method1(robot, None, observer="inverse_inertia"),
+        "method1_no_observer_limited": method1(robot, None, observer="none", torque_limit=50.0),
+        "method3": method3(robot, None),
+        "method2": method2(robot, None),
+        "method2_sign": SlidingModeController(
+            robot,
+            method2(robot, None).surface,
+            SuperTwisting(nv, smooth=False),
+            dt=None,
+        ),
+        "bl_smc": boundary_layer_smc(robot, None),
+    }
+
+
+def _states(ctrl: Controller, robot: fnftsm.RobotModel, rng: np.random.Generator, k: int) -> tuple[Any, ...]:
+    ref = PaperReference() if robot.nv == 2 else SinusoidReference(np.zeros(robot.nv), 0.3, 0.5)
+    t = 0.37
+    qr, vr, ar = ref.evaluate(t)
+    ref_t = (robot.configuration(qr), vr, ar)
+    theta = rng.uniform(-1.0, 1.0, (k, robot.nv))
+    q = np.array([robot.configuration(row) for row in theta])
+    v = rng.uniform(-3.0, 3.0, (k, robot.nv))
+    x0 = ctrl.cont_init(0.0, q[0], v[0], ref_t)
+    x = x0 + rng.standard_normal((k, x0.size)) * (1.0 + np.abs(x0))
+    return t, x, q, v, ref_t
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "method1",
+        "method1_caputo",
+        "method1_refined_literal",
+        "method1_inverse_inertia",
+        "method1_no_observer_limited",
+        "method3",
+        "method2",
+        "method2_sign",
+        "bl_smc",
+    ],
+)
+def test_batched_law_equals_state_by_state(two_link, rng, name):
+    """cont_step_many (one pass of the composed law over k states) gives cont_step's tau, dx and signals per state."""
+    ctrl = _compositions(two_link)[name]
+    t, x, q, v, ref = _states(ctrl, two_link, rng, 9)
+    assert ctrl.cont_batchable
+    tau_b, dx_b = ctrl.cont_step_many(t, x, q, v, ref)
+    sig_b = dict(ctrl.signals)
+    tau_1, dx_1 = Controller.cont_step_many(ctrl, t, x, q, v, ref)  # the generic form: cont_step per state
+    sig_1 = dict(ctrl.signals)
+    np.testing.assert_allclose(tau_b, tau_1, rtol=RTOL, atol=0)
+    np.testing.assert_allclose(dx_b, dx_1, rtol=RTOL, atol=RTOL * np.abs(dx_1).max(initial=0.0))
+    assert set(sig_b) == set(sig_1)
+    for key in sig_1:
+        np.testing.assert_allclose(sig_b[key], sig_1[key], rtol=RTOL, atol=RTOL * (1 + np.abs(sig_1[key]).max()))
+
+
+def test_batched_law_on_continuous_joints(kinova, rng):
+    """On the Kinova (continuous joints, nq = 9, nv = 6) the batched law matches cont_step per state."""
+    ctrl = method1(kinova, None)
+    t, x, q, v, ref = _states(ctrl, kinova, rng, 5)
+    tau_b, dx_b = ctrl.cont_step_many(t, x, q, v, ref)
+    tau_1, dx_1 = Controller.cont_step_many(ctrl, t, x, q, v, ref)
+    np.testing.assert_allclose(tau_b, tau_1, rtol=RTOL, atol=RTOL * np.abs(tau_1).max())
+    np.testing.assert_allclose(dx_b, dx_1, rtol=RTOL, atol=RTOL * np.abs(dx_1).max(initial=0.0))
+
+
+class _ShiftedTwisting(SuperTwisting):
+    """A reaching law whose continuous-time value adds 5 (a behaviour change the batched path must not skip)."""
+
+    def cont_value(self, x: Any, s: Any) -> Any:
+        return super().cont_value(x, s) + 5.0
+
+
+class _PlainTwisting(SuperTwisting):
+    """A subclass that changes nothing."""
+
+
+class _LoudController(SlidingModeController):
+    """A controller whose cont_step adds a torque offset."""
+
+    def cont_step(self, t: float, x: Any, q: Any, v: Any, ref: Any) -> Any:
+        tau, dx = super().cont_step(t, x, q, v, ref)
+        return tau + 1.0, dx
+
+
+def test_overriding_subclass_takes_state_by_state_path(two_link, rng):
+    """A part or controller subclass that overrides a method is evaluated through cont_step, so its change counts."""
+    base = method2(two_link, None)
+    shifted = SlidingModeController(two_link, base.surface, _ShiftedTwisting(2), base.observer, dt=None)
+    plain = SlidingModeController(two_link, base.surface, _PlainTwisting(2), base.observer, dt=None)
+    loud = _LoudController(two_link, base.surface, SuperTwisting(2), base.observer, dt=None)
+    assert not shifted.cont_batchable and not loud.cont_batchable
+    assert plain.cont_batchable
+    t, x, q, v, ref = _states(base, two_link, rng, 4)
+    tau_base, _ = base.cont_step_many(t, x, q, v, ref)
+    for ctrl in (shifted, loud):
+        tau, _ = ctrl.cont_step_many(t, x, q, v, ref)
+        tau_ref = np.array([ctrl.cont_step(t, x[j], q[j], v[j], ref)[0] for j in range(4)])
+        np.testing.assert_array_equal(tau, tau_ref)
+        assert np.abs(tau - tau_base).min() > 0.5  # the override's effect is there
+    r = simulate(two_link, shifted, PaperReference(), duration=0.05, q0=[0.0, 1.0], v0=[3.0, 0.0], mode="continuous")
+    assert r.metadata["continuous_evaluation"] == "state by state"
+
+
+def test_unique_rows_groups_bitwise_equal_rows():
+    """unique_rows maps every row to a representative with exactly the same values."""
+    a = np.array([[1.0, 2.0], [1.0, 2.0], [0.0, 1.0], [1.0, 2.0]])
+    b = np.array([[0.0], [1.0], [0.0], [0.0]])
+    first, inv = unique_rows(a, b)
+    assert len(first) == 3
+    np.testing.assert_array_equal(a[first][inv], a)
+    np.testing.assert_array_equal(b[first][inv], b)
+
+
+def _run(plant: fnftsm.RobotModel, ctrl: Controller, reference: Any, dist: Any, lim: Any = None) -> _Run:
+    q0 = plant.configuration(reference.evaluate(0.0)[0])
+    v0 = np.zeros(plant.nv)
+    return _Run(plant, ctrl, reference, 1.0, 0.0, q0, v0, dist, lim, 1e3, False, {})
+
+
+@pytest.mark.parametrize(
+    ("name", "dist"),
+    [
+        ("method1", SinusoidalDisturbance(2, 3.0, 1.0)),
+        ("method1_caputo", FunctionDisturbance(lambda t, q, v: 2.0 * v + np.sin(q), nv=2)),
+        ("method1_no_observer_limited", ConstantDisturbance(2, [5.0, -3.0])),
+        ("method2", SinusoidalDisturbance(2, 3.0, 1.0)),
+    ],
+)
+def test_batched_rhs_equals_state_by_state(two_link, rng, name, dist):
+    """The right-hand side at k states in one call equals k reference calls (as in a finite-difference Jacobian)."""
+    ctrl = _compositions(two_link)[name]
+    lim = np.array([50.0, 50.0]) if "limited" in name else None
+    if lim is not None:
+        ctrl.set_torque_limit(lim)
+    ref = PaperReference()
+    run = _run(two_link, ctrl, ref, dist, lim)
+    ctrl.cont_init(0.0, run.q0, run.v0, ref.evaluate(0.0))
+    bar = _Progress(1, False, "")
+    single, _ = _single_rhs(run, ref.evaluate, bar)
+    batched, calls = _batched_rhs(run, ref.evaluate, bar)
+    t, x, q, v, _ = _states(ctrl, two_link, rng, 1)
+    y = np.concatenate([q[0], v[0], x[0]])
+    # a Jacobian's columns: y plus one small step per state, as scipy's num_jac builds them
+    Y = y[:, None] + np.diag(1e-7 * (1.0 + np.abs(y)))
+    f_b = batched(t, Y)
+    f_1 = np.column_stack([single(t, Y[:, j]) for j in range(Y.shape[1])])
+    scale = 1.0 + np.abs(f_1).max(axis=1, keepdims=True)  # per state: its derivatives span 1 to 1e5
+    np.testing.assert_allclose(f_b / scale, f_1 / scale, rtol=0, atol=RTOL)
+    assert calls == [Y.shape[1], 1]
+
+
+def test_batched_log_equals_reference_log(two_link):
+    """The log computed in one pass equals the per-sample re-run of cont_step on the same solution."""
+    ctrl = method1(two_link, None)
+    r = simulate(two_link, ctrl, PaperReference(), duration=0.2, q0=[0.0, 1.0], v0=[3.0, 0.0], mode="continuous")
+    run = _run(two_link, ctrl, PaperReference(), SinusoidalDisturbance(2, 3.0, 1.0))
+    Y = np.column_stack([r.q, r.v, np.zeros((len(r), ctrl.n_states))])
+    Y[:, 4:] = np.random.default_rng(3).standard_normal((len(r), ctrl.n_states))
+    ctrl.cont_init(0.0, run.q0, run.v0, PaperReference().evaluate(0.0))
+    ref_at = PaperReference().evaluate
+    log_b = _log_batched(run, r.t, Y, ref_at)
+    log_1 = _log_single(run, r.t, Y, ref_at)
+    assert set(log_b["extra"]) == set(log_1["extra"]) == {"dalpha_e", "bracket", "u"}
+    for key in ("q", "tau", "tau_cmd", "q_ref", "v_ref", "a_ref", "e", "tau_dist", "tau_hat", "s"):
+        # evaluate_many (numpy sin/cos over arrays) and evaluate (math.sin) may differ by an ulp
+        np.testing.assert_allclose(log_b[key], log_1[key], rtol=1e-10, atol=1e-10 * np.abs(log_1[key]).max())
+    for key in log_1["extra"]:
+        np.testing.assert_allclose(log_b["extra"][key], log_1["extra"][key], rtol=1e-10, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["method1", "method2"])
+def test_paper_runs_agree_within_integration_error(two_link, name):
+    """A 1 s paper run: batched and state-by-state runs agree to the solver's tolerance.
+
+    The two right-hand sides differ by a few ulp at some states (even the reference alone gives
+    1e-13-different results for one state stored contiguously or as a strided Jacobian column, from
+    the alignment-dependent summation in matrix products), so BDF may take a different step
+    sequence; the trajectories then differ by the integration error (rtol 1e-6), not more.
+    """
+    runs = {}
+    for fast in (True, False):
+        ctrl = method2(two_link, None) if name == "method2" else method1(two_link, None, fast=fast)
+        ctrl.cont_fast = fast
+        runs[fast] = simulate(
+            two_link,
+            ctrl,
+            PaperReference(),
+            duration=1.0,
+            q0=[0.0, 1.0],
+            v0=[3.0, 0.0],
+            mode="continuous",
+            disturbance=SinusoidalDisturbance(2, 3.0, 1.0),
+        )
+    fast, ref = runs[True], runs[False]
+    assert fast.metadata["continuous_evaluation"] == "batched"
+    assert ref.metadata["continuous_evaluation"] == "state by state"
+    assert fast.metadata["rhs_batches"] < ref.metadata["rhs_batches"] == ref.metadata["rhs_calls"]
+    np.testing.assert_array_equal(fast.t, ref.t)
+    np.testing.assert_allclose(fast.q, ref.q, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(fast.e, ref.e, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(fast.tau, ref.tau, rtol=1e-4, atol=1e-3 * np.abs(ref.tau).max())
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_batched_divergence_keeps_partial_result(two_link, fast):
+    """A batched run that blows up raises SimulationDiverged with the partial result, as the reference does."""
+    ctrl = boundary_layer_smc(two_link, None)
+    ctrl.cont_fast = fast
+    with pytest.raises(fnftsm.SimulationDiverged) as info:
+        simulate(
+            two_link,
+            ctrl,
+            PaperReference(),
+            duration=2.0,
+            mode="continuous",
+            disturbance=FunctionDisturbance(lambda t, q, v: np.array([np.nan if t > 0.5 else 0.0, 0.0])),
+        )
+    err = info.value
+    assert "non-finite" in err.check and err.time > 0.5
+    assert len(err.result) > 50 and err.result.t[-1] < err.time
+    assert err.result.metadata["continuous_evaluation"] == ("batched" if fast else "state by state")
