@@ -491,8 +491,9 @@ def _simulate_continuous(run: _Run, log_dt: float, method: str, rtol: float, ato
     bar = _Progress(100, progress, f"simulate {ctrl.name} (continuous)")
     # Batched: the solver hands the right-hand side all columns of a finite-difference Jacobian at once
     # (vectorized=True) and the log is computed in one pass; state by state is the reference form.
-    batched = bool(getattr(ctrl, "cont_fast", True)) and ctrl.cont_batchable
-    meta["continuous_evaluation"] = "batched" if batched else "state by state"
+    reason = ctrl.cont_batch_reason() if ctrl.cont_fast else "cont_fast = False"
+    batched = reason is None
+    meta["continuous_evaluation"] = "batched" if batched else f"state by state ({reason})"
     rhs, calls = (_batched_rhs if batched else _single_rhs)(run, ref_at, bar)
 
     def too_fast(t: float, y: FloatArray) -> float:

@@ -9,7 +9,9 @@ import pytest
 
 import fnftsm
 from fnftsm.control import (
+    ComputedTorque,
     Controller,
+    MomentumObserver,
     SlidingModeController,
     SuperTwisting,
     boundary_layer_smc,
@@ -27,7 +29,7 @@ from fnftsm.simulation import _batched_rhs, _log_batched, _log_single, _Progress
 RTOL = 1e-12
 
 
-def _compositions(robot: fnftsm.RobotModel) -> dict[str, SlidingModeController]:
+def _compositions(robot: fnftsm.RobotModel) -> dict[str, Controller]:
     nv = robot.nv
     return {
         "method1": method1(robot, None),
@@ -44,6 +46,8 @@ def _compositions(robot: fnftsm.RobotModel) -> dict[str, SlidingModeController]:
             dt=None,
         ),
         "bl_smc": boundary_layer_smc(robot, None),
+        "ctc_pd": ComputedTorque(robot, None),
+        "ctc_pid_momentum": ComputedTorque(robot, None, ki=200.0, observer=MomentumObserver(nv, 30.0)),
     }
 
 
@@ -72,6 +76,8 @@ def _states(ctrl: Controller, robot: fnftsm.RobotModel, rng: np.random.Generator
         "method2",
         "method2_sign",
         "bl_smc",
+        "ctc_pd",
+        "ctc_pid_momentum",
     ],
 )
 def test_batched_law_equals_state_by_state(two_link, rng, name):
@@ -135,7 +141,7 @@ def test_overriding_subclass_takes_state_by_state_path(two_link, rng):
         np.testing.assert_array_equal(tau, tau_ref)
         assert np.abs(tau - tau_base).min() > 0.5  # the override's effect is there
     r = simulate(two_link, shifted, PaperReference(), duration=0.05, q0=[0.0, 1.0], v0=[3.0, 0.0], mode="continuous")
-    assert r.metadata["continuous_evaluation"] == "state by state"
+    assert r.metadata["continuous_evaluation"].startswith("state by state (the reaching law (_ShiftedTwisting)")
 
 
 def test_unique_rows_groups_bitwise_equal_rows():
@@ -216,8 +222,11 @@ def test_paper_runs_agree_within_integration_error(two_link, name):
     """
     runs = {}
     for fast in (True, False):
-        ctrl = method2(two_link, None) if name == "method2" else method1(two_link, None, fast=fast)
-        ctrl.cont_fast = fast
+        if name == "method2":
+            ctrl = method2(two_link, None)
+            ctrl.cont_fast = fast
+        else:
+            ctrl = method1(two_link, None, fast=fast)  # fast=False: the state-by-state reference
         runs[fast] = simulate(
             two_link,
             ctrl,
@@ -230,7 +239,7 @@ def test_paper_runs_agree_within_integration_error(two_link, name):
         )
     fast, ref = runs[True], runs[False]
     assert fast.metadata["continuous_evaluation"] == "batched"
-    assert ref.metadata["continuous_evaluation"] == "state by state"
+    assert ref.metadata["continuous_evaluation"] == "state by state (cont_fast = False)"
     assert fast.metadata["rhs_batches"] < ref.metadata["rhs_batches"] == ref.metadata["rhs_calls"]
     np.testing.assert_array_equal(fast.t, ref.t)
     np.testing.assert_allclose(fast.q, ref.q, rtol=0, atol=1e-5)
@@ -255,4 +264,4 @@ def test_batched_divergence_keeps_partial_result(two_link, fast):
     err = info.value
     assert "non-finite" in err.check and err.time > 0.5
     assert len(err.result) > 50 and err.result.t[-1] < err.time
-    assert err.result.metadata["continuous_evaluation"] == ("batched" if fast else "state by state")
+    assert err.result.metadata["continuous_evaluation"].startswith("batched" if fast else "state by state")

@@ -99,33 +99,42 @@ def _batch_class(obj: Any, classes: tuple[type, ...]) -> type | None:
 
 
 def batch_ready(ctrl: Any) -> str | None:
-    """Why ``ctrl`` (a SlidingModeController) cannot evaluate batches of states, or None when it can.
+    """Why ``ctrl`` cannot evaluate batches of states, or None when it can.
 
-    Every part must be one of fnftsm's batch-capable classes (or a subclass overriding none of
-    their methods), and so must the fractional surface's continuous-time filters.
+    The controller must be a :class:`SlidingModeController` or a :class:`ComputedTorque` (or a
+    subclass overriding none of their methods); every part must be one of fnftsm's batch-capable
+    classes (or such a subclass), and so must the fractional surface's continuous-time filters.
     """
+    from fnftsm.control.baselines import ComputedTorque
     from fnftsm.control.controller import SlidingModeController
     from fnftsm.control.observers import InverseInertiaObserver, MomentumObserver, NullObserver
     from fnftsm.control.reaching import BoundaryLayer, SuperTwisting
     from fnftsm.control.surfaces import FractionalNFTSMSurface, LinearSurface, NFTSMSurface
     from fnftsm.fractional.oustaloup import OustaloupFilter
 
-    if not _overrides_nothing(ctrl, SlidingModeController):
-        return f"{type(ctrl).__name__} overrides methods of SlidingModeController"
-    parts: list[tuple[str, Any, tuple[type, ...]]] = [
-        ("surface", ctrl.surface, (FractionalNFTSMSurface, LinearSurface, NFTSMSurface)),
-        ("reaching law", ctrl.reaching, (SuperTwisting, BoundaryLayer)),
-        ("observer", ctrl.observer, (MomentumObserver, InverseInertiaObserver, NullObserver)),
-    ]
-    if isinstance(ctrl.surface, FractionalNFTSMSurface):
+    base = _batch_class(ctrl, (SlidingModeController, ComputedTorque))
+    if base is None:
+        return f"{type(ctrl).__name__} has no batch-capable continuous-time law"
+    if not _overrides_nothing(ctrl, base):
+        return f"{type(ctrl).__name__} overrides methods of {base.__name__}"
+    observers = (MomentumObserver, InverseInertiaObserver, NullObserver)
+    if base is ComputedTorque:
+        parts: list[tuple[str, Any, tuple[type, ...]]] = [("observer", ctrl.observer, observers)]
+    else:
+        parts = [
+            ("surface", ctrl.surface, (FractionalNFTSMSurface, LinearSurface, NFTSMSurface)),
+            ("reaching law", ctrl.reaching, (SuperTwisting, BoundaryLayer)),
+            ("observer", ctrl.observer, observers),
+        ]
+    if isinstance(getattr(ctrl, "surface", None), FractionalNFTSMSurface):
         parts += [
             ("D^alpha filter", ctrl.surface.cont_alpha, (OustaloupFilter,)),
             ("D^(1-alpha) filter", ctrl.surface.cont_1ma, (OustaloupFilter,)),
         ]
     for what, part, classes in parts:
-        base = _batch_class(part, classes)
-        if base is None:
+        cls = _batch_class(part, classes)
+        if cls is None:
             return f"the {what} ({type(part).__name__}) has no batch-capable continuous-time form"
-        if not _overrides_nothing(part, base):
-            return f"the {what} ({type(part).__name__}) overrides methods of {base.__name__}"
+        if not _overrides_nothing(part, cls):
+            return f"the {what} ({type(part).__name__}) overrides methods of {cls.__name__}"
     return None

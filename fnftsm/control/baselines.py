@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fnftsm._validation import per_joint
+from fnftsm.control._continuous import batch_ready, matvec
 from fnftsm.control.controller import Controller, Ref, SlidingModeController
 from fnftsm.control.observers import DisturbanceObserver, NullObserver
 from fnftsm.control.reaching import BoundaryLayer
@@ -103,15 +104,41 @@ class ComputedTorque(Controller):
     def cont_step(
         self, t: float, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref
     ) -> tuple[FloatArray, FloatArray]:
-        """Effort and state derivative (error integral, observer)."""
-        nv = self.nv
-        xi, xo = x[:nv], x[nv:]
-        e, M0, C0, G0, u, tau_hat, tau = self._terms(
-            q, v, ref, xi, lambda M0, C0, G0, v: self.observer.cont_estimate(xo, M0, v)
-        )
-        dx = np.concatenate([e, self.observer.cont_derivative(xo, M0, C0, G0, v, tau)])
-        self.signals = {"tau_hat": tau_hat, "u": u, "e": e, "s": np.zeros(nv), "tau_cmd": self._tau_cmd}
+        """Effort and state derivative (error integral, observer): the reference form, one state."""
+        q_ref, v_ref, a_ref = ref
+        r = self.robot
+        e = r.difference_unchecked(q, q_ref)
+        M0 = r.mass_matrix_unchecked(q)
+        C0 = np.array(r.coriolis_matrix_unchecked(q, v))
+        G0 = np.array(r.gravity_unchecked(q))
+        tau, dx, self.signals = self.cont_law(x, e, v_ref - v, a_ref, v, M0, C0, G0)
         return tau, dx
+
+    def cont_law(
+        self,
+        x: FloatArray,
+        e: FloatArray,
+        de: FloatArray,
+        a_ref: FloatArray,
+        v: FloatArray,
+        M0: FloatArray,
+        C0: FloatArray,
+        G0: FloatArray,
+    ) -> tuple[FloatArray, FloatArray, dict[str, FloatArray]]:
+        """``(tau, dx/dt, signals)`` from the error integral and observer states; batch axes allowed."""
+        nv = self.nv
+        xi, xo = x[..., :nv], x[..., nv:]
+        u = self.kp * e + self.kd * de + self.ki * xi
+        tau_hat = self.observer.cont_estimate(xo, M0, v)
+        tau_cmd = matvec(M0, a_ref + u) + matvec(C0, v) + G0 - tau_hat
+        tau = self._saturate(tau_cmd)
+        dx = np.concatenate([e, self.observer.cont_derivative(xo, M0, C0, G0, v, tau)], axis=-1)
+        signals = {"tau_hat": tau_hat, "u": u, "e": e, "s": np.zeros_like(e), "tau_cmd": tau_cmd}
+        return tau, dx, signals
+
+    def cont_batch_reason(self) -> str | None:
+        """None when the observer is batch-capable and no method is overridden, else why not."""
+        return batch_ready(self)
 
     def params(self) -> dict[str, Any]:
         """Gains, period, observer."""

@@ -115,7 +115,9 @@ class Controller(ABC):
     def cont_init(self, t0: float, q0: ArrayLike, v0: ArrayLike, ref0: Any) -> FloatArray:
         """Initial continuous-time controller state, shape (n_states,)."""
         q, v, ref = self._check_state(q0, v0, ref0)
-        return self._cont_init(float(t0), q, v, ref)
+        x = self._cont_init(float(t0), q, v, ref)
+        self._batch_reason = self.cont_batch_reason()  # once per run: parts may have been swapped
+        return x
 
     def _cont_init(self, t0: float, q0: FloatArray, v0: FloatArray, ref0: Ref) -> FloatArray:
         return np.zeros(0)
@@ -130,10 +132,28 @@ class Controller(ABC):
     #: samples) when :attr:`cont_batchable`; False evaluates them one by one through :meth:`cont_step`.
     cont_fast: bool = True
 
+    def cont_batch_reason(self) -> str | None:
+        """Why :meth:`cont_step_many` evaluates state by state, or None when it runs one pass of :meth:`cont_law`."""
+        return f"{type(self).__name__} has no batch-capable continuous-time law"
+
     @property
     def cont_batchable(self) -> bool:
-        """Whether :meth:`cont_step_many` evaluates a batch in one pass (else it loops over :meth:`cont_step`)."""
-        return False
+        """Whether :meth:`cont_step_many` evaluates a batch in one pass of :meth:`cont_law` (else state by state)."""
+        return self.cont_batch_reason() is None
+
+    def cont_law(
+        self,
+        x: FloatArray,
+        e: FloatArray,
+        de: FloatArray,
+        a_ref: FloatArray,
+        v: FloatArray,
+        M0: FloatArray,
+        C0: FloatArray,
+        G0: FloatArray,
+    ) -> tuple[FloatArray, FloatArray, dict[str, FloatArray]]:
+        """The continuous-time law on given M0, C0, G0: ``(tau, dx/dt, signals)``, batch axes allowed."""
+        raise ParameterError(f"{self.name} has no batch-capable continuous-time law; use cont_step")
 
     def cont_step_many(
         self, t: float | FloatArray, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref
@@ -141,8 +161,15 @@ class Controller(ABC):
         """:meth:`cont_step` at k states: x (k, n_states), q (k, nq), v (k, nv), ref rows (k or 1, ...).
 
         ``t`` is one time or one per state (k,). Returns ``tau`` (k, nv) and ``dx/dt`` (k, n_states);
-        ``signals`` then holds (k, nv) arrays. This generic form calls :meth:`cont_step` per state.
+        ``signals`` then holds (k, nv) arrays. When :attr:`cont_batchable`, one pass of
+        :meth:`cont_law` over the batch, with Pinocchio once per distinct configuration (M0, G0) and
+        (configuration, velocity) (C0): in a finite-difference Jacobian only the columns that perturb
+        q or v need new calls. Otherwise (and for one state) :meth:`cont_step` per state.
         """
+        # checked by cont_init once per run (the check inspects every part's class)
+        reason = self.__dict__["_batch_reason"] if "_batch_reason" in self.__dict__ else self.cont_batch_reason()
+        if reason is None and x.shape[0] > 1:
+            return self._cont_batch(x, q, v, ref)
         k = x.shape[0]
         ts = np.broadcast_to(np.asarray(t, dtype=np.float64), (k,))
         refs = [np.broadcast_to(r, (k, np.shape(r)[-1])) for r in ref]
@@ -153,6 +180,19 @@ class Controller(ABC):
             tau[j], dx[j] = self.cont_step(float(ts[j]), x[j], q[j], v[j], (refs[0][j], refs[1][j], refs[2][j]))
             rows.append({key: np.array(val, dtype=np.float64) for key, val in self.signals.items()})
         self.signals = {key: np.stack([r[key] for r in rows]) for key in (rows[0] if rows else {})}
+        return tau, dx
+
+    def _cont_batch(self, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref) -> tuple[FloatArray, FloatArray]:
+        q_ref, v_ref, a_ref = ref
+        robot = self.robot
+        if robot.is_euclidean:
+            e = q_ref - q
+        else:
+            qr = np.broadcast_to(q_ref, q.shape)
+            e = np.array([robot.difference_unchecked(q[j], qr[j]) for j in range(q.shape[0])])
+        de = v_ref - v
+        M0, C0, G0 = nominal_dynamics(robot, q, v)
+        tau, dx, self.signals = self.cont_law(x, e, de, a_ref, v, M0, C0, G0)
         return tau, dx
 
     # -- stability
@@ -348,7 +388,6 @@ class SlidingModeController(Controller):
         return slice(0, a), slice(a, b), slice(b, self.n_states)
 
     def _cont_init(self, t0: float, q0: FloatArray, v0: FloatArray, ref0: Ref) -> FloatArray:
-        self._batch_reason = batch_ready(self)  # checked once per run (parts may have been swapped)
         e0 = self.robot.difference_unchecked(q0, ref0[0])
         de0 = ref0[1] - v0
         xs = self.surface.cont_init(e0, de0)
@@ -407,36 +446,9 @@ class SlidingModeController(Controller):
         signals = {"s": s, "tau_hat": tau_hat, "u": u, "e": e, "tau_cmd": tau_cmd, **self.surface.extra_signals()}
         return tau, dx, signals
 
-    @property
-    def cont_batchable(self) -> bool:
-        """True when every part is batch-capable and overrides none of its class's methods."""
-        self._batch_reason = batch_ready(self)
-        return self._batch_reason is None
-
-    def cont_step_many(
-        self, t: float | FloatArray, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref
-    ) -> tuple[FloatArray, FloatArray]:
-        """:meth:`cont_step` at k states in one pass of :meth:`cont_law` (see :meth:`Controller.cont_step_many`).
-
-        Pinocchio runs once per distinct configuration (M0, G0) and (configuration, velocity) (C0):
-        in a finite-difference Jacobian only the columns that perturb q or v need new calls.
-        """
-        reason = getattr(self, "_batch_reason", "unchecked")
-        if reason == "unchecked":
-            reason = None if self.cont_batchable else self._batch_reason
-        if reason is not None or x.shape[0] == 1:  # one state: cont_step needs fewer numpy calls
-            return super().cont_step_many(t, x, q, v, ref)
-        q_ref, v_ref, a_ref = ref
-        robot = self.robot
-        if robot.is_euclidean:
-            e = q_ref - q
-        else:
-            qr = np.broadcast_to(q_ref, q.shape)
-            e = np.array([robot.difference_unchecked(q[j], qr[j]) for j in range(q.shape[0])])
-        de = v_ref - v
-        M0, C0, G0 = nominal_dynamics(robot, q, v)
-        tau, dx, self.signals = self.cont_law(x, e, de, a_ref, v, M0, C0, G0)
-        return tau, dx
+    def cont_batch_reason(self) -> str | None:
+        """None when every part is batch-capable and overrides none of its class's methods, else why not."""
+        return batch_ready(self)
 
     def params(self) -> dict[str, Any]:
         """Surface, reaching-law and observer parameters, period, limit."""
