@@ -265,3 +265,36 @@ def test_batched_divergence_keeps_partial_result(two_link, fast):
     assert "non-finite" in err.check and err.time > 0.5
     assert len(err.result) > 50 and err.result.t[-1] < err.time
     assert err.result.metadata["continuous_evaluation"].startswith("batched" if fast else "state by state")
+
+
+@pytest.mark.slow
+def test_table1_batched_equals_reference_within_integration_error(two_link):
+    """Table 1 from the batched runs: the reference's times exactly, its RMSE to the integration error.
+
+    First-reach and settling times are read on the 1 ms log grid and are identical. The RMSE entries
+    (errors of ~1e-4 rad from a solution at rtol 1e-6) carry an integration error of 2e-4 to 2.5e-3
+    relative (measured against rtol 1e-9 runs, see docs/simulation.md); the two evaluations differ by
+    less (7.7e-4 at most), so 2e-3 bounds the change without hiding a real one (a wrong Jacobian
+    column or log entry moves them by far more).
+    """
+    from fnftsm.paper import METHODS, paper_controller, table_rows
+
+    for name in METHODS:
+        rows = {}
+        for fast in (True, False):
+            ctrl = paper_controller(name, two_link, None)
+            ctrl.cont_fast = fast
+            r = simulate(
+                two_link,
+                ctrl,
+                PaperReference(),
+                duration=10.0,
+                q0=[0.0, 1.0],
+                v0=[3.0, 0.0],
+                mode="continuous",
+                disturbance=SinusoidalDisturbance(2, 3.0, 1.0),
+            )
+            rows[fast] = table_rows(r)
+        assert rows[True]["first_reach_s"] == rows[False]["first_reach_s"]
+        assert rows[True]["settling_s"] == rows[False]["settling_s"]
+        np.testing.assert_allclose(rows[True]["rmse_after_2s_rad"], rows[False]["rmse_after_2s_rad"], rtol=2e-3)
