@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fnftsm._validation import as_vector, per_joint
+from fnftsm.control._continuous import batch_ready, matvec, nominal_dynamics
 from fnftsm.control.observers import DisturbanceObserver, NullObserver
 from fnftsm.control.reaching import ReachingLaw
 from fnftsm.control.surfaces import FractionalNFTSMSurface, LinearSurface, SlidingSurface
@@ -176,7 +177,9 @@ class Controller(ABC):
     def cont_init(self, t0: float, q0: ArrayLike, v0: ArrayLike, ref0: Any) -> FloatArray:
         """Initial continuous-time controller state, shape (n_states,)."""
         q, v, ref = self._check_state(q0, v0, ref0)
-        return self._cont_init(float(t0), q, v, ref)
+        x = self._cont_init(float(t0), q, v, ref)
+        self._batch_reason = self.cont_batch_reason()  # once per run: parts may have been swapped
+        return x
 
     def _cont_init(self, t0: float, q0: FloatArray, v0: FloatArray, ref0: Ref) -> FloatArray:
         return np.zeros(0)
@@ -186,6 +189,73 @@ class Controller(ABC):
     ) -> tuple[FloatArray, FloatArray]:
         """Effort and state derivative ``(tau, dx/dt)`` at time t (no input checks: simulator hot path)."""
         raise ParameterError(f"{self.name} has no continuous-time form; use sampled-data simulation (mode='sampled')")
+
+    #: Continuous time: let the simulator evaluate batches of states at once (Jacobian columns, logged
+    #: samples) when :attr:`cont_batchable`; False evaluates them one by one through :meth:`cont_step`.
+    cont_fast: bool = True
+
+    def cont_batch_reason(self) -> str | None:
+        """Why :meth:`cont_step_many` evaluates state by state, or None when it runs one pass of :meth:`cont_law`."""
+        return f"{type(self).__name__} has no batch-capable continuous-time law"
+
+    @property
+    def cont_batchable(self) -> bool:
+        """Whether :meth:`cont_step_many` evaluates a batch in one pass of :meth:`cont_law` (else state by state)."""
+        return self.cont_batch_reason() is None
+
+    def cont_law(
+        self,
+        x: FloatArray,
+        e: FloatArray,
+        de: FloatArray,
+        a_ref: FloatArray,
+        v: FloatArray,
+        M0: FloatArray,
+        C0: FloatArray,
+        G0: FloatArray,
+    ) -> tuple[FloatArray, FloatArray, dict[str, FloatArray]]:
+        """The continuous-time law on given M0, C0, G0: ``(tau, dx/dt, signals)``, batch axes allowed."""
+        raise ParameterError(f"{self.name} has no batch-capable continuous-time law; use cont_step")
+
+    def cont_step_many(
+        self, t: float | FloatArray, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref
+    ) -> tuple[FloatArray, FloatArray]:
+        """:meth:`cont_step` at k states: x (k, n_states), q (k, nq), v (k, nv), ref rows (k or 1, ...).
+
+        ``t`` is one time or one per state (k,). Returns ``tau`` (k, nv) and ``dx/dt`` (k, n_states);
+        ``signals`` then holds (k, nv) arrays. When :attr:`cont_batchable`, one pass of
+        :meth:`cont_law` over the batch, with Pinocchio once per distinct configuration (M0, G0) and
+        (configuration, velocity) (C0): in a finite-difference Jacobian only the columns that perturb
+        q or v need new calls. Otherwise (and for one state) :meth:`cont_step` per state.
+        """
+        # checked by cont_init once per run (the check inspects every part's class)
+        reason = self.__dict__["_batch_reason"] if "_batch_reason" in self.__dict__ else self.cont_batch_reason()
+        if reason is None and x.shape[0] > 1:
+            return self._cont_batch(x, q, v, ref)
+        k = x.shape[0]
+        ts = np.broadcast_to(np.asarray(t, dtype=np.float64), (k,))
+        refs = [np.broadcast_to(r, (k, np.shape(r)[-1])) for r in ref]
+        tau = np.empty((k, self.nv))
+        dx = np.empty((k, x.shape[1]))
+        rows: list[dict[str, FloatArray]] = []
+        for j in range(k):
+            tau[j], dx[j] = self.cont_step(float(ts[j]), x[j], q[j], v[j], (refs[0][j], refs[1][j], refs[2][j]))
+            rows.append({key: np.array(val, dtype=np.float64) for key, val in self.signals.items()})
+        self.signals = {key: np.stack([r[key] for r in rows]) for key in (rows[0] if rows else {})}
+        return tau, dx
+
+    def _cont_batch(self, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref) -> tuple[FloatArray, FloatArray]:
+        q_ref, v_ref, a_ref = ref
+        robot = self.robot
+        if robot.is_euclidean:
+            e = q_ref - q
+        else:
+            qr = np.broadcast_to(q_ref, q.shape)
+            e = np.array([robot.difference_unchecked(q[j], qr[j]) for j in range(q.shape[0])])
+        de = v_ref - v
+        M0, C0, G0 = nominal_dynamics(robot, q, v)
+        tau, dx, self.signals = self.cont_law(x, e, de, a_ref, v, M0, C0, G0)
+        return tau, dx
 
     # -- stability
     def velocity_gain(self) -> float:
@@ -253,7 +323,9 @@ class SlidingModeController(Controller):
         name: display name.
         fast: run the compiled step assembled from the parts' compiled forms when every part has
             one (same numbers as the composed parts); ``False`` forces the composed parts.
-            ``path`` and :meth:`describe` say which runs, and why.
+            ``path`` and :meth:`describe` say which runs, and why. In continuous time ``False`` also
+            makes the simulator evaluate states one by one through :meth:`cont_step` instead of in
+            batches (:attr:`cont_fast`).
         friction_compensation: add the nominal model's joint friction ``F0(v_ref)`` (viscous and
             Coulomb, from the URDF, at the reference velocity) as a feedforward; None (default): on
             when the model declares friction. See :meth:`Controller.known_torque`.
@@ -294,6 +366,7 @@ class SlidingModeController(Controller):
             from fnftsm.control._kernels import compiled_law_for
 
             self._compiled, self.path_reason = compiled_law_for(self)
+        self.cont_fast = bool(fast)  # continuous time: batched evaluations (False: state by state, the reference)
 
     @property
     def path(self) -> str:
@@ -444,28 +517,54 @@ class SlidingModeController(Controller):
     def cont_step(
         self, t: float, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref
     ) -> tuple[FloatArray, FloatArray]:
-        """Effort and controller-state derivative at time t."""
+        """Effort and controller-state derivative at time t (the reference form: one state)."""
         q_ref, v_ref, a_ref = ref
         e = self.robot.difference_unchecked(q, q_ref)
         de = v_ref - v
         M0, C0, G0 = self._dynamics(q, v)
+        tau, dx, self.signals = self.cont_law(x, e, de, a_ref, v, M0, C0, G0)
+        return tau, dx
+
+    def cont_law(
+        self,
+        x: FloatArray,
+        e: FloatArray,
+        de: FloatArray,
+        a_ref: FloatArray,
+        v: FloatArray,
+        M0: FloatArray,
+        C0: FloatArray,
+        G0: FloatArray,
+    ) -> tuple[FloatArray, FloatArray, dict[str, FloatArray]]:
+        """The composed continuous-time law from the parts: ``(tau, dx/dt, signals)``.
+
+        Every argument may carry leading batch axes (x (k, n_states), e (k, nv), M0 (k, nv, nv), ...):
+        one state for :meth:`cont_step`, k states for :meth:`cont_step_many`, with the same code.
+        """
+        if self.friction_compensation:  # G0(q) + F0(v_ref) with v_ref = v + de, as in the sampled step
+            G0 = self.known_torque(G0, v + de)
         ss, sr, so = self._slices()
-        xs, xr, xo = x[ss], x[sr], x[so]
+        xs, xr, xo = x[..., ss], x[..., sr], x[..., so]
         s = self.surface.cont_value(xs, e, de)
         reach = self.reaching.cont_value(xr, s)
         u = self.surface.cont_control(xs, e, de, reach)
         tau_hat = self.observer.cont_estimate(xo, M0, v)
-        tau_cmd = M0 @ (a_ref + u) + C0 @ v + G0 - tau_hat
+        tau_cmd = matvec(M0, a_ref + u) + matvec(C0, v) + G0 - tau_hat
         tau = self._saturate(tau_cmd)
         dx = np.concatenate(
             [
                 self.surface.cont_derivative(xs, e, de, reach),
                 self.reaching.cont_derivative(xr, s),
                 self.observer.cont_derivative(xo, M0, C0, G0, v, tau),
-            ]
+            ],
+            axis=-1,
         )
-        self.signals = {"s": s, "tau_hat": tau_hat, "u": u, "e": e, "tau_cmd": tau_cmd, **self.surface.extra_signals()}
-        return tau, dx
+        signals = {"s": s, "tau_hat": tau_hat, "u": u, "e": e, "tau_cmd": tau_cmd, **self.surface.extra_signals()}
+        return tau, dx, signals
+
+    def cont_batch_reason(self) -> str | None:
+        """None when every part is batch-capable and overrides none of its class's methods, else why not."""
+        return batch_ready(self)
 
     def params(self) -> dict[str, Any]:
         """Surface, reaching-law and observer parameters, period, limit."""
