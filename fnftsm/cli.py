@@ -1,4 +1,4 @@
-"""Command-line interface: ``python -m fnftsm simulate|table1|replay|robots``.
+"""Command-line interface: ``python -m fnftsm simulate|table1|replay|report|robots``.
 
 A thin argparse layer over library calls; every option is documented in ``--help``.
 """
@@ -148,6 +148,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_replay_arguments(rep)
 
+    from fnftsm.report.cli import add_report_arguments
+
+    add_report_arguments(
+        sub.add_parser("report", help="write one standalone HTML report of output directories (tables, figures, replay)")
+    )
+
     sub.add_parser("robots", help="list the robot names load_robot accepts", description="List robot names.")
     return parser
 
@@ -261,6 +267,10 @@ def main(argv: list[str] | None = None) -> int:
             from fnftsm.paper import reproduce
 
             return reproduce(args)
+        if args.command == "report":
+            from fnftsm.report.cli import run_report
+
+            return run_report(args)
         if args.command == "replay":
             from fnftsm.replay.cli import run_replay
 

@@ -165,6 +165,25 @@ class MissingDependencyError(FnftsmError, ImportError):
         )
 
 
+class ReportInputError(FnftsmError, ValueError):
+    """An input of the HTML report holds nothing fnftsm wrote, or a file of it is unreadable.
+
+    Attributes:
+        path: the file or directory.
+        reason: what is wrong with it.
+        fix: how to get a valid input.
+    """
+
+    def __init__(self, path: Any, reason: str, fix: str) -> None:
+        self.path = str(path)
+        self.reason = reason
+        self.fix = fix
+        super().__init__(f"{self.path!r} {reason}; {fix}")
+
+    def __str__(self) -> str:
+        return f"{self.path!r} {self.reason}; {self.fix}"
+
+
 def require(module: str, extra: str, feature: str, package: str | None = None) -> Any:
     """Import ``module`` or raise :class:`MissingDependencyError` naming ``extra``."""
     import importlib
@@ -185,6 +204,10 @@ class HorizonWarning(FnftsmWarning):
 
 class StabilityOverrideWarning(FnftsmWarning):
     """A configuration that fails the stability check runs because the user overrode it."""
+
+
+class ReportSizeWarning(FnftsmWarning):
+    """An HTML report would pass its size limit with a replay embedded; the replay is linked instead."""
 
 
 class FnftsmDeprecationWarning(FnftsmWarning, DeprecationWarning):
