@@ -3,7 +3,8 @@
 The steps are library calls (see ``fnftsm.paper``): ``run_table1`` simulates the three methods on
 the paper's case, ``run_realistic`` the same at 1 kHz with torque limits and sensor noise,
 ``report`` formats both tables beside the paper's values with every assumption, ``save_outputs``
-writes ``table1.json``, ``table1.md``, the figures and the runs.
+writes ``table1.json``, ``table1.md``, the figures and the runs; ``fnftsm.report.report_directory`` then
+writes ``report.html``, one page with all of it.
 """
 
 from __future__ import annotations
@@ -14,4 +15,10 @@ import sys
 from fnftsm.paper import add_arguments, reproduce
 
 if __name__ == "__main__":
-    sys.exit(reproduce(add_arguments(argparse.ArgumentParser(description=__doc__.splitlines()[0])).parse_args()))
+    args = add_arguments(argparse.ArgumentParser(description=__doc__.splitlines()[0])).parse_args()
+    status = reproduce(args)
+    if args.out is not None:  # one page with the tables, figures and replay of what was just written
+        from fnftsm.report import report_directory
+
+        print(f"wrote {report_directory(args.out)}")
+    sys.exit(status)

@@ -151,7 +151,9 @@ def build_parser() -> argparse.ArgumentParser:
     from fnftsm.report.cli import add_report_arguments
 
     add_report_arguments(
-        sub.add_parser("report", help="write one standalone HTML report of output directories (tables, figures, replay)")
+        sub.add_parser(
+            "report", help="write one standalone HTML report of output directories (tables, figures, replay)"
+        )
     )
 
     sub.add_parser("robots", help="list the robot names load_robot accepts", description="List robot names.")

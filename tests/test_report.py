@@ -24,7 +24,7 @@ import pytest
 from fnftsm._io import atomic_write_json
 from fnftsm.errors import ParameterError, ReportInputError, ReportSizeWarning
 from fnftsm.report import report_directory, write_report
-from fnftsm.report.analysis import envelope, minmax_decimate, pareto_mask, param_importances, parse_trials
+from fnftsm.report.analysis import envelope, minmax_decimate, param_importances, pareto_mask, parse_trials
 from tests.test_replay import PageProbe, browser  # noqa: F401  (the module's Chromium fixture)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -254,7 +254,7 @@ def test_diverged_run_is_shown_with_time_and_reason(browser: Any, diverged_dir: 
 
 @pytest.mark.browser
 def test_paper_page(browser: Any, paper_dir: Path, work: Path) -> None:  # noqa: F811
-    """The paper case: Table 1 beside the paper's values with ratios, the realistic table, figures, one replay of three."""
+    """The paper case: Table 1 beside the paper's values and ratios, the realistic table, figures, a 3-run replay."""
     from fnftsm.paper import PAPER_TABLE1
 
     out = write_report([paper_dir], work / "paper.html")
@@ -301,7 +301,7 @@ def test_study_page(browser: Any, study_dir: Path, work: Path) -> None:  # noqa:
 
 @pytest.mark.browser
 def test_tune_and_compare_pages(browser: Any, tune_dir: Path, compare_dir: Path, work: Path) -> None:  # noqa: F811
-    """tune and compare directories together: held-out scores, failed trial with its reason, history, importances."""
+    """Tune and compare directories together: held-out scores, failed trial with its reason, history, importances."""
     out = write_report([tune_dir, compare_dir], work / "tune.html")
     text = out.read_text()
     assert "sampled-data stability check: dt * gain &gt;= 2" in text
@@ -350,7 +350,7 @@ def test_report_directory_and_rerun(paper_dir: Path, tmp_path: Path) -> None:
 
 
 def test_import_loads_neither_matplotlib_nor_meshcat() -> None:
-    """import fnftsm.report (and the CLI parser) loads neither matplotlib nor meshcat."""
+    """Importing fnftsm.report (and building the CLI parser) loads neither matplotlib nor meshcat."""
     code = (
         "import sys, fnftsm.report, fnftsm.report.cli, fnftsm.cli; fnftsm.cli.build_parser(); "
         "print(any(m.split('.')[0] in ('meshcat', 'matplotlib') for m in sys.modules))"
@@ -426,7 +426,7 @@ def test_cli_missing_matplotlib(sim_dir: Path, tmp_path: Path) -> None:
 
 
 def test_cli_writes_the_report(sim_dir: Path, tmp_path: Path) -> None:
-    """python -m fnftsm report DIR --out FILE writes the page and says where."""
+    """The CLI (python -m fnftsm report DIR --out FILE) writes the page and says where."""
     out = tmp_path / "r.html"
     proc = subprocess.run(
         [sys.executable, "-m", "fnftsm", "report", str(sim_dir), "--out", str(out), "--replays", "none"],

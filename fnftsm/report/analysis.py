@@ -121,8 +121,12 @@ def parse_trials(rows: list[dict[str, str]]) -> Trials:
     value_cols = [c for c in columns if c.startswith("values_")] or [c for c in columns if c == "value"]
     objectives = [c[len("values_") :] if c.startswith("values_") else c for c in value_cols]
     param_cols = [c for c in columns if c.startswith("params_")]
-    reason_cols = [c for c in columns if c.startswith(("user_attrs_", "system_attrs_")) and any(h in c for h in _REASON_HINTS)]
-    number = np.array([int(_number(r.get("number")) if r.get("number") else i) for i, r in enumerate(rows)], dtype=np.int64)
+    reason_cols = [
+        c for c in columns if c.startswith(("user_attrs_", "system_attrs_")) and any(h in c for h in _REASON_HINTS)
+    ]
+    number = np.array(
+        [int(_number(r.get("number")) if r.get("number") else i) for i, r in enumerate(rows)], dtype=np.int64
+    )
     values = np.array([[_number(r.get(c)) for c in value_cols] for r in rows], dtype=float).reshape(len(rows), -1)
     state = [(r.get("state") or "COMPLETE").upper() for r in rows]
     reason = []
@@ -172,7 +176,7 @@ def param_importances(trials: Trials, objective: int = 0) -> list[tuple[str, flo
             out.append((name, abs(rho) if math.isfinite(rho) else 0.0, "|rho|"))
         else:
             r = rankdata(y)
-            groups = {}
+            groups: dict[str, list[float]] = {}
             for label, rank in zip(sel, r, strict=True):
                 groups.setdefault(label, []).append(rank)
             total = float(np.sum((r - r.mean()) ** 2))

@@ -234,8 +234,10 @@ def _metrics_table(metrics: dict[str, Any], names: list[str], source: str) -> st
         label, unit = metric_label(key)
         rows.append(
             [text(label, "key"), text(unit)]
-            + [num(v, source, json_key([key, j]), none="never" if "reach" in key or "settling" in key else "–")
-               for j, v in enumerate(value)]
+            + [
+                num(v, source, json_key([key, j]), none="never" if "reach" in key or "settling" in key else "–")
+                for j, v in enumerate(value)
+            ]
         )
     header = [text("metric"), text("unit")] + [Cell(esc(n), cls="num") for n in names]
     tol, t0 = metrics.get("tol_rad"), metrics.get("t0_s")
@@ -256,7 +258,9 @@ def _run_section(ctx: _Context, src: RunSource) -> Section:
     color = ctx.color(label)
     title = f"Run: {r.metadata.get('robot', '?')}, {label}"
     names = F._joint_names(r)
-    body = f'<p>{badge(r.metadata.get("status", "complete"))} <span class="swatch" style="background:{esc(color)}"></span>'
+    body = (
+        f'<p>{badge(r.metadata.get("status", "complete"))} <span class="swatch" style="background:{esc(color)}"></span>'
+    )
     body += f"<code>{esc(src.path)}</code>: {r.n_samples:,} samples over {fmt(float(r.t[-1] - r.t[0]))} s.</p>"
     body += _status_callouts(label, r)
     if src.metrics is not None and src.metrics_file is not None:
@@ -306,7 +310,8 @@ def _table1(ctx: _Context, table1: dict[str, Any], source: str, caption: str) ->
             for m in methods:
                 ours_list = table1["methods"][m].get(key) or []
                 ours = ours_list[j] if j < len(ours_list) else None
-                paper = (PAPER_TABLE1.get(m, {}).get(key) or [None] * nv)[j]
+                paper_list: list[Any] = list(PAPER_TABLE1.get(m, {}).get(key) or [])
+                paper = paper_list[j] if j < len(paper_list) else None
                 ratio = ours / paper if isinstance(ours, (int, float)) and paper else None
                 row += [
                     num(ours, source, json_key(["methods", m, key, j]), none="never"),
@@ -350,8 +355,10 @@ def _diagnostics(ctx: _Context, table1: dict[str, Any], source: str) -> str:
         for j in range(nv):
             rows.append(
                 [text(f"{label}, joint {j + 1}", "key"), text(unit)]
-                + [num((diag[m].get(key) or [None] * nv)[j], source, json_key(["diagnostics", m, key, j]))
-                   for m in methods]
+                + [
+                    num((diag[m].get(key) or [None] * nv)[j], source, json_key(["diagnostics", m, key, j]))
+                    for m in methods
+                ]
             )
     return table(header, rows, caption=f"Torque diagnostics, from <code>{esc(source)}</code>.")
 
@@ -371,8 +378,12 @@ def _paper_section(ctx: _Context, src: PaperSource) -> Section:
         body += _status_callouts(m, r)
     missing = [m for m in src.table["methods"] if m not in src.results]
     if missing:
-        body += callout("warn", "Runs missing.", f"No {', '.join(esc(m) + '.npz' for m in missing)} in the directory; "
-                        "the figures and the replay show the others.")
+        body += callout(
+            "warn",
+            "Runs missing.",
+            f"No {', '.join(esc(m) + '.npz' for m in missing)} in the directory; "
+            "the figures and the replay show the others.",
+        )
     body += _table1(ctx, src.table, t1, f"Table 1 beside the paper's values, from <code>{esc(t1)}</code>.")
     body += _ranking(src.table)
     body += _diagnostics(ctx, src.table, t1)
@@ -393,8 +404,9 @@ def _paper_section(ctx: _Context, src: PaperSource) -> Section:
         series = _series(ctx, src.results)
         children.append(Section(ctx.anchor("paper figures"), "Figures", _run_figures(ctx, series), 3))
         rp = ctx.replay(
-            _Replay("Replay of the three methods", list(src.results.values()), list(src.results),
-                    [s.color for s in series])
+            _Replay(
+                "Replay of the three methods", list(src.results.values()), list(src.results), [s.color for s in series]
+            )
         )
         if rp:
             children.append(Section(ctx.anchor("paper replay"), "Replay", rp, 3))
@@ -453,11 +465,22 @@ def _study_section(ctx: _Context, src: StudySource) -> Section:
         agg = d["aggregate"]
         rows.append(
             [_swatch(ctx.color(lab), lab), text(d["kind"])]
-            + [num(agg.get(k), f, json_key(["aggregate", k])) for k in ("n_runs", "n_complete", "n_diverged", "n_error")]
+            + [
+                num(agg.get(k), f, json_key(["aggregate", k]))
+                for k in ("n_runs", "n_complete", "n_diverged", "n_error")
+            ]
             + [text(d.get("executor", "")), num(d.get("wall_time_s"), f, json_key(["wall_time_s"]))]
         )
-    header = ["study", "kind", Cell("runs", cls="num"), Cell("complete", cls="num"), Cell("diverged", cls="num"),
-              Cell("errors", cls="num"), "executor", Cell("wall time [s]", cls="num")]
+    header = [
+        "study",
+        "kind",
+        Cell("runs", cls="num"),
+        Cell("complete", cls="num"),
+        Cell("diverged", cls="num"),
+        Cell("errors", cls="num"),
+        "executor",
+        Cell("wall time [s]", cls="num"),
+    ]
     body = f"<p>From <code>{esc(src.path)}</code>.</p>" + table(header, rows)
     # statistics
     stat_header = [
@@ -491,9 +514,14 @@ def _study_section(ctx: _Context, src: StudySource) -> Section:
             div = rec.get("divergence") or {}
             reason = div.get("check") or rec.get("error") or rec.get("message") or rec.get("status")
             bad_rows.append(
-                [_swatch(ctx.color(lab), lab), num(rec.get("index", i)), Cell(esc(rec.get("status")), cls="bad"),
-                 num(div.get("time_s"), files[lab], json_key(["records", i, "divergence", "time_s"])), text(reason),
-                 text(json_dumps(rec.get("varied", {})))]
+                [
+                    _swatch(ctx.color(lab), lab),
+                    num(rec.get("index", i)),
+                    Cell(esc(rec.get("status")), cls="bad"),
+                    num(div.get("time_s"), files[lab], json_key(["records", i, "divergence", "time_s"])),
+                    text(reason),
+                    text(json_dumps(rec.get("varied", {}))),
+                ]
             )
     children = []
     if bad_rows:
@@ -502,8 +530,10 @@ def _study_section(ctx: _Context, src: StudySource) -> Section:
                 ctx.anchor(title + " diverged"),
                 "Diverged and failed runs",
                 callout("bad", f"{len(bad_rows)} run(s) did not complete.", "They are left out of the statistics.")
-                + table(["study", Cell("run", cls="num"), "status", Cell("at t [s]", cls="num"), "reason", "varied"],
-                        bad_rows),
+                + table(
+                    ["study", Cell("run", cls="num"), "status", Cell("at t [s]", cls="num"), "reason", "varied"],
+                    bad_rows,
+                ),
                 3,
             )
         )
@@ -573,22 +603,34 @@ def _score_table(scores: dict[str, Any], source: str, key: list[Any]) -> str:
         ratio = t / d if isinstance(t, (int, float)) and isinstance(d, (int, float)) and d else None
         bad = f == "diverged"
         rows.append(
-            [text(label, "key"), text(unit),
-             num(d, source, json_key([*key, "default", f]), cls="num bad" if bad and d else "num"),
-             num(t, source, json_key([*key, "tuned", f]), cls="num bad" if bad and t else "num"),
-             Cell(fmt(ratio), cls="num ratio")]
+            [
+                text(label, "key"),
+                text(unit),
+                num(d, source, json_key([*key, "default", f]), cls="num bad" if bad and d else "num"),
+                num(t, source, json_key([*key, "tuned", f]), cls="num bad" if bad and t else "num"),
+                Cell(fmt(ratio), cls="num ratio"),
+            ]
         )
-    header = ["quantity", "unit", Cell("default gains", cls="num"), Cell("tuned gains", cls="num"),
-              Cell("tuned / default", cls="num")]
-    return table(header, rows, caption="Held-out evaluation on seeds that never appear in tuning (per case the "
-                 "worst joint; then the median or 95th percentile over cases).")
+    header = [
+        "quantity",
+        "unit",
+        Cell("default gains", cls="num"),
+        Cell("tuned gains", cls="num"),
+        Cell("tuned / default", cls="num"),
+    ]
+    return table(
+        header,
+        rows,
+        caption="Held-out evaluation on seeds that never appear in tuning (per case the "
+        "worst joint; then the median or 95th percentile over cases).",
+    )
 
 
 def _flatten(obj: Any, prefix: str = "") -> list[tuple[str, Any]]:
     if isinstance(obj, dict) and obj:
         out: list[tuple[str, Any]] = []
         for k, v in obj.items():
-            out += _flatten(v, f"{prefix}{k}." if not isinstance(v, dict) or not v else f"{prefix}{k}.")
+            out += _flatten(v, f"{prefix}{k}.")
         return out
     return [(prefix.rstrip("."), obj)]
 
@@ -613,8 +655,10 @@ def _tune_section(ctx: _Context, src: TuneSource) -> Section:
     params = best.get("params") or {}
     body += table(
         ["parameter", Cell("tuned value", cls="num")],
-        [[text(k, "key"), num(v, bf, json_key(["params", k])) if isinstance(v, (int, float)) else text(v)]
-         for k, v in params.items()],
+        [
+            [text(k, "key"), num(v, bf, json_key(["params", k])) if isinstance(v, (int, float)) else text(v)]
+            for k, v in params.items()
+        ],
         caption=f"Tuned parameters, from <code>{esc(bf)}</code>.",
     )
     children = []
@@ -628,22 +672,32 @@ def _tune_section(ctx: _Context, src: TuneSource) -> Section:
         states: dict[str, int] = {}
         for s in trials.state:
             states[s] = states.get(s, 0) + 1
-        tb = "<p>" + ", ".join(f"{n} {esc(s.lower())}" for s, n in states.items()) + f" trials in <code>{esc(src.trials_file)}</code>.</p>"
+        tb = (
+            "<p>"
+            + ", ".join(f"{n} {esc(s.lower())}" for s, n in states.items())
+            + f" trials in <code>{esc(src.trials_file)}</code>.</p>"
+        )
         bad = [i for i in range(trials.number.size) if not trials.complete[i]]
         if bad:
             tb += callout("bad", f"{len(bad)} trial(s) failed or were infeasible.", "They count with their reason:")
             tb += table(
                 [Cell("trial", cls="num"), "state", "reason"],
-                [[num(int(trials.number[i])), Cell(esc(trials.state[i]), cls="bad"), text(trials.reason[i] or "–")]
-                 for i in bad[:200]],
+                [
+                    [num(int(trials.number[i])), Cell(esc(trials.state[i]), cls="bad"), text(trials.reason[i] or "–")]
+                    for i in bad[:200]
+                ],
             )
         ok = np.flatnonzero(trials.complete)
         if ok.size:
             order = ok[np.argsort(trials.values[ok, 0] * (1 if minimize else -1))][:5]
             tb += table(
                 [Cell("trial", cls="num")] + [Cell(o, cls="num") for o in trials.objectives] + list(trials.params),
-                [[num(int(trials.number[i]))] + [num(float(v)) for v in trials.values[i]]
-                 + [text(trials.params[p][i]) for p in trials.params] for i in order],
+                [
+                    [num(int(trials.number[i]))]
+                    + [num(float(v)) for v in trials.values[i]]
+                    + [text(trials.params[p][i]) for p in trials.params]
+                    for i in order
+                ],
                 caption="The best complete trials on the first objective.",
             )
         imp = param_importances(trials)
@@ -698,17 +752,19 @@ def _compare_section(ctx: _Context, src: CompareSource) -> Section:
                 cells.append(num(r.get(f), cf, json_key(["rows", i, f]), cls="num bad" if bad else "num"))
             rows.append(cells)
         header = ["method", "gains"] + [
-            Cell(f"{_SCORE_FIELDS[f][0]}" + (f" [{_SCORE_FIELDS[f][1]}]" if _SCORE_FIELDS[f][1] != "–" else ""),
-                 cls="num")
+            Cell(
+                f"{_SCORE_FIELDS[f][0]}" + (f" [{_SCORE_FIELDS[f][1]}]" if _SCORE_FIELDS[f][1] != "–" else ""),
+                cls="num",
+            )
             for f in fields
         ]
         children.append(Section(ctx.anchor(f"{title} {robot}"), robot, table(header, rows), 3))
     plots = [F.compare_tradeoff(ctx.key("compare"), rows_all, ctx.colors)]
     children.append(Section(ctx.anchor(title + " figures"), "Figures", _figures(plots), 3))
-    for r in src.replays:
-        rp = ctx.replay(_Replay(f"Replay {r.name}", file=r))
+    for file in src.replays:
+        rp = ctx.replay(_Replay(f"Replay {file.name}", file=file))
         if rp:
-            children.append(Section(ctx.anchor(title + " " + r.name), f"Replay: {r.name}", rp, 3))
+            children.append(Section(ctx.anchor(title + " " + file.name), f"Replay: {file.name}", rp, 3))
     extra = [(k, v) for k, v in data.items() if k != "rows"]
     children.append(Section(ctx.anchor(title + " settings"), "Settings", key_values(extra), 3))
     ctx.inputs.append(src.path / "compare.json")
@@ -721,7 +777,9 @@ def _compare_section(ctx: _Context, src: CompareSource) -> Section:
 def _provenance(ctx: _Context, env: dict[str, Any]) -> Section:
     git = env["git"]
     items: list[tuple[str, Any]] = [("command line", env["command"]), ("date", env["date_utc"])]
-    items.append(("git commit", "not a git checkout" if git is None else git["commit"] + (" (modified)" if git["dirty"] else "")))
+    items.append(
+        ("git commit", "not a git checkout" if git is None else git["commit"] + (" (modified)" if git["dirty"] else ""))
+    )
     items += [(f"version: {k}", v) for k, v in env["versions"].items()]
     items += [(f"machine: {k}", v) for k, v in env["machine"].items()]
     body = key_values(items, caption="The process that wrote this report.")
@@ -730,8 +788,7 @@ def _provenance(ctx: _Context, env: dict[str, Any]) -> Section:
         names = sorted({k for _, v in ctx.run_versions for k in v})
         rows = [[text(where)] + [text(v.get(k) or "–") for k in names] for where, v in ctx.run_versions]
         children.append(
-            Section(ctx.anchor("provenance runs"), "Versions the runs were made with",
-                    table(["run"] + names, rows), 3)
+            Section(ctx.anchor("provenance runs"), "Versions the runs were made with", table(["run", *names], rows), 3)
         )
     if ctx.seeds:
         rows = [[text(w), text(what), text(v)] for w, what, v in ctx.seeds]
@@ -744,7 +801,9 @@ def _provenance(ctx: _Context, env: dict[str, Any]) -> Section:
             continue
         files.append([text(p), num(st.st_size)])
     if files:
-        children.append(Section(ctx.anchor("provenance inputs"), "Files read", table(["file", Cell("bytes", cls="num")], files), 3))
+        children.append(
+            Section(ctx.anchor("provenance inputs"), "Files read", table(["file", Cell("bytes", cls="num")], files), 3)
+        )
     return Section(ctx.anchor("provenance"), "Provenance", body, 2, children)
 
 
@@ -764,8 +823,9 @@ def _record(item: _Replay, fps: float, caught: list[tuple[str, type[Warning]]]) 
         with warnings.catch_warnings(record=True) as ws:
             warnings.simplefilter("always")
             try:
-                path = record_replay(item.results, Path(tmp) / "replay.html", fps=fps, labels=item.labels,
-                                     colors=item.colors)
+                path = record_replay(
+                    item.results, Path(tmp) / "replay.html", fps=fps, labels=item.labels, colors=item.colors
+                )
             except (FnftsmError, ValueError, OSError) as exc:
                 return " ".join(str(exc).split())
         caught += [(f"{item.title}: {w.message}", w.category) for w in ws]
@@ -874,8 +934,13 @@ def write_report(
     F._mpl()  # a missing matplotlib fails before any work
 
     ctx = _Context(fps=float(fps), replay_mode=replays)
-    builders = {"run": _run_section, "paper": _paper_section, "study": _study_section, "tune": _tune_section,
-                "compare": _compare_section}
+    builders = {
+        "run": _run_section,
+        "paper": _paper_section,
+        "study": _study_section,
+        "tune": _tune_section,
+        "compare": _compare_section,
+    }
     sections = []
     for src in sources:
         sections.append(builders[src.kind](ctx, src))  # type: ignore[operator]
@@ -925,7 +990,8 @@ def write_report(
             name = f"{target.stem}_replay{len(attachments) + 1}.html"
             attachments[name] = _mark_attachment(got)
             why = (
-                f"embedded, the page would be {(size + extra) / 2**20:.1f} MiB (> max_bytes = {max_bytes / 2**20:.1f} MiB)"
+                f"embedded, the page would be {(size + extra) / 2**20:.1f} MiB "
+                f"(> max_bytes = {max_bytes / 2**20:.1f} MiB)"
                 if replays == "auto"
                 else "replays are linked"
             )

@@ -36,7 +36,9 @@ def add_report_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
         metavar="PATH",
         help="output directories (or files: run .npz, StudyResult JSON, table1.json, best.json, compare.json)",
     )
-    parser.add_argument("--out", "-o", type=Path, required=True, help="HTML file to write (a directory: DIR/report.html)")
+    parser.add_argument(
+        "--out", "-o", type=Path, required=True, help="HTML file to write (a directory: DIR/report.html)"
+    )
     parser.add_argument("--title", default=None, help="page title (default: from the inputs)")
     parser.add_argument(
         "--replays",

@@ -114,7 +114,7 @@ def _power_label(value: float, _pos: Any = None) -> str:
     e = math.log10(abs(value))
     if abs(e - round(e)) > 1e-6:
         return ""
-    return ("−" if value < 0 else "") + "10" + str(int(round(e))).translate(_SUPERSCRIPT)
+    return ("−" if value < 0 else "") + "10" + str(round(e)).translate(_SUPERSCRIPT)
 
 
 def _log(ax: Any, axis: str = "y", linthresh: float | None = None) -> None:
@@ -133,7 +133,7 @@ def _log(ax: Any, axis: str = "y", linthresh: float | None = None) -> None:
 
 
 def _xlabel(ax: Any, label: str) -> None:
-    """x label on the panels of the bottom row only (shared axes)."""
+    """The x label, on the panels of the bottom row only (shared axes)."""
     spec = ax.get_subplotspec()
     if spec is None or spec.is_last_row():
         ax.set_xlabel(label)
@@ -176,8 +176,14 @@ def _legend(fig: Any, axes: Any) -> None:
         for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
             seen.setdefault(lab, h)
     if seen:
-        fig.legend(list(seen.values()), list(seen), loc="upper center", ncols=min(len(seen), 6),
-                   bbox_to_anchor=(0.5, 1.0), borderaxespad=0.2)
+        fig.legend(
+            list(seen.values()),
+            list(seen),
+            loc="upper center",
+            ncols=min(len(seen), 6),
+            bbox_to_anchor=(0.5, 1.0),
+            borderaxespad=0.2,
+        )
     del handles, labels
 
 
@@ -282,8 +288,16 @@ def torque(key: str, series: Sequence[Series]) -> Plot:
             ax.set_ylim(-half, half)
             if peak_cmd > half:
                 at = float(r.t[int(np.argmax(np.abs(r.tau_cmd[:, j])))])
-                ax.text(0.99, 0.97, f"off scale: peak |τ_cmd| = {peak_cmd:.3g} N m at t = {at:.3g} s",
-                        transform=ax.transAxes, ha="right", va="top", fontsize=7.5, color="#555555")
+                ax.text(
+                    0.99,
+                    0.97,
+                    f"off scale: peak |τ_cmd| = {peak_cmd:.3g} N m at t = {at:.3g} s",
+                    transform=ax.transAxes,
+                    ha="right",
+                    va="top",
+                    fontsize=7.5,
+                    color="#555555",
+                )
                 notes.append(s.label)
             ax.set_title(f"{s.label} · {_joint_names(r)[j]}" if per_run else _joint_names(r)[j])
             ax.set_ylabel("τ [N m]")
@@ -341,11 +355,14 @@ def observer(key: str, series: Sequence[Series]) -> Plot | None:
         for j in range(nv):
             g, c = divmod(j, ncols)
             ax, ax_err = axes[2 * g, c], axes[2 * g + 1, c]
-            ax.plot(*minmax_decimate(first.t, first.tau_dist[:, j], MAX_POINTS), label="true disturbance τ_d",
-                    **_REFERENCE)
+            ax.plot(
+                *minmax_decimate(first.t, first.tau_dist[:, j], MAX_POINTS), label="true disturbance τ_d", **_REFERENCE
+            )
             for s in used:
                 r = s.result
-                ax.plot(*minmax_decimate(r.t, r.tau_hat[:, j], MAX_POINTS), color=s.color, label=f"estimate ({s.label})")
+                ax.plot(
+                    *minmax_decimate(r.t, r.tau_hat[:, j], MAX_POINTS), color=s.color, label=f"estimate ({s.label})"
+                )
                 t, y = envelope(r.t, np.abs(r.tau_hat[:, j] - r.tau_dist[:, j]), MAX_POINTS // 2)
                 ax_err.plot(t, np.where(y > 0, y, np.nan), color=s.color)
             half = _body_range(first.t, first.tau_dist[:, j], *(s.result.tau_hat[:, j] for s in used))
@@ -374,7 +391,10 @@ def _symlog_ticks(ax: Any, axis: str, values: FloatArray, linthresh: float) -> N
     from matplotlib.ticker import FixedLocator
 
     top = float(np.nanmax(np.abs(values))) if values.size else 1.0
-    lo, hi = math.ceil(math.log10(linthresh)), max(math.ceil(math.log10(max(top, linthresh))), math.ceil(math.log10(linthresh)))
+    lo, hi = (
+        math.ceil(math.log10(linthresh)),
+        max(math.ceil(math.log10(max(top, linthresh))), math.ceil(math.log10(linthresh))),
+    )
     step = max(1, math.ceil((hi - lo + 1) / 4))
     decades = [10.0**k for k in range(hi, lo - 1, -step)]
     ticks = sorted([0.0] + decades + [-d for d in decades])
@@ -458,12 +478,26 @@ def study_distributions(key: str, values: dict[str, tuple[str, dict[str, FloatAr
                         col = col[col > 0]
                     pos = j + (i - (len(values) - 1) / 2) * width
                     if col.size:
-                        ax.boxplot([col], positions=[pos], widths=width * 0.8, showfliers=False, patch_artist=True,
-                                   boxprops={"facecolor": color + "40", "edgecolor": color},
-                                   medianprops={"color": color, "linewidth": 1.6},
-                                   whiskerprops={"color": color}, capprops={"color": color})
-                        ax.plot(pos + rng.uniform(-width / 4, width / 4, col.size), col, ".", color=color, ms=3,
-                                alpha=0.6, label=study)
+                        ax.boxplot(
+                            [col],
+                            positions=[pos],
+                            widths=width * 0.8,
+                            showfliers=False,
+                            patch_artist=True,
+                            boxprops={"facecolor": color + "40", "edgecolor": color},
+                            medianprops={"color": color, "linewidth": 1.6},
+                            whiskerprops={"color": color},
+                            capprops={"color": color},
+                        )
+                        ax.plot(
+                            pos + rng.uniform(-width / 4, width / 4, col.size),
+                            col,
+                            ".",
+                            color=color,
+                            ms=3,
+                            alpha=0.6,
+                            label=study,
+                        )
             ax.set_xticks(range(nv), [f"joint {j + 1}" for j in range(nv)])
             ax.set_xlim(-0.6, nv - 0.4)
             ax.grid(True, axis="x", alpha=0)
@@ -500,8 +534,14 @@ def tradeoff(key: str, points: dict[str, tuple[str, FloatArray, FloatArray]], ti
             ax.plot(x, y, "o", color=color, ms=5, alpha=0.75, label=label)
         front = pareto_mask(allx, ally)
         order = np.argsort(allx[front])
-        ax.step(allx[front][order], ally[front][order], where="post", color="#222222", lw=1.0,
-                label="Pareto front (all runs)")
+        ax.step(
+            allx[front][order],
+            ally[front][order],
+            where="post",
+            color="#222222",
+            lw=1.0,
+            label="Pareto front (all runs)",
+        )
         positive = (allx > 0) & (ally > 0)
         if np.any(positive):
             _log(ax, "x")
@@ -531,8 +571,14 @@ def history(key: str, trials: Trials, minimize: bool = True) -> Plot | None:
             bad = ~ok
             if np.any(bad):
                 top = np.nanmax(v[ok]) if np.any(ok) else 1.0
-                ax.plot(trials.number[bad], np.full(int(bad.sum()), top), "x", color="#7f7f7f", ms=5,
-                        label=f"failed or infeasible ({int(bad.sum())})")
+                ax.plot(
+                    trials.number[bad],
+                    np.full(int(bad.sum()), top),
+                    "x",
+                    color="#7f7f7f",
+                    ms=5,
+                    label=f"failed or infeasible ({int(bad.sum())})",
+                )
             finite = v[ok][np.isfinite(v[ok])]
             if finite.size and np.all(finite > 0) and finite.max() / finite.min() > 20:
                 _log(ax)
@@ -613,13 +659,22 @@ def compare_tradeoff(key: str, rows: list[dict[str, Any]], colors: dict[str, str
                     xs.append(x)
                     ys.append(y)
                     filled = r["gains"] == "tuned"
-                    ax.plot([x], [y], "o", ms=7, color=color, mfc=color if filled else "white", mew=1.5,
-                            label=f"{method}" if filled or "tuned" not in pts else None)
+                    ax.plot(
+                        [x],
+                        [y],
+                        "o",
+                        ms=7,
+                        color=color,
+                        mfc=color if filled else "white",
+                        mew=1.5,
+                        label=f"{method}" if filled or "tuned" not in pts else None,
+                    )
                 if "default" in pts and "tuned" in pts:
                     (x0, y0), (x1, y1) = pts["default"], pts["tuned"]
                     if all(math.isfinite(v) for v in (x0, y0, x1, y1)):
-                        ax.annotate("", xy=(x1, y1), xytext=(x0, y0),
-                                    arrowprops={"arrowstyle": "->", "color": color, "lw": 0.9})
+                        ax.annotate(
+                            "", xy=(x1, y1), xytext=(x0, y0), arrowprops={"arrowstyle": "->", "color": color, "lw": 0.9}
+                        )
             xa, ya = np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)
             if np.all(xa[np.isfinite(xa)] > 0) and np.all(ya[np.isfinite(ya)] > 0) and np.any(np.isfinite(xa)):
                 _log(ax, "x")

@@ -57,6 +57,7 @@ class Cell:
     colspan: int = 1
 
     def render(self, tag: str = "td") -> str:
+        """The cell as ``<td>`` (or ``<th>``)."""
         attrs = []
         if self.cls:
             attrs.append(f'class="{esc(self.cls)}"')
@@ -83,17 +84,15 @@ def text(x: Any, cls: str = "") -> Cell:
 
 
 def table(
-    header: Sequence[Sequence[Cell | str]] | Sequence[Cell | str],
-    rows: Iterable[Sequence[Cell | str]],
+    header: Sequence[Any],
+    rows: Iterable[Sequence[Any]],
     *,
     caption: str = "",
     cls: str = "",
     table_id: str = "",
 ) -> str:
     """An HTML table; ``header`` is one row of cells or several rows (for grouped columns)."""
-    head_rows: list[Sequence[Cell | str]] = (
-        list(header) if header and isinstance(header[0], (list, tuple)) else [header]  # type: ignore[list-item]
-    )
+    head_rows: list[Sequence[Any]] = list(header) if header and isinstance(header[0], (list, tuple)) else [header]
 
     def cell(c: Cell | str, tag: str) -> str:
         return c.render(tag) if isinstance(c, Cell) else f"<{tag}>{esc(c)}</{tag}>"
@@ -130,6 +129,7 @@ class Section:
     children: list[Section] = field(default_factory=list)
 
     def render(self) -> str:
+        """The section and its subsections."""
         tag = f"h{self.level}"
         link = f'<a class="anchor" href="#{esc(self.anchor)}" aria-label="link to this section">#</a>'
         inner = "".join(c.render() for c in self.children)
@@ -164,7 +164,9 @@ def toc(sections: Sequence[Section]) -> str:
     items = []
     for s in sections:
         sub = "".join(f'<li><a href="#{esc(c.anchor)}">{esc(c.title)}</a></li>' for c in s.children)
-        items.append(f'<li><a href="#{esc(s.anchor)}">{esc(s.title)}</a>' + (f"<ol>{sub}</ol>" if sub else "") + "</li>")
+        items.append(
+            f'<li><a href="#{esc(s.anchor)}">{esc(s.title)}</a>' + (f"<ol>{sub}</ol>" if sub else "") + "</li>"
+        )
     return f'<nav id="toc" aria-label="contents"><div class="toc-title">Contents</div><ol>{"".join(items)}</ol></nav>'
 
 
@@ -178,7 +180,8 @@ body { margin: 0; color: var(--fg); background: var(--bg);
 .layout { display: grid; grid-template-columns: minmax(0, 1fr); grid-template-areas: "head" "toc" "main";
   max-width: 1180px; margin: 0 auto; padding: 0 24px 64px; }
 .layout > header.top { grid-area: head; } .layout > #toc { grid-area: toc; } .layout > main { grid-area: main; }
-@media (min-width: 1400px) { .layout { grid-template-columns: 230px minmax(0, 1fr); grid-template-areas: "toc head" "toc main";
+@media (min-width: 1400px) {
+  .layout { grid-template-columns: 230px minmax(0, 1fr); grid-template-areas: "toc head" "toc main";
   max-width: 1500px; column-gap: 40px; }
   #toc { position: sticky; top: 0; align-self: start; max-height: 100vh; overflow: auto; padding-top: 28px; } }
 header.top { padding: 28px 0 8px; border-bottom: 1px solid var(--line); margin-bottom: 8px; }
@@ -226,7 +229,8 @@ figcaption { color: var(--muted); font-size: 13.5px; margin-top: 4px; max-width:
 .grid2 { display: grid; grid-template-columns: repeat(auto-fit, minmax(380px, 1fr)); gap: 0 28px; }
 details { margin: 10px 0; } summary { cursor: pointer; color: var(--accent); font-size: 14px; }
 p.note { color: var(--muted); font-size: 13px; margin-top: 6px; }
-footer { margin-top: 48px; color: var(--muted); font-size: 12.5px; border-top: 1px solid var(--line); padding-top: 10px; }
+footer { margin-top: 48px; color: var(--muted); font-size: 12.5px; border-top: 1px solid var(--line);
+  padding-top: 10px; }
 @media print { #toc { display: none; } .replay { display: none; } .layout { display: block; } }
 """
 

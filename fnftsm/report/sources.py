@@ -139,9 +139,7 @@ def read_result(path: Path, kind: str) -> Result:
     try:
         return Result.load(path)
     except (FnftsmError, OSError, ValueError, KeyError, EOFError) as exc:
-        raise ReportInputError(
-            path, f"is not a readable saved run ({_one_line(str(exc))[:300]})", _FIX[kind]
-        ) from exc
+        raise ReportInputError(path, f"is not a readable saved run ({_one_line(str(exc))[:300]})", _FIX[kind]) from exc
 
 
 def _need(obj: Any, keys: tuple[str, ...], path: Path, kind: str) -> dict[str, Any]:
