@@ -1,0 +1,83 @@
+"""Time and size of the paper case's HTML report, against the runs it reports on (same process).
+
+Run: ``python benchmarks/bench_report.py [--repeat 3] [--duration 10] [--mode continuous] [--out DIR]``.
+
+Target (issue "standalone HTML experiment report"): the report of the paper case (three methods,
+replays embedded) is written in at most 3 s beyond the runs themselves, and is at most 15 MiB. The
+baseline is the paper case as ``examples/two_link.py --out DIR`` runs it (``python -m fnftsm
+table1 --out DIR``: Table 1, the realistic table, and writing their files); the report is then
+written from ``DIR`` as the example does (:func:`fnftsm.report.report_directory`), ``--repeat``
+times. The replay alone (one
+:func:`fnftsm.replay.record_replay` of the three runs) is timed too, to show where the time goes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+MiB = 2**20
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--repeat", type=int, default=3, help="reports written (median reported)")
+    p.add_argument("--duration", type=float, default=10.0, help="simulated time of each run [s] (the paper's case: 10)")
+    p.add_argument("--mode", choices=["continuous", "sampled"], default="continuous", help="simulation mode")
+    p.add_argument("--out", type=Path, default=None, help="directory for the outputs (default: a temporary one)")
+    args = p.parse_args()
+
+    from fnftsm.cli import main as fnftsm_main
+    from fnftsm.replay import record_replay
+    from fnftsm.report import report_directory
+    from fnftsm.result import Result
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = args.out if args.out is not None else Path(tmp) / "paper"
+        argv = ["table1", "--out", str(out), "--mode", args.mode, "--duration", str(args.duration), "--no-progress"]
+        start = time.perf_counter()
+        with open(os.devnull, "w") as sink, contextlib.redirect_stdout(sink):
+            fnftsm_main(argv)  # what examples/two_link.py --out DIR runs before writing its report
+        t_runs = time.perf_counter() - start
+        methods = ("method1", "method2", "method3")
+
+        times = []
+        for _ in range(args.repeat):
+            start = time.perf_counter()
+            page = report_directory(out)
+            times.append(time.perf_counter() - start)
+        size = page.stat().st_size
+
+        start = time.perf_counter()
+        runs = [Result.load(out / f"{m}.npz") for m in methods]
+        record_replay(runs, Path(tmp) / "replay_only.html", labels=list(methods))
+        t_replay = time.perf_counter() - start
+
+    t_report = statistics.median(times)
+    summary = {
+        "runs_s": round(t_runs, 3),
+        "report_s_median": round(t_report, 3),
+        "report_s_all": [round(t, 3) for t in times],
+        "report_over_runs": round(t_report / t_runs, 4),
+        "replay_only_s": round(t_replay, 3),
+        "report_over_replay_only": round(t_report / t_replay, 3),
+        "report_MiB": round(size / MiB, 2),
+        "duration_s": args.duration,
+        "mode": args.mode,
+    }
+    print(json.dumps(summary, indent=1))
+    print(
+        f"report {t_report:.2f} s beyond the runs' {t_runs:.1f} s ({100 * t_report / t_runs:.1f} %; target <= 3 s), "
+        f"{size / MiB:.1f} MiB (target <= 15 MiB); the replay alone takes {t_replay:.2f} s"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
