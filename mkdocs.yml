@@ -39,6 +39,7 @@ nav:
   - Simulation and metrics: simulation.md
   - Reproducing the paper: reproduction.md
   - Replays: replay.md
+  - HTML report: report.md
   - Studies: studies.md
   - Command line: cli.md
   - API reference:

@@ -1,6 +1,7 @@
 """Time and size of the paper case's HTML report, against the runs it reports on (same process).
 
-Run: ``python benchmarks/bench_report.py [--repeat 3] [--duration 10] [--mode continuous] [--out DIR]``.
+Run: ``python benchmarks/bench_report.py [--repeat 3] [--duration 10] [--mode continuous] [--out DIR]
+[--screenshot docs/img/report_paper.png]``.
 
 Target (issue "standalone HTML experiment report"): the report of the paper case (three methods,
 replays embedded) is written in at most 3 s beyond the runs themselves, and is at most 15 MiB. The
@@ -25,12 +26,33 @@ from pathlib import Path
 MiB = 2**20
 
 
+def screenshot(page: Path, image: Path, width: int = 1440, height: int = 1000) -> None:
+    """Save the top of ``page`` as Chromium draws it (Debian's /usr/bin/chromium, through Playwright)."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path="/usr/bin/chromium", args=["--no-sandbox", "--disable-gpu"])
+        try:
+            tab = browser.new_page(viewport={"width": width, "height": height})
+            tab.goto(page.as_uri())
+            image.parent.mkdir(parents=True, exist_ok=True)
+            tab.screenshot(path=str(image))
+        finally:
+            browser.close()
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeat", type=int, default=3, help="reports written (median reported)")
     p.add_argument("--duration", type=float, default=10.0, help="simulated time of each run [s] (the paper's case: 10)")
     p.add_argument("--mode", choices=["continuous", "sampled"], default="continuous", help="simulation mode")
     p.add_argument("--out", type=Path, default=None, help="directory for the outputs (default: a temporary one)")
+    p.add_argument(
+        "--screenshot",
+        type=Path,
+        default=None,
+        help="also save the top of the report as seen by headless Chromium (docs/img/report_paper.png)",
+    )
     args = p.parse_args()
 
     from fnftsm.cli import main as fnftsm_main
@@ -53,6 +75,8 @@ def main() -> int:
             page = report_directory(out)
             times.append(time.perf_counter() - start)
         size = page.stat().st_size
+        if args.screenshot is not None:
+            screenshot(page, args.screenshot)
 
         start = time.perf_counter()
         runs = [Result.load(out / f"{m}.npz") for m in methods]

@@ -27,10 +27,6 @@ from fnftsm.report import report_directory, write_report
 from fnftsm.report.analysis import envelope, minmax_decimate, param_importances, pareto_mask, parse_trials
 from tests.test_replay import PageProbe, browser  # noqa: F401  (the module's Chromium fixture)
 
-ROOT = Path(__file__).resolve().parents[1]
-DOC_IMAGE = ROOT / "docs" / "img" / "report_paper.png"
-
-
 # ----------------------------------------------------------------------------- input directories
 
 
@@ -277,11 +273,6 @@ def test_paper_page(browser: Any, paper_dir: Path, work: Path) -> None:  # noqa:
         np.testing.assert_allclose(float(rmse_row[4]["t"]), ours / paper, rtol=5e-3)  # 3 digits shown
         info = _replay_plays(probe)
         assert info["nodes"] == ["method1", "method2", "method3"]
-        if os.environ.get("FNFTSM_WRITE_DOC_IMAGES") == "1":
-            probe.page.evaluate("window.scrollTo(0, 0)")
-            probe.page.set_viewport_size({"width": 1440, "height": 1000})
-            DOC_IMAGE.parent.mkdir(parents=True, exist_ok=True)
-            probe.page.screenshot(path=str(DOC_IMAGE))
     finally:
         probe.close()
 

@@ -184,7 +184,7 @@ body { margin: 0; color: var(--fg); background: var(--bg);
   .layout { grid-template-columns: 230px minmax(0, 1fr); grid-template-areas: "toc head" "toc main";
   max-width: 1500px; column-gap: 40px; }
   #toc { position: sticky; top: 0; align-self: start; max-height: 100vh; overflow: auto; padding-top: 28px; } }
-header.top { padding: 28px 0 8px; border-bottom: 1px solid var(--line); margin-bottom: 8px; }
+header.top { padding: 28px 0 0; }
 header.top h1 { font-size: 28px; line-height: 1.2; margin: 0 0 6px; font-weight: 650; letter-spacing: -0.01em; }
 header.top .sub { color: var(--muted); font-size: 14px; }
 h2 { font-size: 22px; margin: 40px 0 10px; padding-top: 8px; border-top: 1px solid var(--line); font-weight: 630; }
@@ -193,6 +193,8 @@ a { color: var(--accent); }
 a.anchor { color: var(--line); text-decoration: none; font-weight: 400; margin-left: 4px; }
 h2:hover a.anchor, h3:hover a.anchor { color: var(--muted); }
 p { margin: 8px 0; max-width: 80ch; }
+sup { line-height: 0; font-size: 0.72em; }
+main > section:first-child > h2 { border-top: 0; margin-top: 16px; }
 code { font: 12.5px/1.4 ui-monospace, "SFMono-Regular", Menlo, Consolas, "DejaVu Sans Mono", monospace;
   background: var(--soft); padding: 1px 4px; border-radius: 3px; word-break: break-word; }
 #toc { font-size: 14px; padding: 16px 0; }
