@@ -63,17 +63,18 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         out = args.out if args.out is not None else Path(tmp) / "paper"
         argv = ["table1", "--out", str(out), "--mode", args.mode, "--duration", str(args.duration), "--no-progress"]
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         with open(os.devnull, "w") as sink, contextlib.redirect_stdout(sink):
             fnftsm_main(argv)  # what examples/two_link.py --out DIR runs before writing its report
-        t_runs = time.perf_counter() - start
+        t_runs, c_runs = time.perf_counter() - start, time.process_time() - cpu
         methods = ("method1", "method2", "method3")
 
-        times = []
+        times, cpus = [], []
         for _ in range(args.repeat):
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), time.process_time()
             page = report_directory(out)
             times.append(time.perf_counter() - start)
+            cpus.append(time.process_time() - cpu)
         size = page.stat().st_size
         if args.screenshot is not None:
             screenshot(page, args.screenshot)
@@ -86,9 +87,14 @@ def main() -> int:
     t_report = statistics.median(times)
     summary = {
         "runs_s": round(t_runs, 3),
+        "runs_cpu_s": round(c_runs, 3),
+        "report_s_first": round(times[0], 3),
         "report_s_median": round(t_report, 3),
         "report_s_all": [round(t, 3) for t in times],
+        "report_cpu_s_first": round(cpus[0], 3),
+        "report_cpu_s_all": [round(t, 3) for t in cpus],
         "report_over_runs": round(t_report / t_runs, 4),
+        "report_cpu_over_runs_cpu": round(statistics.median(cpus) / c_runs, 4),
         "replay_only_s": round(t_replay, 3),
         "report_over_replay_only": round(t_report / t_replay, 3),
         "report_MiB": round(size / MiB, 2),
@@ -97,7 +103,8 @@ def main() -> int:
     }
     print(json.dumps(summary, indent=1))
     print(
-        f"report {t_report:.2f} s beyond the runs' {t_runs:.1f} s ({100 * t_report / t_runs:.1f} %; target <= 3 s), "
+        f"report {t_report:.2f} s beyond the runs' {t_runs:.1f} s ({100 * t_report / t_runs:.1f} %; target <= 3 s; "
+        f"CPU {cpus[0]:.2f} s the first time, {statistics.median(cpus):.2f} s median), "
         f"{size / MiB:.1f} MiB (target <= 15 MiB); the replay alone takes {t_replay:.2f} s"
     )
     return 0

@@ -37,6 +37,9 @@ WIDTH_IN = 10.0
 _STYLE = {
     "font.size": 9.0,
     "axes.titlesize": 9.5,
+    # A fixed title position: placing titles above tick labels automatically costs a third of the drawing time.
+    "axes.titley": 1.0,
+    "axes.titlepad": 5.0,
     "axes.labelsize": 9.0,
     "axes.spines.top": False,
     "axes.spines.right": False,
@@ -86,6 +89,7 @@ def _figure(key: str, nrows: int, ncols: int, height: float, **kwargs: Any) -> I
     # Fixed margins instead of a layout engine: constrained layout doubles the drawing time.
     mpl = _mpl()
     from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
 
     with mpl.rc_context({**_STYLE, "svg.hashsalt": f"fnftsm-report-{key}"}):
         fig = Figure(figsize=(WIDTH_IN, height))
@@ -101,6 +105,9 @@ def _figure(key: str, nrows: int, ncols: int, height: float, **kwargs: Any) -> I
             hspace=m["hspace"] / panel_h,
         )
         axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False, **kwargs))
+        for ax in axes.flat:  # fewer ticks: each one is a few artists to lay out
+            ax.xaxis.set_major_locator(MaxNLocator(nbins=6))
+            ax.yaxis.set_major_locator(MaxNLocator(nbins=5))
         yield fig, axes
 
 
