@@ -140,7 +140,7 @@ class _Context:
 
 
 def _swatch(color: str, label: str) -> Cell:
-    return Cell(f'<span class="swatch" style="background:{esc(color)}"></span>{esc(label)}')
+    return Cell(f'<span class="swatch" style="background:{esc(color)}"></span>{esc(label)}', cls="name")
 
 
 def _figures(plots: Sequence[F.Plot | None]) -> str:
@@ -626,6 +626,14 @@ def _score_table(scores: dict[str, Any], source: str, key: list[Any]) -> str:
     )
 
 
+_STATES = {"COMPLETE": "complete", "FAIL": "failed", "PRUNED": "pruned", "RUNNING": "running", "WAITING": "waiting"}
+
+
+def _param_cell(value: str) -> Cell:
+    x = as_float(value)
+    return num(x) if math.isfinite(x) else text(value)
+
+
 def _flatten(obj: Any, prefix: str = "") -> list[tuple[str, Any]]:
     if isinstance(obj, dict) and obj:
         out: list[tuple[str, Any]] = []
@@ -674,7 +682,7 @@ def _tune_section(ctx: _Context, src: TuneSource) -> Section:
             states[s] = states.get(s, 0) + 1
         tb = (
             "<p>"
-            + ", ".join(f"{n} {esc(s.lower())}" for s, n in states.items())
+            + ", ".join(f"{n} {esc(_STATES.get(s, s.lower()))}" for s, n in states.items())
             + f" trials in <code>{esc(src.trials_file)}</code>.</p>"
         )
         bad = [i for i in range(trials.number.size) if not trials.complete[i]]
@@ -695,7 +703,7 @@ def _tune_section(ctx: _Context, src: TuneSource) -> Section:
                 [
                     [num(int(trials.number[i]))]
                     + [num(float(v)) for v in trials.values[i]]
-                    + [text(trials.params[p][i]) for p in trials.params]
+                    + [_param_cell(trials.params[p][i]) for p in trials.params]
                     for i in order
                 ],
                 caption="The best complete trials on the first objective.",
@@ -753,7 +761,8 @@ def _compare_section(ctx: _Context, src: CompareSource) -> Section:
             rows.append(cells)
         header = ["method", "gains"] + [
             Cell(
-                f"{_SCORE_FIELDS[f][0]}" + (f" [{_SCORE_FIELDS[f][1]}]" if _SCORE_FIELDS[f][1] != "–" else ""),
+                esc(_SCORE_FIELDS[f][0]).replace(", ", ",<br>")
+                + (f" [{esc(_SCORE_FIELDS[f][1])}]" if _SCORE_FIELDS[f][1] != "–" else ""),
                 cls="num",
             )
             for f in fields

@@ -85,7 +85,9 @@ _MARGIN = {"left": 0.8, "right": 0.2, "bottom": 0.5, "top": 0.62, "wspace": 0.75
 
 
 @contextlib.contextmanager
-def _figure(key: str, nrows: int, ncols: int, height: float, **kwargs: Any) -> Iterator[tuple[Any, Any]]:
+def _figure(
+    key: str, nrows: int, ncols: int, height: float, left: float | None = None, **kwargs: Any
+) -> Iterator[tuple[Any, Any]]:
     # Fixed margins instead of a layout engine: constrained layout doubles the drawing time.
     mpl = _mpl()
     from matplotlib.figure import Figure
@@ -93,7 +95,7 @@ def _figure(key: str, nrows: int, ncols: int, height: float, **kwargs: Any) -> I
 
     with mpl.rc_context({**_STYLE, "svg.hashsalt": f"fnftsm-report-{key}"}):
         fig = Figure(figsize=(WIDTH_IN, height))
-        m = _MARGIN
+        m = dict(_MARGIN) if left is None else {**_MARGIN, "left": left}
         panel_w = (WIDTH_IN - m["left"] - m["right"] - (ncols - 1) * m["wspace"]) / ncols
         panel_h = (height - m["bottom"] - m["top"] - (nrows - 1) * m["hspace"]) / nrows
         fig.subplots_adjust(
@@ -115,23 +117,36 @@ _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 
 
 def _power_label(value: float, _pos: Any = None) -> str:
-    """Tick label 10ⁿ in plain text (mathtext labels cost a parse each)."""
+    """Tick label in plain text: 10ⁿ, m·10ⁿ, or the number itself between 0.01 and 10⁴ (no mathtext parse)."""
     if value == 0:
         return "0"
-    e = math.log10(abs(value))
-    if abs(e - round(e)) > 1e-6:
+    sign = "−" if value < 0 else ""
+    a = abs(value)
+    e = math.floor(math.log10(a) + 1e-9)
+    m = a / 10.0**e
+    if abs(m - round(m)) > 1e-6 * m:
         return ""
-    return ("−" if value < 0 else "") + "10" + str(round(e)).translate(_SUPERSCRIPT)
+    if 1e-2 <= a < 1e4:
+        return sign + f"{a:g}"
+    power = "10" + str(e).translate(_SUPERSCRIPT)
+    return sign + (power if round(m) == 1 else f"{round(m)}·{power}")
 
 
 def _log(ax: Any, axis: str = "y", linthresh: float | None = None) -> None:
-    """A log (or, with ``linthresh``, symmetric log) axis with few ticks and plain-text labels."""
+    """A log (or, with ``linthresh``, symmetric log) axis with few ticks and plain-text labels.
+
+    Call it after plotting: a range of less than two decades gets ticks at 1, 2 and 5 times the
+    powers of ten, so that it is never left without a label.
+    """
     from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator, SymmetricalLogLocator
 
     target = ax.yaxis if axis == "y" else ax.xaxis
     if linthresh is None:
+        lim = ax.dataLim.intervaly if axis == "y" else ax.dataLim.intervalx
+        lo, hi = (float(v) for v in lim)
+        narrow = lo > 0 and math.isfinite(lo) and math.isfinite(hi) and hi / lo < 100
         (ax.set_yscale if axis == "y" else ax.set_xscale)("log")
-        target.set_major_locator(LogLocator(base=10, numticks=7))
+        target.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0) if narrow else (1.0,), numticks=7))
     else:
         (ax.set_yscale if axis == "y" else ax.set_xscale)("symlog", linthresh=linthresh)
         target.set_major_locator(SymmetricalLogLocator(base=10, linthresh=linthresh, subs=[1.0]))
@@ -606,9 +621,10 @@ def importances(key: str, items: list[tuple[str, float, str]], objective: str) -
     """Horizontal bars of the parameter importances."""
     if not items:
         return None
-    with _figure(key, 1, 1, 0.9 + 0.32 * len(items)) as (fig, axes):
+    names = [f"{n} ({m})" for n, _, m in items][::-1]
+    left = 0.3 + 0.075 * max(len(n) for n in names)  # [in], about a character's width at 9 pt
+    with _figure(key, 1, 1, 0.9 + 0.32 * len(items), left=left) as (fig, axes):
         ax = axes.flat[0]
-        names = [f"{n} ({m})" for n, _, m in items][::-1]
         ax.barh(names, [v for _, v, _ in items][::-1], color="#1f77b4")
         ax.set_xlim(0, 1)
         ax.set_xlabel(f"importance for {objective} [-]")

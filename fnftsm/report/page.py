@@ -99,9 +99,9 @@ def table(
 
     thead = "".join("<tr>" + "".join(cell(c, "th") for c in row) + "</tr>" for row in head_rows)
     body = "".join("<tr>" + "".join(cell(c, "td") for c in row) + "</tr>" for row in rows)
-    cap = f"<caption>{caption}</caption>" if caption else ""
+    cap = f'<div class="caption">{caption}</div>' if caption else ""
     attrs = (f' id="{esc(table_id)}"' if table_id else "") + (f' class="{esc(cls)}"' if cls else "")
-    return f'<div class="table-wrap"><table{attrs}>{cap}<thead>{thead}</thead><tbody>{body}</tbody></table></div>'
+    return f'<div class="table-wrap">{cap}<table{attrs}><thead>{thead}</thead><tbody>{body}</tbody></table></div>'
 
 
 def key_values(items: Iterable[tuple[str, Any]], *, caption: str = "", cls: str = "kv") -> str:
@@ -204,12 +204,13 @@ code { font: 12.5px/1.4 ui-monospace, "SFMono-Regular", Menlo, Consolas, "DejaVu
 #toc li { margin: 3px 0; } #toc a { text-decoration: none; } #toc a:hover { text-decoration: underline; }
 .table-wrap { overflow-x: auto; margin: 10px 0 16px; }
 table { border-collapse: collapse; font-size: 13.5px; font-variant-numeric: tabular-nums; }
-caption { caption-side: top; text-align: left; color: var(--muted); font-size: 13px; padding: 0 0 6px; }
+.caption { color: var(--muted); font-size: 13px; padding: 0 0 6px; max-width: 95ch; }
 th, td { padding: 5px 10px; border-bottom: 1px solid var(--line); vertical-align: top; text-align: left; }
 thead th { background: var(--soft); font-weight: 620; border-bottom: 2px solid #c9d0d7; white-space: nowrap; }
 thead tr:first-child th[colspan] { text-align: center; border-bottom: 1px solid var(--line); }
 td.num, th.num { text-align: right; white-space: nowrap; }
 td.key { color: var(--muted); white-space: nowrap; }
+td.name { white-space: nowrap; }
 td.ratio { color: var(--muted); }
 td.paper { color: var(--muted); }
 tbody tr:hover { background: #fafbfc; }
