@@ -291,8 +291,19 @@ def test_study_page(browser: Any, study_dir: Path, work: Path) -> None:  # noqa:
 
 
 @pytest.mark.browser
-def test_tune_and_compare_pages(browser: Any, tune_dir: Path, compare_dir: Path, work: Path) -> None:  # noqa: F811
-    """Tune and compare directories together: held-out scores, failed trial with its reason, history, importances."""
+def test_tune_and_compare_pages(
+    browser: Any,  # noqa: F811
+    tune_dir: Path,
+    compare_dir: Path,
+    sim_dir: Path,
+    work: Path,
+) -> None:
+    """Tune and compare together: held-out scores, the failed trial and its reason, history, importances, replay."""
+    from fnftsm.replay import record_replay
+    from fnftsm.result import Result
+
+    # compare writes replays of the median held-out runs; one recorded replay stands for them here.
+    record_replay(Result.load(sim_dir / "run.npz"), compare_dir / "replay_two_link.html", labels=["median run"])
     out = write_report([tune_dir, compare_dir], work / "tune.html")
     text = out.read_text()
     assert "sampled-data stability check: dt * gain &gt;= 2" in text
@@ -305,6 +316,7 @@ def test_tune_and_compare_pages(browser: Any, tune_dir: Path, compare_dir: Path,
         assert any("compare" in k for k in keys)
         bad = probe.page.evaluate("Array.from(document.querySelectorAll('td.bad')).map(td => td.textContent)")
         assert "1" in bad and "2" in bad and "FAIL" in bad  # diverged held-out cases and the failed trial
+        assert _replay_plays(probe)["nodes"] == ["median_run"]
     finally:
         probe.close()
 
