@@ -257,7 +257,7 @@ def _run_section(ctx: _Context, src: RunSource) -> Section:
     label = _run_label(r, src.path.name)
     color = ctx.color(label)
     title = f"Run: {r.metadata.get('robot', '?')}, {label}"
-    names = F._joint_names(r)
+    names = F.joint_names(r)
     body = (
         f'<p>{badge(r.metadata.get("status", "complete"))} <span class="swatch" style="background:{esc(color)}"></span>'
     )
@@ -940,7 +940,7 @@ def write_report(
     if not inputs:
         raise ParameterError("no input given; pass at least one output directory of an fnftsm command")
     sources = load_sources(inputs, exclude=[target])
-    F._mpl()  # a missing matplotlib fails before any work
+    F.require_matplotlib()  # a missing matplotlib fails before any work
 
     ctx = _Context(fps=float(fps), replay_mode=replays)
     builders = {

@@ -25,7 +25,7 @@ from fnftsm.errors import require
 from fnftsm.report.analysis import Trials, as_float, envelope, minmax_decimate, pareto_mask, running_best
 from fnftsm.result import Result
 
-__all__ = ["Plot", "Series"]
+__all__ = ["Plot", "Series", "joint_names", "require_matplotlib"]
 
 FloatArray = NDArray[np.float64]
 
@@ -76,7 +76,8 @@ class Plot:
     svg: str
 
 
-def _mpl() -> Any:
+def require_matplotlib() -> Any:
+    """matplotlib, or :class:`~fnftsm.errors.MissingDependencyError` naming the ``plot`` extra."""
     return require("matplotlib", "plot", "the HTML report's figures")
 
 
@@ -89,7 +90,7 @@ def _figure(
     key: str, nrows: int, ncols: int, height: float, left: float | None = None, **kwargs: Any
 ) -> Iterator[tuple[Any, Any]]:
     # Fixed margins instead of a layout engine: constrained layout doubles the drawing time.
-    mpl = _mpl()
+    mpl = require_matplotlib()
     from matplotlib.figure import Figure
     from matplotlib.ticker import MaxNLocator
 
@@ -165,7 +166,7 @@ _SIZE = re.compile(r'<svg([^>]*?)\swidth="([\d.]+)pt"\s+height="([\d.]+)pt"')
 
 
 def _svg(fig: Any, key: str) -> str:
-    mpl = _mpl()
+    mpl = require_matplotlib()
     buf = io.StringIO()
     with mpl.rc_context({**_STYLE, "svg.hashsalt": f"fnftsm-report-{key}"}):
         fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": "fnftsm report (matplotlib)"})
@@ -184,7 +185,8 @@ def _joint_grid(nv: int) -> tuple[int, int]:
     return math.ceil(nv / ncols), ncols
 
 
-def _joint_names(result: Result) -> list[str]:
+def joint_names(result: Result) -> list[str]:
+    """The joint names a result carries, else "joint 1", "joint 2", ..."""
     names = result.metadata.get("joint_names")
     if isinstance(names, list) and len(names) == result.nv:
         return [str(n) for n in names]
@@ -225,7 +227,7 @@ def tracking(key: str, series: Sequence[Series]) -> Plot | None:
     nv = first.nv
     nrows, ncols = _joint_grid(nv)
     with _figure(key, nrows, ncols, 1.0 + 2.3 * nrows, sharex=True) as (fig, axes):
-        names = _joint_names(first)
+        names = joint_names(first)
         for j in range(nv):
             ax = axes.flat[j]
             ax.plot(*minmax_decimate(first.t, first.q_ref[:, j], MAX_POINTS), label="reference q_ref", **_REFERENCE)
@@ -245,7 +247,7 @@ def error(key: str, series: Sequence[Series], tol: float = 0.01) -> Plot:
     nv = first.nv
     nrows, ncols = _joint_grid(nv)
     with _figure(key, nrows, ncols, 1.0 + 2.3 * nrows, sharex=True, sharey=True) as (fig, axes):
-        names = _joint_names(first)
+        names = joint_names(first)
         for j in range(nv):
             ax = axes.flat[j]
             for s in series:
@@ -321,7 +323,7 @@ def torque(key: str, series: Sequence[Series]) -> Plot:
                     color="#555555",
                 )
                 notes.append(s.label)
-            ax.set_title(f"{s.label} · {_joint_names(r)[j]}" if per_run else _joint_names(r)[j])
+            ax.set_title(f"{s.label} · {joint_names(r)[j]}" if per_run else joint_names(r)[j])
             ax.set_ylabel("τ [N m]")
             _xlabel(ax, "time [s]")
         _hide_unused(axes, len(panels))
@@ -342,7 +344,7 @@ def sliding(key: str, series: Sequence[Series]) -> Plot | None:
     nv = first.nv
     nrows, ncols = _joint_grid(nv)
     with _figure(key, nrows, ncols, 1.0 + 2.3 * nrows, sharex=True, sharey=True) as (fig, axes):
-        names = _joint_names(first)
+        names = joint_names(first)
         for j in range(nv):
             ax = axes.flat[j]
             for s in used:
@@ -373,7 +375,7 @@ def observer(key: str, series: Sequence[Series]) -> Plot | None:
     ncols = min(nv, 3)
     groups = math.ceil(nv / ncols)
     with _figure(key, 2 * groups, ncols, 1.0 + 2.2 * 2 * groups, sharex=True) as (fig, axes):
-        names = _joint_names(first)
+        names = joint_names(first)
         for j in range(nv):
             g, c = divmod(j, ncols)
             ax, ax_err = axes[2 * g, c], axes[2 * g + 1, c]
@@ -444,7 +446,7 @@ def phase(key: str, series: Sequence[Series]) -> Plot | None:
             des = np.concatenate([(s.result.v_ref - s.result.v)[:, j] for s in series])
             _symlog_ticks(ax, "x", es, 1e-4)
             _symlog_ticks(ax, "y", des, 1e-3)
-            ax.set_title(_joint_names(series[0].result)[j])
+            ax.set_title(joint_names(series[0].result)[j])
             ax.set_xlabel("e [rad]")
             ax.set_ylabel("de/dt [rad/s]")
         _legend(fig, axes)
