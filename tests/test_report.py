@@ -417,7 +417,7 @@ def test_cli_bad_inputs(sim_dir: Path, study_dir: Path, tmp_path: Path) -> None:
     _one_line_error(_cli("report", str(study), "--out", str(out)), str(study / "mc_method3.json"))
 
     _one_line_error(_cli("report", str(tmp_path / "missing"), "--out", str(out)), "does not exist")
-    assert not out.parent.exists() or list(out.parent.iterdir()) == []
+    assert not out.parent.exists()
 
 
 def test_cli_missing_matplotlib(sim_dir: Path, tmp_path: Path) -> None:

@@ -935,12 +935,12 @@ def write_report(
         target = target / "report.html"
     if target.suffix.lower() not in {".html", ".htm"}:
         target = target.with_name(target.name + ".html")
-    check_writable(target.parent)
     inputs = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
     if not inputs:
         raise ParameterError("no input given; pass at least one output directory of an fnftsm command")
-    sources = load_sources(inputs, exclude=[target])
-    F.require_matplotlib()  # a missing matplotlib fails before any work
+    sources = load_sources(inputs, exclude=[target])  # bad input fails before anything is created
+    F.require_matplotlib()  # and so do a missing matplotlib and an unwritable output, before the work
+    check_writable(target.parent)
 
     ctx = _Context(fps=float(fps), replay_mode=replays)
     builders = {
