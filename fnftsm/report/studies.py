@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from fnftsm.errors import FnftsmError
-from fnftsm.report import figures as F
+from fnftsm.report import study_figures as SF
 from fnftsm.report.analysis import as_float, param_importances, parse_trials
 from fnftsm.report.context import (
     _SCORE_FIELDS,
@@ -149,7 +149,7 @@ def _study_section(ctx: _Context, src: StudySource) -> Section:
     for lab in labels:
         recs = src.studies[lab]["records"]
         vals = {}
-        for template, _, _ in F.STUDY_METRICS:
+        for template, _, _ in SF.STUDY_METRICS:
             metric = template.format(t0=t0)
             try:
                 vals[metric] = metric_values(recs, metric)
@@ -159,8 +159,8 @@ def _study_section(ctx: _Context, src: StudySource) -> Section:
         if rmse in vals and "chattering_Nm_per_s" in vals:
             points[lab] = (ctx.color(lab), _worst(vals["chattering_Nm_per_s"]), _worst(vals[rmse]))
     plots = [
-        F.study_distributions(ctx.key("distributions"), values, t0),
-        F.tradeoff(
+        SF.study_distributions(ctx.key("distributions"), values, t0),
+        SF.tradeoff(
             ctx.key("tradeoff"),
             points,
             "Tracking against chattering",
@@ -308,9 +308,9 @@ def _tune_section(ctx: _Context, src: TuneSource) -> Section:
             )
         imp = param_importances(trials)
         plots = [
-            F.history(ctx.key("history"), trials, minimize),
-            F.importances(ctx.key("importances"), imp, trials.objectives[0] if trials.objectives else "objective"),
-            F.trial_front(ctx.key("trial-front"), trials),
+            SF.history(ctx.key("history"), trials, minimize),
+            SF.importances(ctx.key("importances"), imp, trials.objectives[0] if trials.objectives else "objective"),
+            SF.trial_front(ctx.key("trial-front"), trials),
         ]
         children.append(Section(ctx.anchor(title + " trials"), "Trials", tb + _figures(plots), 3))
     for r in src.replays:
@@ -366,7 +366,7 @@ def _compare_section(ctx: _Context, src: CompareSource) -> Section:
             for f in fields
         ]
         children.append(Section(ctx.anchor(f"{title} {robot}"), robot, table(header, rows), 3))
-    plots = [F.compare_tradeoff(ctx.key("compare"), rows_all, ctx.colors)]
+    plots = [SF.compare_tradeoff(ctx.key("compare"), rows_all, ctx.colors)]
     children.append(Section(ctx.anchor(title + " figures"), "Figures", _figures(plots), 3))
     for file in src.replays:
         rp = ctx.replay(_Replay(f"Replay {file.name}", file=file))
