@@ -189,3 +189,62 @@ class StabilityOverrideWarning(FnftsmWarning):
 
 class FnftsmDeprecationWarning(FnftsmWarning, DeprecationWarning):
     """A deprecated fnftsm feature is used."""
+
+
+class PhysicalModelError(FnftsmError, ValueError):
+    """A robot model is physically invalid: it cannot be simulated, whatever the controller or the step.
+
+    Raised at load (and when a perturbed plant is built) for a negative or non-finite mass, a rotational
+    inertia that is not positive semi-definite or breaks the triangle inequalities, a zero joint axis,
+    non-finite gravity or lock values, negative friction or armature, or a mass matrix that is singular
+    at the neutral configuration.
+
+    Attributes:
+        source: the robot (name or path).
+        problem: what is wrong, with the value.
+        fix: how to fix it.
+    """
+
+    def __init__(self, source: str, problem: str, fix: str) -> None:
+        self.source = source
+        self.problem = problem
+        self.fix = fix
+        super().__init__(f"{source}: {problem}; {fix}")
+
+
+class MimicJointError(UnsupportedModelError):
+    """A URDF ``<mimic>`` joint is left free: fnftsm cannot follow it, so it must be locked.
+
+    Attributes:
+        source: the robot (name or path).
+        mimics: {follower joint: leader joint} of the mimic joints left unlocked.
+    """
+
+    def __init__(self, source: str, mimics: dict[str, str]) -> None:
+        self.source = source
+        self.mimics = dict(mimics)
+        pairs = ", ".join(f"{f!r} mimics {lead!r}" for f, lead in self.mimics.items())
+        names = sorted({*self.mimics, *self.mimics.values()})
+        super().__init__(
+            f"{source}: {pairs} (URDF <mimic>); Pinocchio's forward dynamics (ABA) cannot enforce mimic "
+            "constraints, and simulating them as independent joints would be silently wrong. Lock them: "
+            f"lock={names!r} (CLI: --lock {' '.join(names)})"
+        )
+
+
+class ModelTooLargeError(FnftsmError, MemoryError):
+    """A model is too large for Pinocchio to allocate its data.
+
+    Attributes:
+        source: the robot (name or path).
+        nv: its number of velocity degrees of freedom.
+    """
+
+    def __init__(self, source: str, nv: int, njoints: int) -> None:
+        self.source = source
+        self.nv = int(nv)
+        super().__init__(
+            f"{source}: Pinocchio could not allocate the dynamics data of a model with {njoints} joints "
+            f"(nv = {nv}): out of memory. Lock the joints you do not control (lock=[...], glob patterns "
+            "such as 'finger_*' allowed) or split the URDF"
+        )

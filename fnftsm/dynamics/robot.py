@@ -22,7 +22,8 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from fnftsm._validation import as_vector
-from fnftsm.errors import ParameterError, UnsupportedModelError
+from fnftsm.dynamics.validity import check_model_physics
+from fnftsm.errors import ModelTooLargeError, ParameterError, UnsupportedModelError
 
 FloatArray = NDArray[np.float64]
 
@@ -114,7 +115,10 @@ class RobotModel:
     ) -> None:
         check_model_structure(model, source)
         self._model = pin.Model(model)
-        self._data = self._model.createData()
+        try:
+            self._data = self._model.createData()
+        except MemoryError:
+            raise ModelTooLargeError(source, int(model.nv), int(model.njoints) - 1) from None
         self.name = name
         self.source = source
         self.visual_model = visual_model
@@ -126,6 +130,10 @@ class RobotModel:
             else np.array(coulomb, dtype=float).reshape(self.nv)
         )
         self.coulomb_velocity = float(coulomb_velocity)
+        if not (np.isfinite(self.coulomb_velocity) and self.coulomb_velocity > 0):
+            raise ParameterError(f"coulomb_velocity = {coulomb_velocity!r} [rad/s] must be a positive finite number")
+        # Masses, inertias, axes, friction, gravity and M at the neutral configuration (fnftsm.dynamics.validity)
+        check_model_physics(self._model, self._data, source, self.coulomb)
         self.perturbation: list[dict[str, Any]] = list(perturbation or [])
         self.spec: dict[str, Any] = dict(spec or {"robot": source})
         self._kinds = [SUPPORTED_JOINTS[self._model.joints[j].shortname()] for j in range(1, self._model.njoints)]

@@ -1,0 +1,230 @@
+"""Physical validity of robot models, checked once at load and whenever a perturbed plant is built.
+
+A model that breaks one of these rules cannot be simulated meaningfully by any controller at any step,
+so it is refused with :class:`~fnftsm.errors.PhysicalModelError` naming the value, the rule and the fix
+(instead of a later divergence that advises lowering the gains):
+
+- every mass is finite and >= 0 [kg];
+- every rotational inertia (about the c.o.m.) is finite, symmetric, positive semi-definite and its
+  principal moments satisfy the triangle inequalities ``I1 + I2 >= I3`` (a rigid body's moments do),
+  to a relative tolerance :data:`INERTIA_RTOL` of the trace (URDFs print rounded values);
+- every joint axis is finite and non-zero;
+- joint damping, Coulomb friction and armature are finite and >= 0; gravity is finite;
+- the joint-space mass matrix at the neutral configuration is positive definite with a condition
+  number below :data:`CONDITION_LIMIT`. A moving joint whose subtree carries no inertia about its
+  axis makes it singular (ABA then returns NaN); such joints are named and the fix is to lock them.
+  Zero-mass links attached by fixed joints (tool frames, sensors) stay legal: Pinocchio merges them.
+
+URDF files are also checked link by link (so the message names the link) from a :class:`URDFScan`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from fnftsm.dynamics.urdf import URDFScan
+from fnftsm.errors import MimicJointError, PhysicalModelError
+
+#: Relative tolerance (of the trace) on positive semi-definiteness and the triangle inequalities.
+INERTIA_RTOL = 1e-6
+
+#: Largest accepted condition number of M at the neutral configuration (double precision keeps
+#: about 16 - log10(cond) digits of the accelerations ABA computes).
+CONDITION_LIMIT = 1e10
+
+_UNALIGNED = {"JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned", "JointModelRevoluteUnboundedUnaligned"}
+
+
+def inertia_problem(mass: float, inertia: Any, shape: bool = True) -> str | None:
+    """Why a body with ``mass`` [kg] and rotational inertia ``inertia`` (3, 3) [kg m^2] is not physical, or None.
+
+    With ``shape=False`` only finiteness and the sign of the mass are checked (URDF links: their rotational
+    inertias are checked once merged into the moving bodies the simulator integrates, because real URDFs
+    carry small non-physical inertias on links welded to the fixed base, which never move).
+    """
+    if not np.isfinite(mass):
+        return f"mass {mass!r} kg is not finite"
+    if mass < 0:
+        return f"mass {mass!r} kg is negative (masses must be >= 0)"
+    arr = np.asarray(inertia, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        return f"rotational inertia {arr.tolist()} kg m^2 is not finite"
+    if arr.shape != (3, 3):  # pragma: no cover - the callers build (3, 3) matrices
+        return f"rotational inertia has shape {arr.shape}, not (3, 3)"
+    if not shape:
+        return None
+    scale = max(float(np.trace(np.abs(arr))), 1e-300)
+    tol = INERTIA_RTOL * scale
+    if not np.allclose(arr, arr.T, rtol=0.0, atol=tol):
+        return f"rotational inertia {arr.tolist()} kg m^2 is not symmetric"
+    lam = np.linalg.eigvalsh(0.5 * (arr + arr.T))
+    if lam[0] < -tol:
+        return (
+            f"rotational inertia has principal moments {lam.tolist()} kg m^2: not positive semi-definite "
+            "(a rigid body's moments are >= 0)"
+        )
+    if lam[0] + lam[1] < lam[2] - tol:
+        return (
+            f"rotational inertia has principal moments {lam.tolist()} kg m^2, which break the triangle inequality "
+            f"I1 + I2 >= I3 ({lam[0] + lam[1]:.6g} < {lam[2]:.6g}); no rigid body has them"
+        )
+    return None
+
+
+def check_urdf_physics(scan: URDFScan, source: str) -> None:
+    """Check every link's ``<inertial>`` and every moving joint's axis as written in the URDF."""
+    for name, link in scan.links.items():
+        if link.mass is None and not link.inertia:
+            continue
+        mass = 0.0 if link.mass is None else link.mass
+        i = link.inertia
+        mat = np.array(
+            [
+                [i.get("ixx", 0.0), i.get("ixy", 0.0), i.get("ixz", 0.0)],
+                [i.get("ixy", 0.0), i.get("iyy", 0.0), i.get("iyz", 0.0)],
+                [i.get("ixz", 0.0), i.get("iyz", 0.0), i.get("izz", 0.0)],
+            ]
+        )
+        problem = inertia_problem(mass, mat, shape=False)
+        if problem is not None:
+            raise PhysicalModelError(
+                source, f"link {name!r}: {problem}", "correct the link's <inertial> (mass [kg], inertia [kg m^2])"
+            )
+    for joint in scan.joints.values():
+        if joint.type not in {"revolute", "continuous", "prismatic"} or joint.axis is None:
+            continue
+        ax = np.asarray(joint.axis, dtype=float)
+        if ax.shape != (3,) or not np.all(np.isfinite(ax)) or float(np.linalg.norm(ax)) == 0.0:
+            raise PhysicalModelError(
+                source,
+                f"joint {joint.name!r} has axis xyz={list(joint.axis)}; a joint axis must be three finite numbers, "
+                "not all zero",
+                "give the joint a direction, e.g. <axis xyz='0 0 1'/>",
+            )
+
+
+def check_mimic(scan: URDFScan | None, joint_names: list[str], source: str) -> None:
+    """Refuse the model when a ``<mimic>`` follower, or the leader of one, is still a free joint."""
+    if scan is None:
+        return
+    free = set(joint_names)
+    # a follower that is locked (or merged away by Pinocchio as fixed) has nothing left to enforce
+    left = {f: lead for f, lead in scan.mimics.items() if f in free}
+    if left:
+        raise MimicJointError(source, left)
+
+
+def _nonneg(source: str, name: str, values: Any, joints: list[str], unit: str, fix: str) -> None:
+    arr = np.asarray(values, dtype=float)
+    bad = [k for k, x in enumerate(arr) if not (np.isfinite(x) and x >= 0)]
+    if bad:
+        which = ", ".join(f"{joints[k] if k < len(joints) else k}={arr[k]!r}" for k in bad[:5])
+        raise PhysicalModelError(source, f"{name} must be finite and >= 0 {unit} (got {which})", fix)
+
+
+def _velocity_joint_names(model: Any) -> list[str]:
+    names = [""] * model.nv
+    for jid in range(1, model.njoints):
+        j = model.joints[jid]
+        for k in range(j.nv):
+            names[j.idx_v + k] = str(model.names[jid])
+    return names
+
+
+def check_model_physics(model: Any, data: Any, source: str, coulomb: Any = None) -> None:
+    """Check a Pinocchio model's bodies, axes, friction, armature, gravity and its mass matrix at neutral.
+
+    Args:
+        model: the ``pin.Model``.
+        data: a ``pin.Data`` of it (used for CRBA).
+        source: the robot, for messages.
+        coulomb: Coulomb friction per joint [N m] (default: ``model.friction``).
+
+    Raises:
+        PhysicalModelError: the first rule broken (see the module docstring).
+    """
+    for jid in range(1, model.njoints):
+        body = model.inertias[jid]
+        problem = inertia_problem(float(body.mass), np.array(body.inertia))
+        if problem is None and not np.all(np.isfinite(np.array(body.lever))):
+            problem = f"centre of mass {np.array(body.lever).tolist()} m is not finite"
+        if problem is not None:
+            links = [str(f.name) for f in model.frames if int(f.parentJoint) == jid and f.type == pin.FrameType.BODY]
+            raise PhysicalModelError(
+                source,
+                f"the body moved by joint {model.names[jid]!r} (links {links}): {problem}",
+                "correct those links' <inertial> values (or the perturbation that produced them), or lock the joint",
+            )
+        joint = model.joints[jid]
+        if joint.shortname() in _UNALIGNED:
+            axis = np.array(joint.extract().axis, dtype=float)
+            if not np.all(np.isfinite(axis)) or float(np.linalg.norm(axis)) == 0.0:
+                raise PhysicalModelError(
+                    source,
+                    f"joint {model.names[jid]!r} has axis {axis.tolist()}; a joint axis must be finite and non-zero",
+                    "give the joint a direction, e.g. <axis xyz='0 0 1'/>",
+                )
+    names = _velocity_joint_names(model)
+    _nonneg(source, "joint damping", model.damping, names, "[N m s/rad]", "correct <dynamics damping> or `viscous`")
+    _nonneg(
+        source,
+        "Coulomb friction",
+        model.friction if coulomb is None else coulomb,
+        names,
+        "[N m]",
+        "correct <dynamics friction> or `coulomb`",
+    )
+    _nonneg(source, "rotor armature", model.armature, names, "[kg m^2]", "correct the armature values")
+    g = np.array(model.gravity.linear, dtype=float)
+    if not np.all(np.isfinite(g)):
+        raise PhysicalModelError(source, f"gravity {g.tolist()} m/s^2 is not finite", "pass finite gravity")
+    check_mass_matrix(model, data, source)
+
+
+def check_mass_matrix(model: Any, data: Any, source: str) -> None:
+    """Refuse a mass matrix that is singular or ill-conditioned at the neutral configuration, naming the joints."""
+    q = pin.neutral(model)
+    M = np.array(pin.crba(model, data, q))
+    M = np.triu(M) + np.triu(M, 1).T
+    if not np.all(np.isfinite(M)):
+        raise PhysicalModelError(  # pragma: no cover - the body checks above catch the causes
+            source, "the mass matrix at the neutral configuration is not finite", "check the inertial values"
+        )
+    lam, vec = np.linalg.eigh(M)
+    lam_max = float(lam[-1]) if lam.size else 0.0
+    lam_min = float(lam[0]) if lam.size else 0.0
+    if lam_max > 0 and lam_min > lam_max / CONDITION_LIMIT:
+        return
+    names = _velocity_joint_names(model)
+    diag = np.diag(M)
+    empty = [names[k] for k in range(model.nv) if diag[k] <= lam_max / CONDITION_LIMIT]
+    if empty:
+        culprits = sorted(set(empty), key=empty.index)
+        why = "move(s) no inertia: their subtrees carry no mass or rotational inertia about their axes"
+    else:
+        weights = np.abs(vec[:, 0])
+        culprits = sorted(
+            {names[k] for k in range(model.nv) if weights[k] >= 0.1 * weights.max()},
+            key=names.index,
+        )
+        why = "move(s) together along the (near-)null direction of M (e.g. coincident axes with no inertia between)"
+    cond = np.inf if lam_min <= 0 else lam_max / lam_min
+    raise PhysicalModelError(
+        source,
+        f"the mass matrix at the neutral configuration is singular or ill-conditioned (smallest eigenvalue "
+        f"{lam_min:.3g}, largest {lam_max:.3g}, condition number {cond:.3g} > {CONDITION_LIMIT:.0e}): "
+        f"joint(s) {', '.join(map(repr, culprits))} {why}, so forward dynamics is undefined",
+        f"lock them: lock={culprits!r} (CLI: --lock {' '.join(culprits)}), or give their links inertia or "
+        "rotor armature",
+    )
+
+
+def check_lock_values(source: str, values: Mapping[str, float]) -> None:
+    """Lock positions must be finite [rad or m]."""
+    bad = {k: v for k, v in values.items() if not np.isfinite(v)}
+    if bad:
+        raise PhysicalModelError(source, f"lock values {bad} are not finite", "lock at finite positions [rad or m]")
