@@ -53,8 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="*",
         default=None,
         metavar="JOINT",
-        help="joints to lock at the reference posture (e.g. panda_finger_joint1 panda_finger_joint2); "
-        "for 'panda' the two finger joints are locked by default",
+        help="joints to lock at the reference posture, by name or glob pattern (e.g. 'panda_finger_*'); "
+        "default: the model's default set (fnftsm.dynamics.DEFAULT_LOCKS, e.g. the Panda's fingers); "
+        "--lock with no name locks nothing",
     )
     sim.add_argument(
         "--method",
@@ -148,7 +149,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_replay_arguments(rep)
 
-    sub.add_parser("robots", help="list the robot names load_robot accepts", description="List robot names.")
+    sub.add_parser(
+        "robots",
+        help="list the robot names load_robot accepts (and, separately, those it refuses)",
+        description="List robot names: fixed-base ones first (one per line), then the floating-base and SDF "
+        "models of example-robot-data, which load_robot refuses.",
+    )
     return parser
 
 
@@ -195,10 +201,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from fnftsm.errors import SimulationDiverged
     from fnftsm.simulation import simulate
 
-    lock = args.lock
-    if lock is None and args.robot == "panda":
-        lock = ["panda_finger_joint1", "panda_finger_joint2"]
-    robot = fnftsm.load_robot(args.robot, lock=lock or None)
+    robot = fnftsm.load_robot(args.robot, lock=args.lock)
     ref, kind = _reference(args, robot)
     ctrl = _controller(args, robot)
     plant = robot.perturbed(payload=fnftsm.Payload(robot.end_effector_frame(), args.payload)) if args.payload else robot
@@ -249,6 +252,23 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return status
 
 
+def cmd_robots() -> int:
+    """Print the fixed-base robot names, one per line, then the refused ones, marked."""
+    from fnftsm.dynamics.loading import DEFAULT_LOCKS, robot_catalog
+
+    catalog = robot_catalog()
+    for name, kind in catalog.items():
+        if kind == "fixed":
+            locks = DEFAULT_LOCKS.get(name)
+            print(f"{name}  (locks by default: {' '.join(locks[0])})" if locks else name)
+    refused = {"floating": "floating base", "sdf": "SDF model"}
+    for kind, why in refused.items():
+        names = [n for n, k in catalog.items() if k == kind]
+        if names:
+            print(f"# refused by load_robot ({why}; fnftsm controls fixed-base URDF arms): {' '.join(names)}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point."""
     from fnftsm.errors import FnftsmError
@@ -265,10 +285,7 @@ def main(argv: list[str] | None = None) -> int:
             from fnftsm.replay.cli import run_replay
 
             return run_replay(args)
-        from fnftsm.dynamics import available_robots
-
-        print("\n".join(available_robots()))
-        return 0
+        return cmd_robots()
     except (FnftsmError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -164,8 +164,8 @@ def _load_example_robot(name: str) -> tuple[Any, str, URDFScan, list[str]]:
     if not getattr(loader, "urdf_filename", ""):
         raise UnsupportedModelError(
             f"example-robot-data robot {name!r} is an SDF model ({getattr(loader, 'sdf_filename', '')}); fnftsm "
-            f"loads URDF models only (and {name!r} has a floating base). Pick a fixed-base robot: "
-            f"{', '.join(n for n, kind in robot_catalog().items() if kind == 'fixed')}"
+            f"loads URDF models of fixed-base arms only. Pick a fixed-base robot (`python -m fnftsm robots` lists "
+            "them), such as 'ur5', 'panda' or 'kinova'"
         )
     sub = join(loader.path, loader.urdf_subpath, loader.urdf_filename)
     try:

@@ -39,6 +39,15 @@ class Payload:
     mass: float
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
+    def __post_init__(self) -> None:
+        try:
+            mass = float(self.mass)
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(f"Payload.mass = {self.mass!r} must be a number [kg]") from exc
+        if not np.isfinite(mass) or mass <= 0:
+            raise ParameterError(f"Payload.mass = {self.mass!r} [kg] must be a positive finite number")
+        as_vector("Payload.offset", self.offset, 3)
+
 
 @dataclass(frozen=True)
 class RandomPerturbation:
@@ -59,6 +68,25 @@ class RandomPerturbation:
     inertia: float = 0.0
     com: float = 0.0
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        for fname in ("mass", "inertia"):
+            bound = getattr(self, fname)
+            if isinstance(bound, bool) or not isinstance(bound, (int, float, np.floating, np.integer)):
+                raise ParameterError(f"RandomPerturbation.{fname} = {bound!r} must be a number in [0, 1)")
+            if not 0.0 <= float(bound) < 1.0:  # NaN fails this comparison too
+                raise ParameterError(
+                    f"RandomPerturbation.{fname} = {bound!r} must satisfy 0 <= bound < 1 (a relative bound; "
+                    "1 would allow a zero mass or inertia)"
+                )
+        com = self.com
+        if isinstance(com, bool) or not isinstance(com, (int, float, np.floating, np.integer)) or not (
+            np.isfinite(com) and com >= 0
+        ):
+            raise ParameterError(f"RandomPerturbation.com = {com!r} [m] must be a finite number >= 0")
+        seed = self.seed
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ParameterError(f"RandomPerturbation.seed = {seed!r} must be an integer >= 0 (numpy's seed rule)")
 
 
 def _body_factor(robot: RobotModel, name: str, value: float | Mapping[str, float]) -> dict[int, float]:
@@ -137,11 +165,6 @@ def perturb(
     if random is not None:
         if not isinstance(random, RandomPerturbation):
             raise ParameterError(f"random={random!r} must be a fnftsm.RandomPerturbation")
-        for fname, bound in (("mass", random.mass), ("inertia", random.inertia)):
-            if not 0.0 <= bound < 1.0:
-                raise ParameterError(f"RandomPerturbation.{fname} = {bound!r} must satisfy 0 <= bound < 1")
-        if random.com < 0:
-            raise ParameterError(f"RandomPerturbation.com = {random.com!r} [m] must be >= 0")
         rng = np.random.default_rng(random.seed)
         drawn = []
         for jid in range(1, model.njoints):
@@ -167,8 +190,6 @@ def perturb(
     for p in payloads:
         if not isinstance(p, Payload):
             raise ParameterError(f"payload entries must be fnftsm.Payload, got {p!r}")
-        if not np.isfinite(p.mass) or p.mass <= 0:
-            raise ParameterError(f"Payload.mass = {p.mass!r} [kg] must be > 0")
         fid = robot.frame_id(p.frame)
         frame = model.frames[fid]
         point = pin.Inertia(float(p.mass), as_vector("Payload.offset", p.offset, 3), np.zeros((3, 3)))
