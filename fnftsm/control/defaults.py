@@ -8,17 +8,20 @@ control period limit is how *fast* the closed loop may be. The rule (documented 
 1. **Reference design.** The paper's gains (method 1-3, eqs. 31-33) and the baselines' defaults
    (computed torque ``kp = 400``, ``kd = 40``, i.e. both poles at -20 rad/s; boundary-layer SMC
    ``lam = eta = 20``) define a closed loop of bandwidth :data:`REFERENCE_BANDWIDTH` = 20 rad/s.
-2. **Control period.** A sampled loop should be well inside its Nyquist band: the bandwidth must stay
-   below ``PERIOD_FRACTION / dt`` (50 rad/s at 1 kHz). Continuous time (``dt=None``) sets no limit.
+2. **Control period.** A sampled loop should be sampled at least ~16 times faster than its fastest
+   closed-loop rate (the zero-order hold then lags by at most ``omega dt / 2 = 0.2`` rad there): the
+   method's fastest rate must stay below ``PERIOD_FRACTION / dt`` (400 rad/s at 1 kHz). The fastest
+   rate is the design bandwidth (20 rad/s) except for boundary-layer SMC, whose inner pole sits at
+   ``eta + k / phi = 120`` rad/s. Continuous time (``dt=None``) sets no limit.
 3. **Effort limits.** At the home posture (the neutral configuration, where the CLI's references are
    centred), joint ``j`` has the acceleration authority ``A_j = (tau_max_j - |g_j|) / M_jj`` left
    after holding gravity (URDF effort limit ``tau_max``, generalized gravity ``g``, mass matrix ``M``).
    A proportional action ``omega^2 e`` at the tracking tolerance ``e = TOLERANCE`` (0.01 rad, the
    paper's band) must fit in it: ``omega <= sqrt(min_j A_j / TOLERANCE)``. Joints without a declared
    (positive, finite) limit, or that cannot hold the home posture at all (``A_j <= 0``), set no limit.
-4. **Scale.** ``sigma = min(1, omega_period, omega_effort) / REFERENCE_BANDWIDTH``: the paper's gains are
+4. **Scale.** ``sigma = min(1, omega_period / fastest, omega_effort / REFERENCE_BANDWIDTH)``: the paper's gains are
    a ceiling (never scaled up), and ``sigma = 1`` returns them exactly (the paper's arm at 1 kHz:
-   omega_effort = 37.7 rad/s, omega_period = 50 rad/s, so Table 1 does not move).
+   omega_effort = 37.7 rad/s, omega_period = 400 rad/s, so Table 1 does not move).
 5. **Time scaling.** Every gain is scaled so that the closed loop's error dynamics become those of the
    reference design run ``sigma`` times slower (``e(t) -> e(sigma t)``). For a surface ``s`` that
    scales as ``sigma^m`` and the reaching law ``ds/dt = -R(s)`` with
@@ -42,8 +45,8 @@ from fnftsm.errors import ParameterError
 #: Closed-loop bandwidth of the paper's gains and the baselines' defaults [rad/s].
 REFERENCE_BANDWIDTH = 20.0
 
-#: The bandwidth must stay below PERIOD_FRACTION / dt [rad/s] (50 rad/s at 1 kHz).
-PERIOD_FRACTION = 0.05
+#: A method's fastest closed-loop rate must stay below PERIOD_FRACTION / dt [rad/s] (400 rad/s at 1 kHz).
+PERIOD_FRACTION = 0.4
 
 #: Tracking tolerance at which the proportional action must fit in the effort left after gravity [rad].
 TOLERANCE = 0.01
@@ -72,6 +75,9 @@ _EXPONENTS: dict[str, dict[str, float]] = {
     "bl_smc": {"lam": 1.0, "k": 2.0, "phi": 1.0, "eta": 1.0},
 }
 
+#: Fastest closed-loop rate of each reference design [rad/s] (default: REFERENCE_BANDWIDTH).
+FASTEST_RATE: dict[str, float] = {"bl_smc": 20.0 + 5.0 / 0.05}
+
 #: Names accepted by :func:`default_params` (aliases of the same design map to one entry).
 METHODS: tuple[str, ...] = tuple(PAPER_GAINS)
 _ALIASES = {"computed_torque": "ctc_pd", "ctc": "ctc_pd", "boundary_layer_smc": "bl_smc"}
@@ -83,8 +89,8 @@ class GainScale:
 
     Attributes:
         sigma: scale in (0, 1]; 1 keeps the paper's gains.
-        bandwidth: the resulting closed-loop bandwidth [rad/s].
-        period_limit: bandwidth limit from the control period [rad/s] (inf in continuous time).
+        bandwidth: the resulting design bandwidth ``sigma * REFERENCE_BANDWIDTH`` [rad/s].
+        period_limit: limit ``PERIOD_FRACTION / dt`` on the fastest rate [rad/s] (inf in continuous time).
         effort_limit: bandwidth limit from the effort limits at home [rad/s] (inf when none applies).
         limiting_joint: the joint that sets ``effort_limit``, or None.
         reason: ``"paper"``, ``"control period"`` or ``"effort limit of <joint>"``.
@@ -98,8 +104,14 @@ class GainScale:
     reason: str
 
 
-def gain_scale(robot: RobotModel, dt: float | None) -> GainScale:
-    """Apply rules 2-4 of the module docstring to ``robot`` at control period ``dt`` [s] (None: continuous)."""
+def gain_scale(robot: RobotModel, dt: float | None, fastest: float = REFERENCE_BANDWIDTH) -> GainScale:
+    """Apply rules 2-4 of the module docstring to ``robot`` at control period ``dt`` [s] (None: continuous).
+
+    Args:
+        robot: the nominal model.
+        dt: control period [s] or None.
+        fastest: the design's fastest closed-loop rate at ``sigma = 1`` [rad/s] (:data:`FASTEST_RATE`).
+    """
     if not isinstance(robot, RobotModel):
         raise ParameterError(f"robot must be a fnftsm.RobotModel (from fnftsm.load_robot), got {type(robot)!r}")
     if dt is None:
@@ -128,14 +140,16 @@ def gain_scale(robot: RobotModel, dt: float | None) -> GainScale:
         w = math.sqrt(authority / TOLERANCE)
         if w < w_eff:
             w_eff, joint = w, names[j]
-    bandwidth = min(REFERENCE_BANDWIDTH, w_dt, w_eff)
-    if bandwidth == REFERENCE_BANDWIDTH:
+    s_dt = w_dt / fastest
+    s_eff = w_eff / REFERENCE_BANDWIDTH
+    sigma = min(1.0, s_dt, s_eff)
+    if sigma == 1.0:
         reason = "paper"
-    elif bandwidth == w_dt:
+    elif sigma == s_dt:
         reason = "control period"
     else:
         reason = f"effort limit of {joint}"
-    return GainScale(bandwidth / REFERENCE_BANDWIDTH, bandwidth, w_dt, w_eff, joint, reason)
+    return GainScale(sigma, sigma * REFERENCE_BANDWIDTH, w_dt, w_eff, joint, reason)
 
 
 def default_params(robot: RobotModel, method: str, dt: float | None) -> dict[str, Any]:
@@ -159,7 +173,7 @@ def default_params(robot: RobotModel, method: str, dt: float | None) -> dict[str
         raise ParameterError(
             f"method = {method!r} has no default gains; valid: {', '.join(map(repr, [*METHODS, *_ALIASES]))}"
         )
-    sigma = gain_scale(robot, dt).sigma
+    sigma = gain_scale(robot, dt, FASTEST_RATE.get(key, REFERENCE_BANDWIDTH)).sigma
     exps = _EXPONENTS[key]
     return {name: value * sigma ** exps[name] for name, value in PAPER_GAINS[key].items()}
 
@@ -174,4 +188,4 @@ def _velocity_names(robot: RobotModel) -> list[str]:
     return names
 
 
-__all__ = ["METHODS", "PAPER_GAINS", "GainScale", "default_params", "gain_scale"]
+__all__ = ["FASTEST_RATE", "METHODS", "PAPER_GAINS", "GainScale", "default_params", "gain_scale"]
