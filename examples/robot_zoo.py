@@ -44,9 +44,9 @@ def stiffness_substeps(robot: fnftsm.RobotModel, dt: float) -> int:
     return max(1, math.ceil(float(np.max(np.abs(lam))) * dt / 2.0))
 
 
-def run_robot(name: str, substeps: str | int = 1) -> dict[str, Any]:
-    """Load ``name`` and run both controllers; a row of the table."""
-    row: dict[str, Any] = {"robot": name}
+def run_robot(name: str, substeps: str | int = 1, max_substeps: int = 64) -> dict[str, Any]:
+    """Load ``name`` and run both controllers; a row of the table (runs needing more than ``max_substeps`` skipped)."""
+    row: dict[str, Any] = {"robot": name, "kind": robot_catalog().get(name, "urdf file")}
     try:
         robot = fnftsm.load_robot(name, geometry=False)
     except FnftsmError as exc:
@@ -55,6 +55,10 @@ def run_robot(name: str, substeps: str | int = 1) -> dict[str, Any]:
     row.update(nq=robot.nq, nv=robot.nv, locked=sorted(robot.spec["lock"]))
     n_sub = stiffness_substeps(robot, DT) if substeps == "auto" else int(substeps)
     row["substeps"] = n_sub
+    if n_sub > max_substeps:
+        for method in ("method1", "ctc_pd"):
+            row[method] = f"not run (needs {n_sub} substeps)"
+        return row
     ref = SinusoidReference(np.zeros(robot.nv), AMPLITUDE, FREQUENCY)
     builders = {
         "method1": lambda: method1(robot, DT, **default_params(robot, "method1", DT)),
@@ -91,12 +95,14 @@ def markdown(rows: list[dict[str, Any]]) -> str:
             f"| `{r['robot']}` | {r['nq']} / {r['nv']} | {locked} | {r['substeps']} | "
             f"{_cell(r['method1'])} | {_cell(r['ctc_pd'])} |"
         )
+    why = {"floating": "floating base", "sdf": "SDF model"}
     kinds: dict[str, list[str]] = {}
     for r in refused:
-        kinds.setdefault(r["refused"].split(":")[0], []).append(f"`{r['robot']}`")
+        kind = r.get("kind", "")
+        kinds.setdefault(why.get(kind, r["refused"].split(":")[0]), []).append(f"`{r['robot']}`")
     for kind, names in kinds.items():
         lines.append("")
-        lines.append(f"Refused at load ({kind}): {', '.join(names)}.")
+        lines.append(f"Refused at load, {kind} ({len(names)}): {', '.join(names)}.")
     return "\n".join(lines) + "\n"
 
 
@@ -108,15 +114,17 @@ def main(argv: list[str] | None = None) -> int:
         default="1",
         help="RK4 plant steps per control period, or 'auto' (from the stiffness of the joint damping)",
     )
+    p.add_argument("--max-substeps", type=int, default=64, help="skip robots that need more substeps (auto)")
     p.add_argument("--docs", type=Path, default=None, help="rewrite the table between the markers of this file")
     p.add_argument("--json", type=Path, default=None, help="write the rows to this JSON file")
+    p.add_argument("--rows", type=Path, default=None, help="render rows saved by --json instead of running")
     args = p.parse_args(argv)
     substeps: str | int = args.substeps if args.substeps == "auto" else int(args.substeps)
     names = args.robots or list(robot_catalog())
-    rows = []
+    rows = json.loads(args.rows.read_text(encoding="utf-8")) if args.rows is not None else []
     t_start = time.perf_counter()
-    for name in names:
-        row = run_robot(name, substeps)
+    for name in names if args.rows is None else []:
+        row = run_robot(name, substeps, args.max_substeps)
         rows.append(row)
         print(json.dumps(row), flush=True)
     print(f"{len(rows)} robots in {time.perf_counter() - t_start:.1f} s", file=sys.stderr)

@@ -66,7 +66,9 @@ def test_slow_period_scales_by_the_time_scaling_law(ur5, method):
     elif method == "bl_smc":
         np.testing.assert_allclose(p["eta"] + p["k"] / p["phi"], 120 * sigma, rtol=1e-12)
     elif method in ("method1", "method3"):
-        np.testing.assert_allclose([p["a"], p["k3"] if "k3" in p else 0.0], [60 * sigma**0.1, 3 * sigma if "k3" in p else 0.0])
+        np.testing.assert_allclose(
+            [p["a"], p["k3"] if "k3" in p else 0.0], [60 * sigma**0.1, 3 * sigma if "k3" in p else 0.0]
+        )
     kwargs = dict(p)
     if method.startswith("ctc") or method == "bl_smc":
         kwargs["observer"] = MomentumObserver(ur5.nv, 50.0 * sigma)
@@ -107,7 +109,7 @@ def test_scaled_gains_run_where_the_paper_gains_diverge(ur5):
 
 def test_unknown_method_lists_valid(two_link):
     """An unknown method name lists the valid ones; a bad dt is a ParameterError."""
-    with pytest.raises(fnftsm.ParameterError, match="method1.*bl_smc"):
+    with pytest.raises(fnftsm.ParameterError, match=r"method1.*bl_smc"):
         default_params(two_link, "pid", 1e-3)
     with pytest.raises(fnftsm.ParameterError, match="dt"):
         default_params(two_link, "method1", -1.0)

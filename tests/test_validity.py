@@ -13,7 +13,6 @@ import pytest
 
 import fnftsm
 from fnftsm.dynamics.loading import robot_catalog
-from fnftsm.dynamics.urdf import FIRST_CHUNK, scan_urdf
 from fnftsm.errors import (
     FnftsmError,
     MimicJointError,
@@ -67,7 +66,7 @@ def test_nan_mass_refused_not_zeroed(tmp_path):
 
 def test_negative_mass_refused_naming_link(tmp_path):
     """A negative mass names the link, the value and the rule."""
-    with pytest.raises(PhysicalModelError, match=r"link 'b': mass -1.0 kg is negative") as info:
+    with pytest.raises(PhysicalModelError, match=r"joint 'j2' \(links \['b'\]\): mass -1.0 kg is negative") as info:
         fnftsm.load_robot(write(tmp_path, arm_urdf(mass="-1")), geometry=False)
     assert isinstance(info.value, ValueError) and isinstance(info.value, FnftsmError)
 
@@ -88,7 +87,7 @@ def test_unphysical_inertia_of_moving_body_refused(tmp_path, inertia, rule):
 
 
 def test_unphysical_inertia_welded_to_base_is_harmless(tmp_path):
-    """A bad inertia on a link welded to the fixed base never moves, so it does not block loading (real URDFs have it)."""
+    """A bad inertia on a link welded to the fixed base never moves: it does not block loading (real URDFs have it)."""
     tip = (
         "<link name='antenna'><inertial><mass value='0.01'/>"
         "<inertia ixx='-1e-8' ixy='0' ixz='0' iyy='1e-8' iyz='0' izz='1e-8'/></inertial></link>"
@@ -142,7 +141,7 @@ def test_armature_makes_a_massless_joint_legal():
     """Rotor armature on a joint without link inertia keeps M positive definite (the fix the message offers)."""
     model = fnftsm.load_robot("two_link", geometry=False).model
     model.inertias[2] = pin.Inertia.Zero()
-    with pytest.raises(PhysicalModelError, match="'joint2'|joint2"):
+    with pytest.raises(PhysicalModelError, match="'joint2'"):
         fnftsm.RobotModel(model, name="x", source="x")
     model.armature = np.array([0.0, 0.01])
     assert fnftsm.RobotModel(model, name="x", source="x").nv == 2
@@ -200,7 +199,7 @@ def test_lock_glob_patterns_equal_explicit_names():
 def test_lock_continuous_joint_by_value():
     """A continuous joint (nq = 2) can be locked by angle; the reduced model keeps the other joints."""
     k = fnftsm.load_robot("kinova", geometry=False)
-    cont = [n for n, kind in zip(k.joint_names, k.joint_kinds, strict=True) if kind == "continuous"][0]
+    cont = next(n for n, kind in zip(k.joint_names, k.joint_kinds, strict=True) if kind == "continuous")
     r = fnftsm.load_robot("kinova", lock={cont: 0.3}, geometry=False)
     assert r.nv == k.nv - 1 and r.spec["lock"] == {cont: 0.3}
 
@@ -257,15 +256,27 @@ def test_entity_declarations_refused(tmp_path, text):
         fnftsm.load_robot(write(tmp_path, text))
 
 
-def test_scan_reads_a_token_spanning_many_chunks(tmp_path):
-    """A comment far larger than the first chunk (fed in doubling chunks) is scanned, and the joints after it found."""
-    big = "<!--" + "x" * (40 * FIRST_CHUNK) + "-->"
-    scan = scan_urdf(write(tmp_path, arm_urdf(prefix=big + "\n")))
-    assert list(scan.joints) == ["j1", "j2"] and scan.links["b"].mass == 1.0
+def test_marker_search_spans_block_boundaries(tmp_path, monkeypatch):
+    """The byte search finds a marker cut by a block boundary (each block keeps the previous one's tail)."""
+    import fnftsm.dynamics.urdf as urdf
+
+    monkeypatch.setattr(urdf, "BLOCK", 16)
+    path = write(tmp_path, "x" * 13 + "<mimic joint='a'/>" + "y" * 40 + "<!ENT" + "ITY", "m.txt")
+    assert urdf.find_markers(path) == {urdf.MIMIC, urdf.ENTITY}
+    assert urdf.find_markers(write(tmp_path, "z" * 100, "n.txt")) == set()
+
+
+def test_huge_comment_is_read(tmp_path):
+    """A URDF behind a comment far larger than the search block loads (the pre-check does not parse it)."""
+    from fnftsm.dynamics.urdf import BLOCK
+
+    big = "<!--" + "x" * (BLOCK + 1000) + "-->"
+    r = fnftsm.load_robot(write(tmp_path, arm_urdf(prefix="<?xml version='1.0'?>\n" + big + "\n")), geometry=False)
+    assert r.joint_names == ["j1", "j2"]
 
 
 def test_urdfdom_nonfatal_errors_refused(tmp_path):
-    """urdfdom errors it recovers from silently (an unparsable inertia entry) are refused with its message."""
+    """Errors urdfdom recovers from silently (an unparsable inertia entry) are refused with its message."""
     bad = "ixx='abc' ixy='0' ixz='0' iyy='0.1' iyz='0' izz='0.1'"
     with pytest.raises(URDFError, match="ixx is not a valid double"):
         fnftsm.load_robot(write(tmp_path, arm_urdf(inertia=bad)), geometry=False)
@@ -309,7 +320,7 @@ def test_payload_checked_at_construction():
     for mass in (-1.0, 0.0, float("nan")):
         with pytest.raises(fnftsm.ParameterError, match=re.escape("Payload.mass")):
             fnftsm.Payload("tool", mass)
-    with pytest.raises(FnftsmError, match="Payload.offset"):
+    with pytest.raises(FnftsmError, match=r"Payload\.offset"):
         fnftsm.Payload("tool", 1.0, (0.0, float("nan"), 0.0))
 
 

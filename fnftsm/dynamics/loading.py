@@ -18,8 +18,8 @@ from numpy.typing import ArrayLike
 
 from fnftsm._validation import as_vector
 from fnftsm.dynamics.robot import RobotModel, check_model_structure
-from fnftsm.dynamics.urdf import URDFScan, scan_urdf
-from fnftsm.dynamics.validity import check_lock_values, check_mimic, check_urdf_physics
+from fnftsm.dynamics.urdf import URDFScan, mimic_relations, scan_urdf
+from fnftsm.dynamics.validity import check_lock_values, check_mimic
 from fnftsm.errors import (
     ParameterError,
     PhysicalModelError,
@@ -118,16 +118,23 @@ def _parse_urdf(path: Path) -> tuple[Any, URDFScan]:
             failure = None
     complaint = _urdfdom_errors(err)
     if failure is not None:
+        if scan.looks_like_sdf and "robot" in (complaint + str(failure)).lower():
+            complaint = f"this looks like an SDF model (<sdf>); fnftsm reads URDF files only. urdfdom: {complaint}"
+        elif "XML_ERROR" in complaint:
+            complaint = f"malformed XML: {complaint}"
         raise URDFError(str(path), complaint or str(failure)) from failure
     if complaint:
         # urdfdom reports some errors (a NaN mass, an unparsable inertia) and returns a model anyway,
         # with the offending values replaced by zeros: refuse rather than simulate a silently different robot
         raise URDFError(str(path), f"urdfdom reported errors and would substitute defaults: {complaint}")
+    if scan.has_mimic:
+        with _capture_stderr():
+            scan.mimic = mimic_relations(pin.buildModelFromUrdf(str(path), mimic=True))
     return model, scan
 
 
 def _urdfdom_errors(err: list[str]) -> str:
-    """urdfdom's error lines (it prints "Error: ..." followed by "at line N in file.cpp")."""
+    """The error lines urdfdom printed (each "Error: ..." is followed by "at line N in file.cpp")."""
     lines = [line.strip() for line in "".join(err).splitlines() if line.strip()]
     keep = [line for line in lines if not (line.startswith("at line ") and ".cpp" in line)]
     return " ".join(keep) if any(line.startswith("Error") for line in lines) else ""
@@ -266,12 +273,12 @@ def load_robot(
                 "fixed-base arms. Pick a fixed-base robot (marked 'fixed' by `python -m fnftsm robots`), such as "
                 "'ur5', 'panda' or 'kinova'"
             )
-        model0, path, scan, erd_dirs = _load_example_robot(text)
+        model0, erd_path, scan, erd_dirs = _load_example_robot(text)
         check_model_structure(model0, f"example-robot-data robot {text!r}")
         model = pin.Model(model0)
         dirs = [*package_dirs, *erd_dirs]
-        visual = _geometry(model, Path(path), pin.GeometryType.VISUAL, dirs) if geometry else None
-        collision = _geometry(model, Path(path), pin.GeometryType.COLLISION, dirs) if geometry else None
+        visual = _geometry(model, Path(erd_path), pin.GeometryType.VISUAL, dirs) if geometry else None
+        collision = _geometry(model, Path(erd_path), pin.GeometryType.COLLISION, dirs) if geometry else None
         refs = {str(e.key()): np.array(e.data(), dtype=float) for e in model.referenceConfigurations}
         posture = getattr(_example_loader(text), "ref_posture", None)
         ref_q = refs.get(str(posture), refs.get("default", refs.get("standing")))
@@ -284,8 +291,6 @@ def load_robot(
         visual = _geometry(model, path, pin.GeometryType.VISUAL, package_dirs) if geometry else None
         collision = _geometry(model, path, pin.GeometryType.COLLISION, package_dirs) if geometry else None
         name, source = model.name or path.stem, str(path.resolve())
-    if scan is not None:
-        check_urdf_physics(scan, source)
 
     g = default_g if gravity is None else gravity
     try:
@@ -360,7 +365,9 @@ def _lock(
         jid = int(model.getJointId(jname))
         joint = model.joints[jid]
         if joint.nv != 1:
-            raise UnsupportedModelError(f"cannot lock joint {jname!r} of {source}: it has {joint.nv} degrees of freedom")
+            raise UnsupportedModelError(
+                f"cannot lock joint {jname!r} of {source}: it has {joint.nv} degrees of freedom"
+            )
         if jname in per_name:
             coords[joint.idx_v] = per_name[jname]
         ids.append(jid)

@@ -80,8 +80,10 @@ class RandomPerturbation:
                     "1 would allow a zero mass or inertia)"
                 )
         com = self.com
-        if isinstance(com, bool) or not isinstance(com, (int, float, np.floating, np.integer)) or not (
-            np.isfinite(com) and com >= 0
+        if (
+            isinstance(com, bool)
+            or not isinstance(com, (int, float, np.floating, np.integer))
+            or not (np.isfinite(com) and com >= 0)
         ):
             raise ParameterError(f"RandomPerturbation.com = {com!r} [m] must be a finite number >= 0")
         seed = self.seed

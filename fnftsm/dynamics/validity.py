@@ -15,7 +15,7 @@ so it is refused with :class:`~fnftsm.errors.PhysicalModelError` naming the valu
   axis makes it singular (ABA then returns NaN); such joints are named and the fix is to lock them.
   Zero-mass links attached by fixed joints (tool frames, sensors) stay legal: Pinocchio merges them.
 
-URDF files are also checked link by link (so the message names the link) from a :class:`URDFScan`.
+Messages name the joint that moves a body and the links merged into it.
 """
 
 from __future__ import annotations
@@ -42,9 +42,9 @@ _UNALIGNED = {"JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned", "Jo
 def inertia_problem(mass: float, inertia: Any, shape: bool = True) -> str | None:
     """Why a body with ``mass`` [kg] and rotational inertia ``inertia`` (3, 3) [kg m^2] is not physical, or None.
 
-    With ``shape=False`` only finiteness and the sign of the mass are checked (URDF links: their rotational
-    inertias are checked once merged into the moving bodies the simulator integrates, because real URDFs
-    carry small non-physical inertias on links welded to the fixed base, which never move).
+    The check applies to the bodies that move (links merged by fixed joints), which is what the simulator
+    integrates: real URDFs carry small non-physical inertias on links welded to the fixed base, which never
+    enter the dynamics. With ``shape=False`` only finiteness and the sign of the mass are checked.
     """
     if not np.isfinite(mass):
         return f"mass {mass!r} kg is not finite"
@@ -73,38 +73,6 @@ def inertia_problem(mass: float, inertia: Any, shape: bool = True) -> str | None
             f"I1 + I2 >= I3 ({lam[0] + lam[1]:.6g} < {lam[2]:.6g}); no rigid body has them"
         )
     return None
-
-
-def check_urdf_physics(scan: URDFScan, source: str) -> None:
-    """Check every link's ``<inertial>`` and every moving joint's axis as written in the URDF."""
-    for name, link in scan.links.items():
-        if link.mass is None and not link.inertia:
-            continue
-        mass = 0.0 if link.mass is None else link.mass
-        i = link.inertia
-        mat = np.array(
-            [
-                [i.get("ixx", 0.0), i.get("ixy", 0.0), i.get("ixz", 0.0)],
-                [i.get("ixy", 0.0), i.get("iyy", 0.0), i.get("iyz", 0.0)],
-                [i.get("ixz", 0.0), i.get("iyz", 0.0), i.get("izz", 0.0)],
-            ]
-        )
-        problem = inertia_problem(mass, mat, shape=False)
-        if problem is not None:
-            raise PhysicalModelError(
-                source, f"link {name!r}: {problem}", "correct the link's <inertial> (mass [kg], inertia [kg m^2])"
-            )
-    for joint in scan.joints.values():
-        if joint.type not in {"revolute", "continuous", "prismatic"} or joint.axis is None:
-            continue
-        ax = np.asarray(joint.axis, dtype=float)
-        if ax.shape != (3,) or not np.all(np.isfinite(ax)) or float(np.linalg.norm(ax)) == 0.0:
-            raise PhysicalModelError(
-                source,
-                f"joint {joint.name!r} has axis xyz={list(joint.axis)}; a joint axis must be three finite numbers, "
-                "not all zero",
-                "give the joint a direction, e.g. <axis xyz='0 0 1'/>",
-            )
 
 
 def check_mimic(scan: URDFScan | None, joint_names: list[str], source: str) -> None:
