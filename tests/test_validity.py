@@ -334,3 +334,21 @@ def test_perturbed_plant_is_checked(two_link):
     model.inertias[1] = pin.Inertia(-1.0, np.zeros(3), np.eye(3))
     with pytest.raises(PhysicalModelError, match="negative"):
         fnftsm.RobotModel(model, name="x", source="x")
+
+
+def test_cli_lock_replaces_defaults(tmp_path):
+    """`simulate --lock` alone locks nothing (the Panda's mimic finger: one-line refusal); a glob locks its matches."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ)
+    base = [sys.executable, "-m", "fnftsm", "simulate", "--robot", "panda", "--duration", "0.01"]
+    bad = subprocess.run([*base, "--lock", "--out", str(tmp_path / "a")], env=env, capture_output=True, text=True)
+    assert bad.returncode == 2
+    assert bad.stderr.count("\n") == 1 and "mimics" in bad.stderr and "--lock" in bad.stderr
+    good = subprocess.run(
+        [*base, "--lock", "panda_finger_*", "--out", str(tmp_path / "b")], env=env, capture_output=True, text=True
+    )
+    assert good.returncode == 0, good.stderr
+    assert (tmp_path / "b" / "run.npz").exists()
