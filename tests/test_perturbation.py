@@ -87,15 +87,15 @@ def test_record_rebuilds_the_same_plant(two_link):
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"mass_scale": -1.0}, "mass_scale = -1.0"),
-        ({"payload": fnftsm.Payload("tool", 0.0)}, r"Payload.mass = 0.0 \[kg\] must be > 0"),
-        ({"payload": fnftsm.Payload("hand", 1.0)}, "frame 'hand' is not in robot"),
-        ({"viscous": [-1.0, 0.0]}, "viscous .* must be >= 0"),
-        ({"mass_scale": {"link9": 1.1}}, "'link9' is neither a joint nor a link"),
-        ({"random": fnftsm.RandomPerturbation(mass=1.5)}, "RandomPerturbation.mass = 1.5"),
+        (lambda: {"mass_scale": -1.0}, "mass_scale = -1.0"),
+        (lambda: {"payload": fnftsm.Payload("tool", 0.0)}, r"Payload.mass = 0.0 \[kg\] must be a positive"),
+        (lambda: {"payload": fnftsm.Payload("hand", 1.0)}, "frame 'hand' is not in robot"),
+        (lambda: {"viscous": [-1.0, 0.0]}, "viscous .* must be >= 0"),
+        (lambda: {"mass_scale": {"link9": 1.1}}, "'link9' is neither a joint nor a link"),
+        (lambda: {"random": fnftsm.RandomPerturbation(mass=1.5)}, "RandomPerturbation.mass = 1.5"),
     ],
 )
 def test_bad_perturbations(two_link, kwargs, match):
-    """Invalid perturbations raise ParameterError naming the value and the rule."""
+    """Invalid perturbations raise ParameterError naming the value and the rule (payloads: when built)."""
     with pytest.raises(fnftsm.ParameterError, match=match):
-        two_link.perturbed(**kwargs)
+        two_link.perturbed(**kwargs())

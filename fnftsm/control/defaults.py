@@ -40,6 +40,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from fnftsm.dynamics import RobotModel
+from fnftsm.dynamics.validity import velocity_joint_names
 from fnftsm.errors import ParameterError
 
 #: Closed-loop bandwidth of the paper's gains and the baselines' defaults [rad/s].
@@ -129,7 +130,7 @@ def gain_scale(robot: RobotModel, dt: float | None, fastest: float = REFERENCE_B
     g = robot.gravity(q)
     tau_max = robot.effort_limit
     w_eff, joint = math.inf, None
-    names = _velocity_names(robot)
+    names = velocity_joint_names(robot.model)
     for j in range(robot.nv):
         lim = float(tau_max[j])
         if not (math.isfinite(lim) and lim > 0) or M[j, j] <= 0:
@@ -176,16 +177,6 @@ def default_params(robot: RobotModel, method: str, dt: float | None) -> dict[str
     sigma = gain_scale(robot, dt, FASTEST_RATE.get(key, REFERENCE_BANDWIDTH)).sigma
     exps = _EXPONENTS[key]
     return {name: value * sigma ** exps[name] for name, value in PAPER_GAINS[key].items()}
-
-
-def _velocity_names(robot: RobotModel) -> list[str]:
-    names = [""] * robot.nv
-    model = robot.model
-    for jid in range(1, model.njoints):
-        j = model.joints[jid]
-        for k in range(j.nv):
-            names[j.idx_v + k] = str(model.names[jid])
-    return names
 
 
 __all__ = ["FASTEST_RATE", "METHODS", "PAPER_GAINS", "GainScale", "default_params", "gain_scale"]

@@ -94,7 +94,8 @@ def _nonneg(source: str, name: str, values: Any, joints: list[str], unit: str, f
         raise PhysicalModelError(source, f"{name} must be finite and >= 0 {unit} (got {which})", fix)
 
 
-def _velocity_joint_names(model: Any) -> list[str]:
+def velocity_joint_names(model: Any) -> list[str]:
+    """The joint name of each velocity index of a Pinocchio model (shape (nv,))."""
     names = [""] * model.nv
     for jid in range(1, model.njoints):
         j = model.joints[jid]
@@ -136,7 +137,7 @@ def check_model_physics(model: Any, data: Any, source: str, coulomb: Any = None)
                     f"joint {model.names[jid]!r} has axis {axis.tolist()}; a joint axis must be finite and non-zero",
                     "give the joint a direction, e.g. <axis xyz='0 0 1'/>",
                 )
-    names = _velocity_joint_names(model)
+    names = velocity_joint_names(model)
     _nonneg(source, "joint damping", model.damping, names, "[N m s/rad]", "correct <dynamics damping> or `viscous`")
     _nonneg(
         source,
@@ -167,7 +168,7 @@ def check_mass_matrix(model: Any, data: Any, source: str) -> None:
     lam_min = float(lam[0]) if lam.size else 0.0
     if lam_max > 0 and lam_min > lam_max / CONDITION_LIMIT:
         return
-    names = _velocity_joint_names(model)
+    names = velocity_joint_names(model)
     diag = np.diag(M)
     empty = [names[k] for k in range(model.nv) if diag[k] <= lam_max / CONDITION_LIMIT]
     if empty:
