@@ -352,3 +352,16 @@ def test_cli_lock_replaces_defaults(tmp_path):
     )
     assert good.returncode == 0, good.stderr
     assert (tmp_path / "b" / "run.npz").exists()
+
+
+def test_mimic_relations_ignore_comments_and_read_attributes(tmp_path):
+    """Mimic relations come from <joint> elements only (not comments), with multiplier and offset defaults."""
+    from fnftsm.dynamics.urdf import mimic_relations
+
+    text = (
+        "<robot name='r'><!-- <joint name='c'><mimic joint='x'/></joint> -->"
+        "<joint name='a' type='revolute'/>"
+        '<joint name="b" type="revolute"><parent link="p"/><mimic joint="a" multiplier="2.5"/></joint>'
+        "<joint name='d' type='prismatic'><mimic joint='a' offset='-0.1'></mimic></joint></robot>"
+    )
+    assert mimic_relations(write(tmp_path, text)) == {"b": ("a", 2.5, 0.0), "d": ("a", 1.0, -0.1)}

@@ -128,8 +128,7 @@ def _parse_urdf(path: Path) -> tuple[Any, URDFScan]:
         # with the offending values replaced by zeros: refuse rather than simulate a silently different robot
         raise URDFError(str(path), f"urdfdom reported errors and would substitute defaults: {complaint}")
     if scan.has_mimic:
-        with _capture_stderr():
-            scan.mimic = mimic_relations(pin.buildModelFromUrdf(str(path), mimic=True))
+        scan.mimic = mimic_relations(path)
     return model, scan
 
 

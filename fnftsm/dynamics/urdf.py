@@ -9,8 +9,8 @@ blocks (linear time, constant memory), for three markers:
 
 - ``<!ENTITY``: a document that declares XML entities is refused. URDFs never need them, and they are
   the vehicle of entity-expansion ("billion laughs") and external-entity attacks;
-- ``<mimic``: the file has mimic joints, which are then read with Pinocchio's mimic support (a second
-  parse, only for such files) to learn which joint follows which;
+- ``<mimic``: the file has mimic joints, whose relations are then read (:func:`mimic_relations`, only
+  for such files) to learn which joint follows which;
 - ``<sdf``: an SDF model, named in the error when urdfdom cannot read it.
 
 The search is conservative: a marker inside a comment counts too (an ``<!ENTITY`` in a comment is
@@ -19,9 +19,9 @@ refused; a ``<mimic`` in a comment costs one extra parse and finds nothing).
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 from fnftsm.errors import URDFError
 
@@ -97,21 +97,51 @@ def scan_urdf(path: str | Path) -> URDFScan:
     return URDFScan(str(p), has_mimic=MIMIC in found, looks_like_sdf=SDF in found)
 
 
-def mimic_relations(mimic_model: Any) -> dict[str, tuple[str, float, float]]:
-    """{follower: (leader, multiplier, offset)} of a model built with ``pin.buildModelFromUrdf(..., mimic=True)``.
+_COMMENT = re.compile(rb"<!--.*?-->", re.S)
+_JOINT = re.compile(rb"<joint\b([^>]*?)(/?)>", re.S)
+_MIMIC = re.compile(rb"<mimic\b([^>]*?)/?>", re.S)
+_END_JOINT = re.compile(rb"</joint\s*>")
+_ATTR = re.compile(rb"""([\w:.-]+)\s*=\s*(?:"([^"]*)"|'([^']*)')""")
 
-    Pinocchio 4.1 gives a follower (``JointModelMimic``) the configuration and velocity indices of its leader.
+
+def _attrs(text: bytes) -> dict[str, str]:
+    return {
+        m.group(1).decode(): (m.group(2) if m.group(2) is not None else m.group(3)).decode()
+        for m in _ATTR.finditer(text)
+    }
+
+
+def _float(text: str | None, default: float) -> float:
+    try:
+        return default if text is None else float(text)
+    except ValueError:
+        return float("nan")
+
+
+def mimic_relations(path: str | Path) -> dict[str, tuple[str, float, float]]:
+    """{follower: (leader, multiplier, offset)} of the ``<joint>`` elements that carry a ``<mimic>``.
+
+    Read with regular expressions over the bytes (comments removed first): linear time. Pinocchio's own
+    mimic support (``buildModelFromUrdf(..., mimic=True)``) is not used for this because it refuses some
+    valid URDFs ("The parent joint of the mimic joint is not in the kinematic tree", example-robot-data's
+    ``alex_psyonic_hands``) and would parse the file a second time.
     """
+    data = _COMMENT.sub(b"", Path(path).read_bytes())
     out: dict[str, tuple[str, float, float]] = {}
-    leaders = {}
-    for jid in range(1, mimic_model.njoints):
-        joint = mimic_model.joints[jid]
-        if joint.shortname() != "JointModelMimic" and joint.nv > 0:
-            leaders[int(joint.idx_v)] = str(mimic_model.names[jid])
-    for jid in range(1, mimic_model.njoints):
-        joint = mimic_model.joints[jid]
-        if joint.shortname() == "JointModelMimic":
-            mimic = joint.extract()
-            leader = leaders.get(int(joint.idx_v), "?")
-            out[str(mimic_model.names[jid])] = (leader, float(mimic.scaling), float(mimic.offset))
-    return out
+    pos = 0
+    while True:
+        start = _JOINT.search(data, pos)
+        if start is None:
+            return out
+        pos = start.end()
+        if start.group(2):  # <joint .../>: no children
+            continue
+        end = _END_JOINT.search(data, pos)
+        stop = len(data) if end is None else end.start()
+        body = data[pos:stop]
+        mimic = _MIMIC.search(body)
+        attrs = _attrs(start.group(1))
+        if mimic is not None and "name" in attrs:
+            m = _attrs(mimic.group(1))
+            out[attrs["name"]] = (m.get("joint", "?"), _float(m.get("multiplier"), 1.0), _float(m.get("offset"), 0.0))
+        pos = stop
