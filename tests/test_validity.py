@@ -96,10 +96,10 @@ def test_unphysical_inertia_welded_to_base_is_harmless(tmp_path):
     assert fnftsm.load_robot(write(tmp_path, arm_urdf(tip=tip)), geometry=False).nv == 2
 
 
-@pytest.mark.parametrize("axis", ["0 0 0", "nan 0 1"])
-def test_zero_or_nan_axis_refused(tmp_path, axis):
-    """A zero joint axis is refused naming the joint; a NaN axis is refused by urdfdom's complaint."""
-    with pytest.raises(FnftsmError, match=r"j2|axis"):
+@pytest.mark.parametrize(("axis", "error"), [("0 0 0", PhysicalModelError), ("nan 0 1", URDFError)])
+def test_zero_or_nan_axis_refused(tmp_path, axis, error):
+    """A zero joint axis is refused naming the joint and the rule; a NaN axis with urdfdom's complaint."""
+    with pytest.raises(error, match=r"axis.*j2|j2.*axis"):
         fnftsm.load_robot(write(tmp_path, arm_urdf(axis=axis)), geometry=False)
 
 

@@ -79,8 +79,8 @@ def example_robot_names() -> list[str]:
 
 
 def available_robots() -> list[str]:
-    """All robot names :func:`load_robot` accepts besides file paths."""
-    return sorted(BUILTIN_ROBOTS) + example_robot_names()
+    """All robot names :func:`load_robot` accepts besides file paths (fixed-base models; see :func:`robot_catalog`)."""
+    return [name for name, kind in robot_catalog().items() if kind == "fixed"]
 
 
 @contextlib.contextmanager
