@@ -31,6 +31,7 @@ from typing import IO, Any
 from fnftsm.errors import OutputError
 
 __all__ = [
+    "append_line",
     "atomic_group",
     "atomic_open",
     "atomic_path",
@@ -206,6 +207,13 @@ class _Group:
         self.staged.append((target, tmp))
         return tmp
 
+    @contextlib.contextmanager
+    def open(self, name: str) -> Iterator[IO[bytes]]:
+        """Open the staged file ``name`` for binary writing (e.g. ``result.save(fh)``)."""
+        tmp = self.path(name)
+        with open(tmp, "wb") as fh:
+            yield fh
+
     def write(self, name: str, data: bytes | str) -> Path:
         """Stage ``data`` as the file ``name``."""
         tmp = self.path(name)
@@ -267,3 +275,41 @@ def write_with(path: str | os.PathLike[str], writer: Callable[[Path], Any]) -> P
     with atomic_path(path) as tmp:
         writer(tmp)
     return Path(path)
+
+
+def append_line(path: str | os.PathLike[str], line: str) -> Path:
+    """Append one line of text to ``path`` (created if missing) with a single ``write``, then fsync.
+
+    For append-only journals: a reader sees whole lines, except that a kill during the write can cut
+    the last one (readers drop a last line without its newline). The line must not contain a newline.
+
+    Raises:
+        OutputError: the file cannot be written (full disk, no permission).
+    """
+    if "\n" in line:
+        raise ValueError("append_line writes one line: the text must not contain a newline")
+    target = Path(path)
+    data = (line + "\n").encode("utf-8")
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(target, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+        try:
+            size = os.fstat(fd).st_size
+            try:
+                written = os.write(fd, data)
+                if written != len(data):
+                    raise OSError(28, "short write (disk full?)")
+                os.fsync(fd)
+            except BaseException:
+                with contextlib.suppress(OSError):
+                    os.ftruncate(fd, size)  # no partial line stays in front of the next append
+                raise
+        finally:
+            os.close(fd)
+    except OSError as exc:
+        if isinstance(exc, OutputError):
+            raise
+        raise OutputError(
+            target, f"could not be appended to ({exc.strerror or exc})", "free disk space or choose another location"
+        ) from exc
+    return target

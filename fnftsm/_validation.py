@@ -10,8 +10,15 @@ from numpy.typing import NDArray
 from fnftsm.errors import NonFiniteError, ParameterError, ShapeError
 
 
+def _real(name: str, value: Any) -> None:
+    """Refuse complex input, which numpy would cast to its real part with only a warning."""
+    if np.iscomplexobj(value):
+        raise ParameterError(f"{name} = {value!r} is complex; pass real numbers (e.g. its .real part if meant)")
+
+
 def as_vector(name: str, value: Any, size: int, *, finite: bool = True) -> NDArray[np.float64]:
     """Return ``value`` as a float64 vector of shape (size,), or raise a named error."""
+    _real(name, value)
     arr = np.asarray(value, dtype=np.float64)
     if arr.shape != (size,):
         raise ShapeError(name, (size,), arr.shape)
@@ -24,6 +31,7 @@ def per_joint(
     name: str, value: Any, size: int, *, positive: bool = False, nonnegative: bool = False, rule: str = ""
 ) -> NDArray[np.float64]:
     """Broadcast a scalar or per-joint parameter to shape (size,), checking its sign."""
+    _real(name, value)
     arr = np.asarray(value, dtype=np.float64)
     if arr.ndim == 0:
         arr = np.full(size, float(arr))

@@ -164,9 +164,27 @@ class MeasurementNoise:
     def __post_init__(self) -> None:
         for name in ("q_std", "v_std"):
             val = getattr(self, name)
+            if isinstance(val, bool) or not isinstance(val, (int, float, np.integer, np.floating)):
+                raise ParameterError(f"MeasurementNoise.{name} = {val!r} must be a number >= 0")
             if not np.isfinite(val) or val < 0:
                 raise ParameterError(f"MeasurementNoise.{name} = {val!r} must be >= 0")
+        check_seed("MeasurementNoise.seed", self.seed)
 
     def to_dict(self) -> dict[str, Any]:
         """Description."""
         return asdict(self)
+
+
+def check_seed(name: str, seed: object) -> int:
+    """Return ``seed`` as an int after checking that it is a non-negative integer (``numpy.random`` seeds).
+
+    Raises:
+        ParameterError: naming the value and the rule.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        if isinstance(seed, (float, np.floating)) and float(seed).is_integer() and seed >= 0:
+            return int(seed)
+        raise ParameterError(f"{name} = {seed!r} must be a non-negative integer (a numpy.random seed), e.g. 0")
+    if seed < 0:
+        raise ParameterError(f"{name} = {seed!r} must be a non-negative integer (a numpy.random seed), e.g. 0")
+    return int(seed)

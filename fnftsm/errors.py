@@ -85,12 +85,19 @@ class StabilityError(FnftsmError, ValueError):
 class SimulationDiverged(FnftsmError, RuntimeError):
     """A simulation left its admissible region; the part computed so far is kept.
 
+    The message ends with advice that looks at the cause, read from the partial result: a failure
+    at the first step points at the input or the model, an error that flips sign every control
+    period while growing at the control period (sampled-data instability), a smooth growth at the
+    gains or the plant/model mismatch (see :func:`fnftsm._guards.divergence_advice`).
+
     Attributes:
         time: simulated time at which the check tripped [s].
         check: which check tripped.
         q: configuration at that time.
         v: velocity at that time.
         result: the partial :class:`fnftsm.Result` up to that time, or None.
+        cause: ``"input"``, ``"model"``, ``"step"``, ``"gains"`` or ``"unknown"``.
+        advice: what to change.
     """
 
     def __init__(self, time: float, check: str, q: Any, v: Any, result: Any = None) -> None:
@@ -99,10 +106,13 @@ class SimulationDiverged(FnftsmError, RuntimeError):
         self.q = q
         self.v = v
         self.result = result
+        from fnftsm._guards import divergence_advice
+
+        self.cause, self.advice = divergence_advice(result, check)
         super().__init__(
             f"simulation diverged at t = {self.time:.6g} s: {check}; q = {q!r}, v = {v!r}. "
             "The partial result up to this time is in the exception's .result attribute. "
-            "Lower the gains, use a band-limited fractional operator or a faster control rate."
+            f"Likely cause ({self.cause}): {self.advice}"
         )
 
 
@@ -175,6 +185,111 @@ def require(module: str, extra: str, feature: str, package: str | None = None) -
         raise MissingDependencyError(package or module.split(".")[0], extra, feature) from exc
 
 
+class ResultFileError(FnftsmError, ValueError):
+    """A file is not a readable saved :class:`fnftsm.Result` (truncated, corrupt, foreign or oversized).
+
+    Attributes:
+        path: the file.
+        reason: what is wrong with it.
+    """
+
+    def __init__(self, path: Any, reason: str) -> None:
+        self.path = str(path)
+        self.reason = reason
+        super().__init__(f"{self.path!r} is not a readable saved Result: {reason}; load files written by Result.save")
+
+    def __str__(self) -> str:
+        return f"{self.path!r} is not a readable saved Result: {self.reason}; load files written by Result.save"
+
+
+class StudyFileError(FnftsmError, ValueError):
+    """A study file (``StudyResult.to_json`` output or a study journal) is missing, malformed or incomplete.
+
+    Attributes:
+        path: the file.
+        reason: what is wrong with it.
+    """
+
+    def __init__(self, path: Any, reason: str, fix: str = "pass a file written by StudyResult.to_json") -> None:
+        self.path = str(path)
+        self.reason = reason
+        self.fix = fix
+        super().__init__(f"study file {self.path!r} {reason}; {fix}")
+
+    def __str__(self) -> str:
+        return f"study file {self.path!r} {self.reason}; {self.fix}"
+
+
+class ResourceLimitError(FnftsmError, MemoryError):
+    """A run or study would need more memory (or work) than the limit allows; refused before it starts.
+
+    Attributes:
+        needed: the estimate [bytes].
+        limit: the limit in force [bytes].
+        what: what the estimate is for.
+        fix: what to change.
+    """
+
+    def __init__(self, what: str, needed: float, limit: float, fix: str) -> None:
+        self.what = what
+        self.needed = float(needed)
+        self.limit = float(limit)
+        self.fix = fix
+        super().__init__(
+            f"{what} would need about {_bytes(self.needed)} of memory, over the limit of {_bytes(self.limit)} "
+            f"(half the available memory unless FNFTSM_MEMORY_LIMIT says otherwise); nothing was run. {fix}"
+        )
+
+
+def _bytes(n: float) -> str:
+    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{n:.0f} B"
+
+
+class ViewerConnectionError(FnftsmError, ConnectionError):
+    """No Meshcat server answered at an address within the timeout."""
+
+
+class DaskConnectionError(FnftsmError, ConnectionError):
+    """A Dask client cannot reach its scheduler (dead address, closed cluster or client)."""
+
+
+class CaseFailedError(FnftsmError, RuntimeError):
+    """A case raised an exception other than :class:`SimulationDiverged` in its worker.
+
+    Attributes:
+        index: position of the case in the batch.
+        case: the case that raised (a :class:`fnftsm.studies.Case`).
+        error_type: name of the exception's class.
+        error_message: the exception's message.
+        worker_traceback: the traceback as formatted in the worker.
+        records: the records completed before the failure was seen (in batch order).
+    """
+
+    def __init__(
+        self,
+        index: int,
+        case: Any,
+        error_type: str,
+        error_message: str,
+        worker_traceback: str = "",
+        records: list[dict[str, Any]] | None = None,
+    ) -> None:
+        self.index = index
+        self.case = case
+        self.error_type = error_type
+        self.error_message = error_message
+        self.worker_traceback = worker_traceback
+        self.records = list(records or [])
+        super().__init__(
+            f"case {index} ({case.label or case.controller}) raised {error_type}: {error_message}. "
+            f"The case: {case.to_dict()}. Re-run it alone with fnftsm.studies.run_case(err.case) to debug, "
+            "or pass on_error='record' to keep going. Worker traceback:\n" + worker_traceback
+        )
+
+
 class FnftsmWarning(UserWarning):
     """Base class of fnftsm's warnings."""
 
@@ -189,3 +304,7 @@ class StabilityOverrideWarning(FnftsmWarning):
 
 class FnftsmDeprecationWarning(FnftsmWarning, DeprecationWarning):
     """A deprecated fnftsm feature is used."""
+
+
+class TimeGridWarning(FnftsmWarning):
+    """A time grid (control period, logging period) does something the caller may not expect."""

@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from fnftsm.errors import ParameterError
+from fnftsm._io import atomic_path
+from fnftsm.errors import ParameterError, require
 from fnftsm.result import Result
 
 _STYLE = {"reference": {"color": "k", "linestyle": "--", "linewidth": 1.2}}
@@ -21,27 +22,47 @@ _COLORS = ["tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:
 
 
 def _plt() -> Any:
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg", force=False)
-        import matplotlib.pyplot as plt
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ImportError("plotting needs matplotlib: pip install 'fnftsm[plot]'") from exc
-    return plt
+    matplotlib = require("matplotlib", "plot", "plotting")
+    matplotlib.use("Agg", force=False)
+    return require("matplotlib.pyplot", "plot", "plotting")
 
 
 def _finish(fig: Any, path: str | Path | None) -> Any:
     fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=120)
+        target = Path(path)
+        fmt = target.suffix.lstrip(".") or None  # the temporary's name ends in .part: say the format
+        with atomic_path(target) as tmp:
+            fig.savefig(tmp, dpi=120, format=fmt)
     return fig
 
 
+def _named(results: Mapping[str, Result] | Result, what: str) -> Mapping[str, Result]:
+    """Accept one Result (labelled by its controller) or a mapping label -> Result."""
+    if isinstance(results, Result):
+        return {str(results.metadata.get("controller", "run")): results}
+    if not isinstance(results, Mapping) or not results:
+        raise ParameterError(
+            f"{what} takes a Result or a non-empty dict label -> Result, got {type(results).__name__}; "
+            'e.g. {"method 1": result}'
+        )
+    for label, r in results.items():
+        if not isinstance(r, Result):
+            raise ParameterError(f"{what}: results[{label!r}] is a {type(r).__name__}, not a Result")
+    return results
+
+
+def _one(result: Result, what: str) -> Result:
+    if not isinstance(result, Result):
+        raise ParameterError(f"{what} takes one Result, got {type(result).__name__}; pass e.g. results['method 1']")
+    return result
+
+
 def plot_tracking(
-    results: Mapping[str, Result], path: str | Path | None = None, zoom: tuple[float, float] | None = None
+    results: Mapping[str, Result] | Result, path: str | Path | None = None, zoom: tuple[float, float] | None = None
 ) -> Any:
     """Joint positions of each result against the reference (paper Fig. 2), one panel per joint."""
+    results = _named(results, "plot_tracking")
     plt = _plt()
     first = next(iter(results.values()))
     nv = first.nv
@@ -66,8 +87,9 @@ def plot_tracking(
     return _finish(fig, path)
 
 
-def plot_error(results: Mapping[str, Result], path: str | Path | None = None, tol: float = 0.01) -> Any:
+def plot_error(results: Mapping[str, Result] | Result, path: str | Path | None = None, tol: float = 0.01) -> Any:
     """Tracking errors e = q_ref - q (paper Fig. 3) with the ±tol band, symmetric-log scale."""
+    results = _named(results, "plot_error")
     plt = _plt()
     first = next(iter(results.values()))
     nv = first.nv
@@ -88,6 +110,7 @@ def plot_error(results: Mapping[str, Result], path: str | Path | None = None, to
 
 def plot_control(result: Result, path: str | Path | None = None, clip_quantile: float = 0.995) -> Any:
     """Control input of one result (paper Fig. 4); the y range skips the initial kick, shown in an inset."""
+    result = _one(result, "plot_control")
     plt = _plt()
     nv = result.nv
     fig, axes = plt.subplots(nv, 1, figsize=(8, 2.6 * nv), sharex=True, squeeze=False)
@@ -120,6 +143,7 @@ def plot_control(result: Result, path: str | Path | None = None, clip_quantile: 
 
 def plot_disturbance(result: Result, path: str | Path | None = None) -> Any:
     """True disturbance and the observer's estimate (paper Fig. 5)."""
+    result = _one(result, "plot_disturbance")
     plt = _plt()
     nv = result.nv
     fig, axes = plt.subplots(nv, 1, figsize=(8, 2.6 * nv), sharex=True, squeeze=False)

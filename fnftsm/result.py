@@ -13,17 +13,22 @@ from __future__ import annotations
 import copy
 import importlib.metadata
 import json
+import math
 import os
 import platform
+import re
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, BinaryIO, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fnftsm.errors import ParameterError, ShapeError
+from fnftsm._guards import memory_limit
+from fnftsm._io import atomic_open
+from fnftsm.errors import OutputError, ParameterError, ResultFileError, ShapeError
 
 __all__ = ["ARRAY_NAMES", "Result", "package_versions"]
 
@@ -353,83 +358,92 @@ class Result:
 
     # ------------------------------------------------------------------------------ I/O
 
-    def save(self, path: str | os.PathLike[str], *, compress: bool = True) -> Path:
-        """Save to one ``.npz`` file.
+    def save(self, path: str | os.PathLike[str] | BinaryIO, *, compress: bool = True) -> Path:
+        """Save to one ``.npz`` file, atomically.
 
         Arrays are stored under their attribute names (``t``, ``q``, ..., ``s``), each signal
         under ``"signal:NAME"``, the metadata as a 0-d string array holding JSON under
         ``"metadata"``, plus a format marker ``"fnftsm_result_format"``. No pickling.
 
+        The file is written to a temporary file in the target directory, fsynced and renamed
+        over the target, so an interrupt, a full disk or a crash leaves either the earlier file or
+        the new one, never a partial file (see :mod:`fnftsm._io`).
+
         Args:
-            path: file path; ``.npz`` is appended if the name does not end with it.
+            path: file path (``.npz`` is appended unless the name ends with ``.npz`` in any case),
+                or an open binary file to write into (e.g. from ``fnftsm._io.atomic_group``).
             compress: use zip deflate compression (lossless).
 
         Returns:
-            The path written.
+            The path written (for a file object: its ``name``).
+
+        Raises:
+            OutputError: the file cannot be written (the message names it and the reason).
         """
-        p = Path(path)
-        if p.suffix != ".npz":
-            p = p.with_name(p.name + ".npz")
         payload: dict[str, Any] = {name: getattr(self, name) for name in ARRAY_NAMES}
         for key, value in self.signals.items():
             payload[_SIGNAL_PREFIX + key] = value
         payload[_METADATA_KEY] = np.array(json.dumps(_normalize_metadata(self.metadata)))
         payload[_FORMAT_KEY] = np.array(_FORMAT_VERSION)
         saver = np.savez_compressed if compress else np.savez
-        with open(p, "wb") as fh:
-            saver(fh, **payload)
+        if hasattr(path, "write"):
+            saver(path, **payload)
+            return Path(getattr(path, "name", ""))
+        p = Path(os.fspath(path))  # type: ignore[arg-type]
+        if p.suffix.lower() != ".npz":
+            p = p.with_name(p.name + ".npz")
+        try:
+            with atomic_open(p, "wb") as fh:
+                saver(fh, **payload)
+        except OSError as exc:
+            if isinstance(exc, OutputError):
+                raise
+            raise OutputError(
+                p, f"could not be written ({exc.strerror or exc})", "free disk space or choose another location"
+            ) from exc
         return p
 
     @classmethod
-    def load(cls: type[_R], path: str | os.PathLike[str]) -> _R:
+    def load(cls: type[_R], path: str | os.PathLike[str], *, max_bytes: float | None = None) -> _R:
         """Load a result saved by :meth:`save`; the round trip is exact.
+
+        The file is checked before anything large is allocated: its format marker, every entry's
+        npy header (numeric or boolean dtypes only, no objects or strings but the metadata text,
+        a data size that matches the header), the total decompressed size against ``max_bytes``,
+        and the nesting depth of the metadata. Nothing is unpickled.
 
         Args:
             path: path of the ``.npz`` file.
+            max_bytes: largest total decompressed size to accept [bytes] (default: the memory
+                limit of :func:`fnftsm._guards.memory_limit`, half the available memory unless
+                ``FNFTSM_MEMORY_LIMIT`` says otherwise).
 
         Returns:
             The result.
 
         Raises:
             FileNotFoundError: ``path`` does not exist.
-            ParameterError: the file is not an ``.npz`` archive, is not a saved Result
-                (missing arrays or metadata), or has invalid metadata.
+            ResultFileError: the file is not a readable saved Result (not an archive, truncated,
+                corrupt, a foreign or newer format, oversized, or invalid content); the message
+                names the file and what is wrong.
         """
         p = Path(path)
         if not p.exists():
             raise FileNotFoundError(f"no result file at {os.fspath(p)!r}")
+        if p.is_dir():
+            raise ResultFileError(p, "it is a directory (pass the run.npz file inside it)")
+        limit = memory_limit() if max_bytes is None else float(max_bytes)
         try:
-            data = np.load(p, allow_pickle=False)
-            if not hasattr(data, "files"):
-                raise ParameterError(
-                    f"{os.fspath(p)!r} holds a single array, not a saved Result (.npz archive); "
-                    "load files written by Result.save"
-                )
-            with data:
-                contents = {key: data[key] for key in data.files}
-        except ParameterError:
+            contents = _read_npz(p, limit)
+            return _from_contents(cls, p, contents)
+        except ResultFileError:
             raise
-        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-            raise ParameterError(
-                f"cannot read {os.fspath(p)!r} as a saved Result (.npz archive): {exc}; "
-                "load files written by Result.save"
-            ) from exc
-        missing = [name for name in (*ARRAY_NAMES, _METADATA_KEY) if name not in contents]
-        if missing:
-            raise ParameterError(
-                f"{os.fspath(p)!r} is not a saved Result: missing {', '.join(missing)}; "
-                "load files written by Result.save"
-            )
-        try:
-            metadata = json.loads(str(contents[_METADATA_KEY][()]))
-        except (json.JSONDecodeError, TypeError, IndexError) as exc:
-            raise ParameterError(f"{os.fspath(p)!r}: the 'metadata' entry is not valid JSON ({exc})") from exc
-        if not isinstance(metadata, dict):
-            raise ParameterError(f"{os.fspath(p)!r}: the 'metadata' entry must hold a JSON object")
-        signals = {
-            key[len(_SIGNAL_PREFIX) :]: value for key, value in contents.items() if key.startswith(_SIGNAL_PREFIX)
-        }
-        return cls(**{name: contents[name] for name in ARRAY_NAMES}, signals=signals, metadata=metadata)
+        except (ParameterError, ShapeError) as exc:
+            raise ResultFileError(p, f"its content is invalid ({exc})") from exc
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, KeyError, TypeError) as exc:
+            raise ResultFileError(p, f"it cannot be read ({type(exc).__name__}: {exc})") from exc
+        except (MemoryError, RecursionError) as exc:
+            raise ResultFileError(p, f"it is too large or too deeply nested to load ({type(exc).__name__})") from exc
 
     def __repr__(self) -> str:
         status = self.metadata.get("status", "?")
@@ -437,3 +451,105 @@ class Result:
             f"Result(N={self.n_samples}, t=[{self.t[0]:.6g}, {self.t[-1]:.6g}] s, nq={self.nq}, "
             f"nv={self.nv}, signals={sorted(self.signals)}, status={status!r})"
         )
+
+
+#: Largest nesting depth accepted in a saved result's metadata (runs write about 6).
+MAX_METADATA_DEPTH = 64
+#: Largest npy header accepted [bytes] (numpy writes 128 for these arrays).
+_MAX_HEADER = 10_000
+
+
+def _json_depth(text: str) -> int:
+    """Deepest nesting of ``[`` and ``{`` in JSON text, strings skipped (linear, no recursion)."""
+    stripped = re.sub(r'"(?:[^"\\]|\\.)*"', '""', text)
+    codes = np.frombuffer(stripped.encode("utf-8", "replace"), dtype=np.uint8)
+    step = (codes == ord("[")).astype(np.int64) + (codes == ord("{")) - (codes == ord("]")) - (codes == ord("}"))
+    return int(np.cumsum(step).max()) if step.size else 0
+
+
+def _read_npz(p: Path, limit: float) -> dict[str, NDArray[Any]]:
+    """Read every entry of a Result archive with its header and size checked first."""
+    if not zipfile.is_zipfile(p):
+        with open(p, "rb") as fh:  # reading: is it a lone .npy?
+            head = fh.read(6)
+        if head == b"\x93NUMPY":
+            raise ResultFileError(p, "it holds a single array (.npy), not a saved Result (.npz archive)")
+        raise ResultFileError(p, "it is not an .npz (zip) archive (truncated, or another kind of file)")
+    contents: dict[str, NDArray[Any]] = {}
+    with zipfile.ZipFile(p) as zf:
+        infos = zf.infolist()
+        names = [i.filename for i in infos]
+        if len(names) != len(set(names)):
+            raise ResultFileError(p, "it has duplicate entries")
+        total = sum(i.file_size for i in infos)
+        if total > limit:
+            raise ResultFileError(
+                p,
+                f"it decompresses to {total / 1e6:.4g} MB, over the limit of {limit / 1e6:.4g} MB "
+                "(max_bytes, or FNFTSM_MEMORY_LIMIT)",
+            )
+        if _FORMAT_KEY + ".npy" not in names:
+            raise ResultFileError(p, f"its format marker {_FORMAT_KEY!r} is missing (not written by Result.save)")
+        for info in infos:
+            if not info.filename.endswith(".npy"):
+                raise ResultFileError(p, f"entry {info.filename!r} is not an npy array")
+            key = info.filename[: -len(".npy")]
+            with zf.open(info) as fh:
+                version = np.lib.format.read_magic(fh)
+                if version == (1, 0):
+                    shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh, max_header_size=_MAX_HEADER)
+                elif version in ((2, 0), (3, 0)):
+                    shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh, max_header_size=_MAX_HEADER)
+                else:  # pragma: no cover - read_magic refuses others
+                    raise ResultFileError(p, f"entry {key!r} has npy version {version}")
+                header_len = fh.tell()
+                text_entry = key == _METADATA_KEY
+                if dtype.hasobject or (dtype.kind not in "biuf" and not (text_entry and dtype.kind == "U")):
+                    raise ResultFileError(
+                        p, f"entry {key!r} has dtype {dtype} (only numeric and boolean arrays are read)"
+                    )
+                if text_entry and shape != ():
+                    raise ResultFileError(p, f"entry {key!r} must be a 0-d text array, has shape {shape}")
+                count = math.prod(shape)
+                if count * dtype.itemsize != info.file_size - header_len:
+                    raise ResultFileError(
+                        p,
+                        f"entry {key!r}: its header says shape {shape} of {dtype} ({count * dtype.itemsize} bytes) "
+                        f"but it holds {info.file_size - header_len} bytes",
+                    )
+                data = fh.read(count * dtype.itemsize)
+                if len(data) != count * dtype.itemsize:
+                    raise ResultFileError(p, f"entry {key!r} is truncated")
+            arr = np.frombuffer(data, dtype=dtype, count=count)
+            arr = arr.reshape(shape, order="F" if fortran else "C").copy()
+            contents[key] = arr
+    return contents
+
+
+def _from_contents(cls: type[_R], p: Path, contents: dict[str, NDArray[Any]]) -> _R:
+    marker = contents[_FORMAT_KEY]
+    if marker.shape != () or marker.dtype.kind not in "iu":
+        raise ResultFileError(p, f"its format marker {_FORMAT_KEY!r} is not an integer")
+    version = int(marker[()])
+    if version != _FORMAT_VERSION:
+        newer = " (newer than this fnftsm reads: upgrade fnftsm)" if version > _FORMAT_VERSION else ""
+        raise ResultFileError(p, f"it has format version {version}, this fnftsm reads {_FORMAT_VERSION}{newer}")
+    missing = [name for name in (*ARRAY_NAMES, _METADATA_KEY) if name not in contents]
+    if missing:
+        raise ResultFileError(p, f"missing {', '.join(missing)}")
+    known = {*ARRAY_NAMES, _METADATA_KEY, _FORMAT_KEY}
+    unknown = [k for k in contents if k not in known and not k.startswith(_SIGNAL_PREFIX)]
+    if unknown:
+        raise ResultFileError(p, f"unknown entries {', '.join(map(repr, unknown))}")
+    text = str(contents[_METADATA_KEY][()])
+    depth = _json_depth(text)
+    if depth > MAX_METADATA_DEPTH:
+        raise ResultFileError(p, f"its metadata is nested {depth} levels deep (at most {MAX_METADATA_DEPTH})")
+    try:
+        metadata = json.loads(text)
+    except (json.JSONDecodeError, RecursionError) as exc:
+        raise ResultFileError(p, f"the 'metadata' entry is not valid JSON ({exc})") from exc
+    if not isinstance(metadata, dict):
+        raise ResultFileError(p, "the 'metadata' entry must hold a JSON object")
+    signals = {key[len(_SIGNAL_PREFIX) :]: value for key, value in contents.items() if key.startswith(_SIGNAL_PREFIX)}
+    return cls(**{name: contents[name] for name in ARRAY_NAMES}, signals=signals, metadata=metadata)

@@ -17,11 +17,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fnftsm import _guards
 from fnftsm._validation import as_vector, per_joint, positive_scalar
 from fnftsm.control.controller import Controller
 from fnftsm.disturbance import Disturbance, FunctionDisturbance, MeasurementNoise, NoDisturbance
 from fnftsm.dynamics import RobotModel
-from fnftsm.errors import FnftsmWarning, ParameterError, ShapeError, SimulationDiverged
+from fnftsm.errors import FnftsmWarning, ParameterError, ShapeError, SimulationDiverged, SimulationInterrupted
 from fnftsm.reference import Reference
 from fnftsm.result import Result, package_versions
 
@@ -150,6 +151,7 @@ def simulate(
     """
     if not isinstance(plant, RobotModel):
         raise ParameterError(f"plant must be a fnftsm.RobotModel, got {type(plant)!r}")
+    _guards.check_run(**locals())  # time grids and the memory estimate, before anything is allocated
     if plant.nv != controller.nv or plant.nq != controller.robot.nq:
         raise ParameterError(
             f"plant has nq={plant.nq}, nv={plant.nv} but the controller's model has nq={controller.robot.nq}, "
@@ -212,6 +214,7 @@ def simulate(
                 integrator="rk4",
                 **(metadata or {}),
             )
+            _guards.STOP.install()  # SIGINT/SIGTERM stop the loop at the current step (restored below)
             return _simulate_sampled(run, h, int(substeps), noise, int(delay))
         if mode == "continuous":
             if noise is not None or delay:
@@ -221,6 +224,7 @@ def simulate(
             return _simulate_continuous(run, ld, method, rtol, atol)
         raise ParameterError(f"mode = {mode!r} must be 'sampled' or 'continuous'")
     finally:
+        _guards.STOP.restore()
         controller.torque_limit = previous_limit
 
 
@@ -378,7 +382,8 @@ def _simulate_sampled(run: _Run, h: float, substeps: int, noise: MeasurementNois
             if failure is not None:
                 k_done = k + 1
                 break
-        if k == n - 1:
+        if k == n - 1 or _guards.STOP.signal is not None:
+            k_done = k + 1
             break
         # RK4 plant steps over one control period, torque held, disturbance at the stage times.
         # Each stage has its own ABA function (own pin.Data), so no stage result needs a copy.
@@ -458,6 +463,9 @@ def _simulate_sampled(run: _Run, h: float, substeps: int, noise: MeasurementNois
         t_fail = float(T[k_done - 1])
         result.metadata.update(status="diverged", diverged_at_s=t_fail, divergence=failure)
         raise SimulationDiverged(t_fail, failure, Q[k_done - 1].tolist(), V[k_done - 1].tolist(), result)
+    if k_done < n:  # stopped by SIGINT/SIGTERM (StopRequest): keep the samples so far
+        result.metadata.update(status="interrupted", interrupted_at_s=float(T[k_done - 1]))
+        raise SimulationInterrupted(float(T[k_done - 1]), _guards.STOP.signal or "SIGINT", result)
     return result
 
 

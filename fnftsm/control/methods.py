@@ -17,6 +17,8 @@ Every quantity the paper leaves open is an explicit parameter with a documented 
 
 from __future__ import annotations
 
+import math
+
 from typing import Any
 
 import numpy as np
@@ -49,7 +51,10 @@ def make_observer(kind: str | DisturbanceObserver, nv: int, c: ArrayLike) -> Dis
 
 def stable_upper_corner(dt: float, a: float, alpha: float, factor: float = 1.0) -> float:
     """Upper corner w_h [rad/s] at which the per-step factor ``dt a w_h^(1-alpha)`` equals ``factor``."""
-    return float((factor / (dt * a)) ** (1.0 / (1.0 - alpha)))
+    try:
+        return float((factor / (dt * a)) ** (1.0 / (1.0 - alpha)))
+    except OverflowError:  # alpha close to 1: no finite corner limits the factor (the Nyquist bound does)
+        return math.inf
 
 
 def _operators(

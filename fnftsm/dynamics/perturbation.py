@@ -60,6 +60,20 @@ class RandomPerturbation:
     com: float = 0.0
     seed: int = 0
 
+    def __post_init__(self) -> None:
+        for fname in ("mass", "inertia", "com"):
+            bound = getattr(self, fname)
+            if isinstance(bound, bool) or not isinstance(bound, (int, float, np.integer, np.floating)):
+                raise ParameterError(f"RandomPerturbation.{fname} = {bound!r} must be a number")
+            if not np.isfinite(bound) or bound < 0 or (fname != "com" and bound >= 1):
+                rule = "0 <= com (a finite shift [m])" if fname == "com" else f"0 <= {fname} < 1"
+                raise ParameterError(f"RandomPerturbation.{fname} = {bound!r} must satisfy {rule}")
+        seed = self.seed
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ParameterError(
+                f"RandomPerturbation.seed = {seed!r} must be a non-negative integer (numpy.random seed)"
+            )
+
 
 def _body_factor(robot: RobotModel, name: str, value: float | Mapping[str, float]) -> dict[int, float]:
     """Map a scalar (all bodies) or a {link/joint: value} mapping to {joint id: value}."""

@@ -8,20 +8,23 @@ executor and returns a :class:`~fnftsm.studies.study_result.StudyResult`.
 from __future__ import annotations
 
 import itertools
+import os
 import time
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from fnftsm import _guards
 from fnftsm.dynamics import RandomPerturbation
-from fnftsm.errors import ParameterError
+from fnftsm.errors import CaseFailedError, ParameterError
 from fnftsm.studies.case import Case, controller_parameters, jsonable
 from fnftsm.studies.executor import execute
-from fnftsm.studies.study_result import StudyResult
-from fnftsm.studies.worker import build_case
+from fnftsm.studies.study_result import StudyJournal, StudyResult
+from fnftsm.studies.worker import build_case, nominal_robot
 
 __all__ = ["monte_carlo", "run_batch", "sample_seeds", "sweep"]
 
@@ -34,6 +37,23 @@ def _check(cases: Sequence[Case]) -> None:
             build_case(case)
 
 
+def _check_memory(cases: list[Case], executor: Any, max_workers: int | None, keep_results: bool) -> None:
+    """Refuse a study whose runs would not fit in memory (the largest case, workers at a time)."""
+    if not cases:
+        return
+    nv = nominal_robot(cases[0]).nv
+    nq = nominal_robot(cases[0]).nq
+
+    def samples(case: Case) -> int:
+        period = case.dt if case.mode == "sampled" and case.dt else float(case.options.get("log_dt") or 1e-3)
+        return int(case.duration / period) + 1
+
+    biggest = max(cases, key=samples)
+    run_bytes = _guards.estimate_run_bytes(samples(biggest), nq, nv)
+    workers = 1 if executor == "serial" else int(max_workers or os.cpu_count() or 1)
+    _guards.check_study(len(cases), run_bytes, min(workers, len(cases)), keep_results)
+
+
 def _run(
     kind: str,
     cases: list[Case],
@@ -44,19 +64,40 @@ def _run(
     keep_results: bool,
     progress: bool,
     on_error: str,
+    journal: str | os.PathLike[str] | None = None,
 ) -> StudyResult:
     start = time.perf_counter()
-    records, description = execute(
-        cases,
-        executor=executor,
-        max_workers=max_workers,
-        keep_results=keep_results,
-        progress=progress,
-        on_error=on_error,
-    )
-    if varied is not None:
-        for rec, var in zip(records, varied, strict=True):
-            rec["varied"] = var
+    _check_memory(cases, executor, max_workers, keep_results)
+    log = StudyJournal(Path(journal), kind, design, cases) if journal is not None else None
+    todo = [i for i in range(len(cases)) if log is None or i not in log.done]
+
+    def finished(record: dict[str, Any]) -> None:
+        # the executor numbers the cases it was given; give the record its place in the study
+        record["index"] = todo[record["index"]]
+        if varied is not None:
+            record["varied"] = varied[record["index"]]
+        if log is not None:
+            log.append(record)
+
+    try:
+        records, description = execute(
+            [cases[i] for i in todo],
+            executor=executor,
+            max_workers=max_workers,
+            keep_results=keep_results,
+            progress=progress,
+            on_error=on_error,
+            on_record=finished,
+        )
+    except CaseFailedError as exc:
+        raise CaseFailedError(
+            todo[exc.index], exc.case, exc.error_type, exc.error_message, exc.worker_traceback, exc.records
+        ) from None
+    if log is not None:
+        merged = {**{i: dict(r) for i, r in log.records.items()}, **{r["index"]: r for r in records}}
+        records = [merged[i] for i in sorted(merged)]
+        if len(todo) < len(cases):
+            description += f", {len(cases) - len(todo)} case(s) resumed from {os.fspath(log.path)}"
     return StudyResult(kind, records, design, description, time.perf_counter() - start)
 
 
@@ -68,12 +109,18 @@ def run_batch(
     keep_results: bool = False,
     progress: bool = False,
     on_error: str = "raise",
+    journal: str | os.PathLike[str] | None = None,
 ) -> StudyResult:
-    """Run any list of cases; see :func:`~fnftsm.studies.executor.execute` for the arguments."""
+    """Run any list of cases; see :func:`~fnftsm.studies.executor.execute` for the arguments.
+
+    ``journal``: a file (``.jsonl``) that receives each finished record as it finishes; run the same
+    study with the same journal again and the finished cases are read back instead of run (see
+    :class:`~fnftsm.studies.StudyJournal`).
+    """
     cases = list(cases)
     _check(cases)
     design = {"n": len(cases)}
-    return _run("batch", cases, None, design, executor, max_workers, keep_results, progress, on_error)
+    return _run("batch", cases, None, design, executor, max_workers, keep_results, progress, on_error, journal)
 
 
 def sample_seeds(seed: int, n: int) -> list[tuple[int, int]]:
@@ -104,6 +151,7 @@ def monte_carlo(
     keep_results: bool = False,
     progress: bool = False,
     on_error: str = "raise",
+    journal: str | os.PathLike[str] | None = None,
 ) -> StudyResult:
     """Monte Carlo over seeded random plant perturbations (and optionally noise realizations).
 
@@ -124,6 +172,9 @@ def monte_carlo(
         keep_results: see :func:`~fnftsm.studies.executor.execute`.
         progress: see :func:`~fnftsm.studies.executor.execute`.
         on_error: see :func:`~fnftsm.studies.executor.execute`.
+        journal: a file (``.jsonl``) receiving each finished record as it finishes; running the same
+            study (same base case, ``n`` and ``seed``) with it again resumes: finished cases are read
+            back, not run (see :class:`~fnftsm.studies.StudyJournal`).
 
     Returns:
         A ``"monte_carlo"`` :class:`StudyResult`; each record's ``varied`` holds ``sample``,
@@ -160,7 +211,7 @@ def monte_carlo(
         "vary_noise": vary_noise,
         "seeds": "numpy.random.SeedSequence(seed, spawn_key=(i,)).generate_state(2, uint64)",
     }
-    return _run("monte_carlo", cases, varied, design, executor, max_workers, keep_results, progress, on_error)
+    return _run("monte_carlo", cases, varied, design, executor, max_workers, keep_results, progress, on_error, journal)
 
 
 def sweep(
@@ -172,6 +223,7 @@ def sweep(
     keep_results: bool = False,
     progress: bool = False,
     on_error: str = "raise",
+    journal: str | os.PathLike[str] | None = None,
 ) -> StudyResult:
     """Sweep controller parameters over the Cartesian product of ``grid``.
 
@@ -187,6 +239,7 @@ def sweep(
         keep_results: see :func:`~fnftsm.studies.executor.execute`.
         progress: see :func:`~fnftsm.studies.executor.execute`.
         on_error: see :func:`~fnftsm.studies.executor.execute`.
+        journal: as for :func:`monte_carlo`.
 
     Returns:
         A ``"sweep"`` :class:`StudyResult`; each record's ``varied`` is its grid point.
@@ -218,4 +271,4 @@ def sweep(
     _check(cases)
     design = {"base_case": base_case.to_dict(), "grid": {k: [jsonable(v) for v in vs] for k, vs in values.items()}}
     varied = [{k: jsonable(v) for k, v in point.items()} for point in points]
-    return _run("sweep", cases, varied, design, executor, max_workers, keep_results, progress, on_error)
+    return _run("sweep", cases, varied, design, executor, max_workers, keep_results, progress, on_error, journal)

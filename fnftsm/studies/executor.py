@@ -11,10 +11,11 @@ import concurrent.futures
 import logging
 import os
 import traceback
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
-from fnftsm.errors import FnftsmError, ParameterError
+from fnftsm._guards import die_with_parent
+from fnftsm.errors import CaseFailedError, DaskConnectionError, ParameterError, require
 from fnftsm.studies.case import Case
 from fnftsm.studies.worker import run_case
 
@@ -23,42 +24,10 @@ __all__ = ["EXECUTORS", "CaseFailedError", "execute"]
 #: Executor names accepted as strings (a ``concurrent.futures.Executor`` or a
 #: ``dask.distributed.Client`` is accepted as an object).
 EXECUTORS = ("serial", "process", "dask")
-
-_INSTALL_HINT = "the Dask executor needs dask.distributed: pip install 'fnftsm[dask]'"
-
-
-class CaseFailedError(FnftsmError, RuntimeError):
-    """A case raised an exception other than :class:`~fnftsm.errors.SimulationDiverged` in its worker.
-
-    Attributes:
-        index: position of the case in the batch.
-        case: the case that raised.
-        error_type: name of the exception's class.
-        error_message: the exception's message.
-        worker_traceback: the traceback as formatted in the worker.
-        records: the records completed before the failure was seen (in batch order).
-    """
-
-    def __init__(
-        self,
-        index: int,
-        case: Case,
-        error_type: str,
-        error_message: str,
-        worker_traceback: str = "",
-        records: list[dict[str, Any]] | None = None,
-    ) -> None:
-        self.index = index
-        self.case = case
-        self.error_type = error_type
-        self.error_message = error_message
-        self.worker_traceback = worker_traceback
-        self.records = list(records or [])
-        super().__init__(
-            f"case {index} ({case.label or case.controller}) raised {error_type}: {error_message}. "
-            f"The case: {case.to_dict()}. Re-run it alone with fnftsm.studies.run_case(err.case) to debug, "
-            "or pass on_error='record' to keep going. Worker traceback:\n" + worker_traceback
-        )
+#: Address schemes accepted as a Dask scheduler address (``executor="tcp://host:8786"``).
+_SCHEDULER_SCHEMES = ("tcp://", "tls://", "inproc://", "ucx://", "ws://", "wss://")
+#: Longest wait for a Dask scheduler given by address [s].
+DASK_CONNECT_TIMEOUT = 10.0
 
 
 def _error_record(index: int, case: Case, exc: BaseException, tb: str) -> dict[str, Any]:
@@ -113,15 +82,33 @@ class _Progress:
 
 
 def _import_distributed() -> Any:
-    try:
-        import distributed
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ImportError(_INSTALL_HINT) from exc
-    return distributed
+    return require("distributed", "dask", "the Dask executor", package="distributed")
 
 
 def _is_dask_client(obj: Any) -> bool:
     return type(obj).__module__.split(".")[0] == "distributed" and hasattr(obj, "map") and hasattr(obj, "gather")
+
+
+def _check_client(client: Any) -> None:
+    status = str(getattr(client, "status", "running"))
+    if status not in {"running", "connecting", "newly-created"}:
+        raise DaskConnectionError(
+            f"the Dask client {client!r} is {status} (its cluster or connection was closed); create a new "
+            "Client, e.g. Client(LocalCluster()) or Client('tcp://scheduler:8786')"
+        )
+
+
+def _connect(address: str) -> Any:
+    """A client of the scheduler at ``address``, or DaskConnectionError within DASK_CONNECT_TIMEOUT."""
+    distributed = _import_distributed()
+    try:
+        return distributed.Client(address, timeout=DASK_CONNECT_TIMEOUT)
+    except (OSError, TimeoutError) as exc:
+        raise DaskConnectionError(
+            f"no Dask scheduler answers at {address!r} within {DASK_CONNECT_TIMEOUT:g} s ({type(exc).__name__}); "
+            "check the address and that the scheduler runs (dask scheduler), or use executor='dask' for a local "
+            "cluster"
+        ) from exc
 
 
 def _serial(tasks: Sequence[tuple[int, Case]], keep: bool) -> Iterator[dict[str, Any]]:
@@ -172,6 +159,11 @@ def _backend(executor: Any, max_workers: int | None, n_tasks: int) -> tuple[str,
     """Validate the executor argument; return its description and a factory of its generator."""
     if max_workers is not None and (int(max_workers) != max_workers or max_workers < 1):
         raise ParameterError(f"max_workers = {max_workers!r} must be a positive integer or None")
+    if isinstance(executor, str) and executor.startswith(_SCHEDULER_SCHEMES):
+        if max_workers is not None:
+            raise ParameterError("max_workers applies to executor='process' or 'dask'; a scheduler has its own workers")
+        _import_distributed()
+        return f"dask({executor})", None
     if isinstance(executor, str):
         if executor not in EXECUTORS:
             raise ParameterError(
@@ -191,6 +183,7 @@ def _backend(executor: Any, max_workers: int | None, n_tasks: int) -> tuple[str,
             "max_workers applies to executor='process' or 'dask'; a given executor or client has its own workers"
         )
     if _is_dask_client(executor):
+        _check_client(executor)
         return f"dask({_dask_address(executor)})", None
     if isinstance(executor, concurrent.futures.Executor):
         return type(executor).__name__, None
@@ -205,7 +198,10 @@ def _outcomes(executor: Any, workers: int | None, tasks: Sequence[tuple[int, Cas
     if executor == "serial":
         yield from _serial(tasks, keep)
     elif executor == "process":
-        pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers)
+        # workers die with this process on any signal, SIGKILL included (no orphan keeps computing)
+        pool = concurrent.futures.ProcessPoolExecutor(
+            max_workers=workers, initializer=die_with_parent, initargs=(os.getpid(),)
+        )
         try:
             yield from _pool(pool, tasks, keep)
         finally:
@@ -222,11 +218,19 @@ def _outcomes(executor: Any, workers: int | None, tasks: Sequence[tuple[int, Cas
         try:
             client = distributed.Client(cluster)
             try:
+                # the worker processes are this process's children (spawned by its nannies): tie them to it
+                client.run(die_with_parent, os.getpid())
                 yield from _dask(client, tasks, keep)
             finally:
                 client.close()
         finally:
             cluster.close()
+    elif isinstance(executor, str):  # a scheduler address
+        client = _connect(executor)
+        try:
+            yield from _dask(client, tasks, keep)
+        finally:
+            client.close()
     elif _is_dask_client(executor):
         yield from _dask(executor, tasks, keep)
     else:
@@ -241,6 +245,7 @@ def execute(
     keep_results: bool = False,
     progress: bool = False,
     on_error: str = "raise",
+    on_record: Callable[[dict[str, Any]], None] | None = None,
 ) -> tuple[list[dict[str, Any]], str]:
     """Run cases and return their records in batch order, plus a description of the executor.
 
@@ -248,7 +253,8 @@ def execute(
         cases: the cases.
         executor: ``"serial"`` (in this process), ``"process"`` (a ``ProcessPoolExecutor`` of
             ``max_workers`` processes), ``"dask"`` (a ``LocalCluster`` of ``max_workers``
-            single-threaded worker processes, closed afterwards), a ``dask.distributed.Client``
+            single-threaded worker processes, closed afterwards), a Dask scheduler address
+            (``"tcp://host:8786"``; the client is closed afterwards), a ``dask.distributed.Client``
             (e.g. ``Client("tcp://scheduler:8786")``) or any ``concurrent.futures.Executor``
             (neither is closed).
         max_workers: number of worker processes for ``"process"`` and ``"dask"`` (default: the
@@ -258,6 +264,8 @@ def execute(
         on_error: ``"raise"`` (default: stop at the first case that raises anything but
             :class:`~fnftsm.errors.SimulationDiverged`, and cancel the pending ones) or
             ``"record"`` (keep a record with ``status: "error"`` and go on).
+        on_record: called with each record as soon as it is in (completion order), e.g. to append it
+            to a study journal so that an interrupted study keeps it.
 
     Returns:
         ``(records, description)``; each record has an ``"index"`` (its position in ``cases``).
@@ -265,7 +273,9 @@ def execute(
     Raises:
         CaseFailedError: a case raised (with ``on_error="raise"``); it names the case.
         ParameterError: bad executor, max_workers or on_error.
-        ImportError: a Dask executor without dask installed (with the install hint).
+        MissingDependencyError: a Dask executor without dask installed (names the extra).
+        DaskConnectionError: a closed client, or no scheduler at the address within
+            ``DASK_CONNECT_TIMEOUT``.
     """
     if on_error not in {"raise", "record"}:
         raise ParameterError(f"on_error = {on_error!r} must be 'raise' or 'record'")
@@ -285,6 +295,8 @@ def execute(
                 completed = [done[k] for k in sorted(done)]
                 raise CaseFailedError(i, cases[i], err["type"], err["message"], err["traceback"], completed)
             done[i] = record
+            if on_record is not None:
+                on_record(record)
             bar.update()
     finally:
         outcomes.close()  # cancels pending work and closes owned pools and clusters

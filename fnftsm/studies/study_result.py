@@ -8,9 +8,12 @@ many values each statistic is over.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import os
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,10 +21,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fnftsm.errors import ParameterError
+from fnftsm._io import append_line, atomic_write, atomic_write_json
+from fnftsm.errors import ParameterError, StudyFileError
 from fnftsm.studies.case import Case
 
-__all__ = ["PERCENTILES", "StudyResult", "aggregate"]
+__all__ = ["PERCENTILES", "StudyJournal", "StudyResult", "aggregate"]
+
+_STUDY_KEYS = ("kind", "records", "design", "executor", "wall_time_s")
+_JOURNAL_MARK = "fnftsm_study_journal"
+_JOURNAL_VERSION = 1
 
 #: Percentiles reported by :func:`aggregate` [%].
 PERCENTILES = (5, 50, 95)
@@ -159,17 +167,46 @@ class StudyResult:
         }
 
     def to_json(self, path: str | Path) -> Path:
-        """Write :meth:`to_dict` as strict JSON (NaN is stored as None) and return the path."""
-        out = Path(path)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(self.to_dict(), indent=1, allow_nan=False))
-        return out
+        """Write :meth:`to_dict` as strict JSON (NaN is stored as None), atomically, and return the path."""
+        return atomic_write_json(path, self.to_dict(), indent=1)
 
     @classmethod
     def from_json(cls, path: str | Path) -> StudyResult:
-        """Read a file written by :meth:`to_json`."""
-        data = json.loads(Path(path).read_text())
-        return cls(data["kind"], data["records"], data["design"], data["executor"], data["wall_time_s"])
+        """Read a file written by :meth:`to_json`.
+
+        Raises:
+            StudyFileError: the file is missing, is not JSON, or lacks a study's keys (each named).
+        """
+        p = Path(path)
+        try:
+            text = p.read_text(encoding="utf-8")
+        except FileNotFoundError as exc:
+            raise StudyFileError(p, "does not exist") from exc
+        except (OSError, UnicodeDecodeError) as exc:
+            raise StudyFileError(p, f"cannot be read ({exc})") from exc
+        try:
+            data = json.loads(text)
+        except (json.JSONDecodeError, RecursionError) as exc:
+            raise StudyFileError(p, f"is not valid JSON ({exc})") from exc
+        if not isinstance(data, dict):
+            raise StudyFileError(p, f"holds a {type(data).__name__}, not a study object")
+        missing = [k for k in _STUDY_KEYS if k not in data]
+        if missing:
+            raise StudyFileError(p, f"is incomplete: missing {', '.join(missing)}")
+        records = data["records"]
+        if not isinstance(records, list) or not all(isinstance(r, dict) and "case" in r for r in records):
+            raise StudyFileError(p, "has a 'records' entry that is not a list of records with a 'case'")
+        return cls(data["kind"], records, data["design"], data["executor"], data["wall_time_s"])
+
+    @classmethod
+    def from_journal(cls, path: str | Path) -> StudyResult:
+        """The study so far from a journal (:class:`StudyJournal`): finished records, in design order.
+
+        Raises:
+            StudyFileError: the journal is missing or malformed.
+        """
+        header, records = StudyJournal.read(path)
+        return cls(header["kind"], [records[i] for i in sorted(records)], header["design"], "journal", 0.0)
 
     def _metric_names(self, metrics: list[str] | None) -> list[str]:
         if metrics is not None:
@@ -213,3 +250,99 @@ class StudyResult:
                 cells = [_fmt(entry[c][j]) if c != "n" else str(entry["n"][j]) for c in cols]
                 lines.append(f"| {name} | {j + 1} | " + " | ".join(cells) + " |")
         return "\n".join([*lines, "", foot])
+
+
+def _digest(cases: Sequence[Case]) -> str:
+    text = json.dumps([c.to_dict() for c in cases], sort_keys=True, allow_nan=True, default=str)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+class StudyJournal:
+    """Append-only record of a study's finished cases, one JSON line each, to resume it after an interrupt.
+
+    The first line is a header naming the study (kind, design, and a SHA-256 digest of every case's
+    description); each further line is one finished record (``complete`` or ``diverged``; error records
+    are written too but run again on resume). A line is appended with one ``write`` on a file opened for
+    appending and fsynced (:func:`fnftsm._io.append_line`), so a kill can at worst cut the last line,
+    which the next run drops. Running the same study (same cases, same seeds) with the same journal
+    skips every finished case and returns all records, nothing recomputed; a journal whose records are
+    other cases is refused. A Monte Carlo study may grow (a larger ``n`` keeps the first samples' seeds).
+
+    Args:
+        path: the journal file (``.jsonl`` by convention).
+        kind: the study's kind.
+        design: its design.
+        cases: its cases (their digest identifies the study).
+    """
+
+    def __init__(self, path: str | Path, kind: str, design: dict[str, Any], cases: Sequence[Case]) -> None:
+        self.path = Path(path)
+        self.header = {
+            _JOURNAL_MARK: _JOURNAL_VERSION,
+            "kind": kind,
+            "design": design,
+            "n_cases": len(cases),
+            "cases_digest": _digest(cases),
+        }
+        self.records: dict[int, dict[str, Any]] = {}
+        if self.path.exists():
+            header, records = self.read(self.path)
+            mine = {i: json.dumps(c.to_dict(), sort_keys=True, default=str) for i, c in enumerate(cases)}
+            foreign = [
+                i for i, r in records.items() if mine.get(i) != json.dumps(r.get("case"), sort_keys=True, default=str)
+            ]
+            if header.get("kind") != kind or foreign:
+                what = f"case {foreign[0]} differs" if foreign else f"it is a {header.get('kind')} study"
+                raise StudyFileError(
+                    self.path,
+                    f"belongs to another study ({what}: other cases, seeds or size)",
+                    "pass another journal path, or delete this file to start over",
+                )
+            self.records = {i: r for i, r in records.items() if r.get("status") != "error"}
+        # Rewrite it whole (atomically): drops a line cut by a kill and the error records that run again.
+        lines = [json.dumps(self.header, allow_nan=False)]
+        lines += [json.dumps(self.records[i], allow_nan=False) for i in sorted(self.records)]
+        atomic_write(self.path, "\n".join(lines) + "\n")
+
+    @property
+    def done(self) -> set[int]:
+        """Indices of the cases already finished."""
+        return set(self.records)
+
+    def append(self, record: dict[str, Any]) -> None:
+        """Append one finished record (its ``result``, if any, is left out)."""
+        clean = {k: v for k, v in record.items() if k != "result"}
+        append_line(self.path, json.dumps(clean, allow_nan=False))
+        self.records[int(record["index"])] = clean
+
+    @staticmethod
+    def read(path: str | Path) -> tuple[dict[str, Any], dict[int, dict[str, Any]]]:
+        """The header and the records by index of a journal; a cut last line is dropped.
+
+        Raises:
+            StudyFileError: missing file, no header, or a malformed line other than the last.
+        """
+        p = Path(path)
+        try:
+            lines = p.read_text(encoding="utf-8").split("\n")
+        except FileNotFoundError as exc:
+            raise StudyFileError(p, "does not exist", "pass the journal path the study wrote") from exc
+        except (OSError, UnicodeDecodeError) as exc:
+            raise StudyFileError(p, f"cannot be read ({exc})", "pass the journal path the study wrote") from exc
+        complete = lines[:-1]  # text after the last newline is a line cut by a kill (or empty)
+        fix = "delete it to start the study over"
+        try:
+            header = json.loads(complete[0]) if complete else None
+        except json.JSONDecodeError:
+            header = None
+        if not isinstance(header, dict) or header.get(_JOURNAL_MARK) != _JOURNAL_VERSION:
+            raise StudyFileError(p, "is not a study journal (no header line)", fix)
+        records: dict[int, dict[str, Any]] = {}
+        for n, line in enumerate(complete[1:], start=2):
+            try:
+                rec = json.loads(line)
+                index = int(rec["index"])
+            except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+                raise StudyFileError(p, f"line {n} is not a record ({exc})", fix) from exc
+            records[index] = rec
+        return header, records
