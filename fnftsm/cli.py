@@ -160,7 +160,12 @@ def _reference(args: argparse.Namespace, robot: Any) -> Any:
         kind = "paper" if robot.nv == 2 and robot.name == "two_link" else "sinusoid"
     if kind == "paper":
         if robot.nv != 2:
-            raise SystemExit(f"error: --reference paper needs a two-joint robot; {robot.name} has nv = {robot.nv}")
+            from fnftsm.errors import ParameterError
+
+            raise ParameterError(
+                f"--reference paper needs a two-joint robot; {robot.name} has nv = {robot.nv}: use --reference "
+                "sinusoid or hold"
+            )
         return PaperReference(), kind
     home = np.zeros(robot.nv)  # joint coordinates of the home posture [rad]
     if kind == "hold":
@@ -188,13 +193,23 @@ def _controller(args: argparse.Namespace, robot: Any) -> Any:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    """Run ``simulate`` and write metrics.json and run.npz."""
+    """Run ``simulate`` and write metrics.json and run.npz together (the old pair or the new pair, never a mix).
+
+    ``--out`` is checked writable before anything is simulated. SIGINT and SIGTERM stop the run at
+    the current step; the partial run is saved marked ``interrupted`` and the exit status is 130
+    (SIGINT) or 143 (SIGTERM). A diverged run is saved too (exit 3).
+    """
     import fnftsm
     from fnftsm import metrics
-    from fnftsm.disturbance import MeasurementNoise, SinusoidalDisturbance
-    from fnftsm.errors import SimulationDiverged
+    from fnftsm._io import atomic_group, check_writable
+    from fnftsm.disturbance import MeasurementNoise, SinusoidalDisturbance, check_seed
+    from fnftsm.errors import ParameterError, SimulationDiverged, SimulationInterrupted
     from fnftsm.simulation import simulate
 
+    out = check_writable(args.out)  # before any work: a bad --out is found in a second, not after the run
+    if args.replay is not None:
+        check_writable(Path(args.replay).parent)
+    seed = check_seed("--seed", args.seed)
     lock = args.lock
     if lock is None and args.robot == "panda":
         lock = ["panda_finger_joint1", "panda_finger_joint2"]
@@ -204,17 +219,22 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     plant = robot.perturbed(payload=fnftsm.Payload(robot.end_effector_frame(), args.payload)) if args.payload else robot
     amp = args.disturbance if args.disturbance is not None else (3.0 if kind == "paper" else 0.0)
     dist = SinusoidalDisturbance(robot.nv, amp, 1.0) if amp else None
-    if args.q0 is not None:
-        q0 = robot.configuration(args.q0)
-    elif kind == "paper":
-        q0 = robot.configuration([0.0, 1.0])
-    else:
-        q0 = None
+    try:
+        if args.q0 is not None:
+            q0 = robot.configuration(args.q0)
+        elif kind == "paper":
+            q0 = robot.configuration([0.0, 1.0])
+        else:
+            q0 = None
+    except (ParameterError, ValueError) as exc:
+        raise ParameterError(
+            f"--q0 {' '.join(f'{x:g}' for x in args.q0 or [])}: {exc}; give one joint coordinate [rad] per "
+            f"joint ({robot.nv} for {robot.name})"
+        ) from exc
     v0 = args.v0 if args.v0 is not None else ([3.0, 0.0] if kind == "paper" else None)
-    noise = MeasurementNoise(args.noise_q, args.noise_v, args.seed) if (args.noise_q or args.noise_v) else None
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    noise = MeasurementNoise(args.noise_q, args.noise_v, seed) if (args.noise_q or args.noise_v) else None
     status = 0
+    stopped: str | None = None
     try:
         result = simulate(
             plant,
@@ -233,15 +253,31 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         result = exc.result
         status = 3
-    result.save(out / "run.npz")
+    except SimulationInterrupted as exc:
+        stopped = exc.signal_name
+        if exc.result is None:
+            raise
+        result = exc.result
+        status = _EXIT_SIGNAL.get(stopped, 130)
+    replaced = (out / "run.npz").exists()
     summary: dict[str, Any] = {"status": result.metadata.get("status"), "robot": robot.name, "controller": ctrl.name}
     if len(result) >= 2:
         summary.update(metrics.summary(result, t0=min(2.0, float(result.t[-1]))))
-    (out / "metrics.json").write_text(json.dumps(summary, indent=2))
+    with atomic_group(out) as group:  # run.npz and metrics.json replace the earlier pair together
+        with group.open("run.npz") as fh:
+            result.save(fh)
+        group.write_json("metrics.json", _strict(summary))
+    if stopped is not None:
+        print(
+            f"interrupted by {stopped} at t = {float(result.t[-1]):.6g} s of {args.duration:g} s: kept the partial run "
+            f"({len(result)} samples, status 'interrupted') in {out / 'run.npz'} and {out / 'metrics.json'}",
+            file=sys.stderr,
+        )
+        return status
     print(
         json.dumps({k: v for k, v in summary.items() if k in {"status", "first_reach_s"} or k.startswith("rmse_after")})
     )
-    print(f"wrote {out / 'metrics.json'} and {out / 'run.npz'}")
+    print(f"wrote {out / 'metrics.json'} and {out / 'run.npz'}" + (" (replacing the earlier run)" if replaced else ""))
     if args.replay is not None:
         from fnftsm.replay import record_replay
 
@@ -249,11 +285,42 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return status
 
 
+#: Exit status after a signal: 128 + its number, as a shell reports it.
+_EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143, "KeyboardInterrupt": 130}
+
+
+def _strict(x: Any) -> Any:
+    """``x`` with NaN and inf replaced by None (strict JSON)."""
+    if isinstance(x, float):
+        return x if np.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _strict(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_strict(v) for v in x]
+    return x
+
+
+def _terminate(signum: int, frame: Any) -> None:
+    from fnftsm.errors import Terminated
+
+    raise Terminated("SIGTERM")
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point."""
+    """Entry point: one line on stderr for every fnftsm error (exit 2) and for interrupts (exit 130/143).
+
+    For the command's duration SIGTERM raises :class:`fnftsm.errors.Terminated` (a
+    ``KeyboardInterrupt``) like SIGINT, so that cleanups run (temporary files removed, child
+    processes stopped) before the process exits.
+    """
+    import signal
+
     from fnftsm.errors import FnftsmError
 
     args = build_parser().parse_args(argv)
+    previous = signal.getsignal(signal.SIGTERM)
+    if previous is not signal.SIG_IGN:
+        signal.signal(signal.SIGTERM, _terminate)
     try:
         if args.command == "simulate":
             return cmd_simulate(args)
@@ -269,6 +336,13 @@ def main(argv: list[str] | None = None) -> int:
 
         print("\n".join(available_robots()))
         return 0
-    except (FnftsmError, OSError) as exc:
+    except (FnftsmError, OSError) as exc:  # MissingDependencyError included: one line, no traceback
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as exc:
+        name = getattr(exc, "signal_name", None) or (str(exc) if str(exc) in _EXIT_SIGNAL else "SIGINT")
+        print(f"interrupted by {name}; nothing more was written", file=sys.stderr)
+        return _EXIT_SIGNAL.get(name, 130)
+    finally:
+        if previous is not signal.SIG_IGN and previous is not None:
+            signal.signal(signal.SIGTERM, previous)

@@ -137,6 +137,15 @@ class SimulationInterrupted(FnftsmError, KeyboardInterrupt):
         )
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM turned into an exception (by the CLI, for a command's duration) so that cleanups run.
+
+    A ``KeyboardInterrupt`` like SIGINT's, not an :class:`FnftsmError`: ``except Exception`` lets it pass.
+    """
+
+    signal_name = "SIGTERM"
+
+
 class OutputError(FnftsmError, OSError):
     """An output file or directory cannot be written.
 

@@ -18,7 +18,6 @@ Every quantity the paper leaves open is an explicit parameter with a documented 
 from __future__ import annotations
 
 import math
-
 from typing import Any
 
 import numpy as np

@@ -9,6 +9,7 @@ This module imports neither meshcat nor Pinocchio until a replay actually runs.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 import warnings
@@ -48,7 +49,8 @@ def add_replay_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
         type=Path,
         default=None,
         metavar="PATH",
-        help="HTML file to write (default: the first run's name with .html; not written with --live alone)",
+        help="HTML file to write, or a directory to write it in (default: the first run's name with .html; "
+        "not written with --live alone)",
     )
     parser.add_argument("--fps", type=float, default=30.0, help="animation frame rate [1/s] (default: 30)")
     parser.add_argument("--labels", nargs="+", default=None, metavar="LABEL", help="display names, one per run")
@@ -96,7 +98,7 @@ def run_replay(args: argparse.Namespace, *, stdout: TextIO | None = None, stderr
     err = sys.stderr if stderr is None else stderr
     try:
         results = [Result.load(p) for p in args.runs]
-    except (FileNotFoundError, ParameterError) as exc:
+    except (FileNotFoundError, FnftsmError) as exc:
         print(f"fnftsm replay: error: {exc}", file=err)
         return EXIT_USAGE
     options: dict[str, Any] = {
@@ -129,6 +131,8 @@ def _record(args: argparse.Namespace, results: list[Any], options: dict[str, Any
     from fnftsm.replay.recorder import record_replay
 
     path = args.out if args.out is not None else Path(args.runs[0]).with_suffix(".html")
+    if args.out is not None and (Path(args.out).is_dir() or str(args.out).endswith(("/", os.sep))):
+        path = Path(args.out) / Path(args.runs[0]).with_suffix(".html").name  # --out DIR: a file inside it
     start = time.perf_counter()
     written = record_replay(results, path, fps=args.fps, force=args.force, **options)
     elapsed = time.perf_counter() - start

@@ -7,26 +7,36 @@ kills the server process, so no stray server outlives the replay. Open :attr:`Li
 in a browser to watch; the server sends the whole scene, animation included, to every browser
 that connects, at any time.
 
-Two meshcat pitfalls are avoided here: image capture (``get_image``) is never called (without
-a connected browser it blocks forever), and socket round trips have a timeout, so a dead server
-raises an error instead of hanging. When connecting to an existing server (``zmq_url=``), the
-scene is cleared with ``vis["/"].delete()`` first: ``vis.delete()`` would leave the previous
-root-level animation in place.
+Three meshcat pitfalls are avoided here: image capture (``get_image``) is never called (without
+a connected browser it blocks forever); every socket round trip, the first included, has a
+timeout, so an address where nothing listens raises :class:`~fnftsm.errors.ViewerConnectionError`
+within ``timeout`` instead of hanging; and the server is started in this process's process group
+and tied to this process (``PR_SET_PDEATHSIG``), so it dies with it whatever kills it, SIGKILL
+included (meshcat's own launcher starts it in a new session, where it outlives its parent).
+When connecting to an existing server (``zmq_url=``), the scene is cleared with
+``vis["/"].delete()`` first: ``vis.delete()`` would leave the previous root-level animation in place.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 import math
+import os
+import selectors
+import subprocess
+import sys
+import threading
 import time
 from collections.abc import Sequence
 from types import TracebackType
-from typing import Any
+from typing import IO, Any
 
+from fnftsm._guards import die_with_parent
 from fnftsm.dynamics import RobotModel
 from fnftsm.dynamics import visual as vz
-from fnftsm.errors import FnftsmError, ParameterError
+from fnftsm.errors import FnftsmError, ParameterError, ViewerConnectionError
 from fnftsm.replay.recorder import _check_positive
 from fnftsm.replay.scene import ReplayScene, node_matrix
 from fnftsm.result import Result
@@ -115,16 +125,12 @@ class LiveReplay:
         if self.vis is not None:
             return self
         meshcat = vz.import_meshcat()
-        from meshcat.servers.zmqserver import start_zmq_server_as_subprocess
-        from meshcat.visualizer import ViewerWindow
 
         try:
             url = self.zmq_url
             if url is None:
-                self.server, url, _ = start_zmq_server_as_subprocess()
-            with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL
-                window = ViewerWindow(zmq_url=url, start_server=False, server_args=[])
-            self._set_timeouts(window)
+                self.server, url = _start_server(self.timeout)
+            window = _connect(url, self.timeout)
             self.web_url = window.web_url
             self.vis = meshcat.Visualizer(window=window)
             if self.zmq_url is not None:
@@ -137,14 +143,6 @@ class LiveReplay:
             self.close()
             raise
         return self
-
-    def _set_timeouts(self, window: Any) -> None:
-        import zmq
-
-        ms = int(1000 * self.timeout)
-        window.zmq_socket.setsockopt(zmq.RCVTIMEO, ms)
-        window.zmq_socket.setsockopt(zmq.SNDTIMEO, ms)
-        window.zmq_socket.setsockopt(zmq.LINGER, 0)
 
     def close(self) -> None:
         """Close the socket and kill the server this replay started (idempotent)."""
@@ -233,3 +231,97 @@ def play_live(results: Result | Sequence[Result], **options: Any) -> LiveReplay:
         ``with`` block, also on errors).
     """
     return LiveReplay(results, **options).start()
+
+
+def _window_class() -> type:
+    from meshcat.visualizer import ViewerWindow
+
+    class _TimedWindow(ViewerWindow):  # type: ignore[misc]
+        """A ViewerWindow whose socket has its timeouts before the first round trip (the web URL request)."""
+
+        timeout_ms = 10_000
+
+        def connect_zmq(self) -> None:
+            import zmq
+
+            super().connect_zmq()
+            self.zmq_socket.setsockopt(zmq.RCVTIMEO, self.timeout_ms)
+            self.zmq_socket.setsockopt(zmq.SNDTIMEO, self.timeout_ms)
+            self.zmq_socket.setsockopt(zmq.LINGER, 0)
+
+    return _TimedWindow
+
+
+def _connect(url: str, timeout: float) -> Any:
+    """A meshcat window on the server at ``url``; ViewerConnectionError when none answers within ``timeout``."""
+    import zmq
+
+    cls = _window_class()
+    cls.timeout_ms = max(1, int(1000 * timeout))
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL
+            return cls(zmq_url=url, start_server=False, server_args=[])
+    except zmq.ZMQError as exc:
+        raise ViewerConnectionError(
+            f"no Meshcat server answers at {url!r} within {timeout:g} s ({exc}); check the address, start a "
+            "server (meshcat-server) or leave zmq_url unset to start one"
+        ) from exc
+
+
+def _drain(pipe: IO[bytes]) -> None:
+    """Read a pipe to its end so that the server never blocks on a full pipe."""
+    with contextlib.suppress(OSError, ValueError):
+        while pipe.read(65536):
+            pass
+
+
+def _start_server(timeout: float) -> tuple[subprocess.Popen[bytes], str]:
+    """Start meshcat's ZMQ/web server as a child tied to this process; return it and its ZMQ URL.
+
+    Raises:
+        ViewerConnectionError: the server did not report its address within ``timeout``.
+    """
+    import meshcat
+    from meshcat.servers.zmqserver import match_zmq_url
+
+    env = dict(os.environ)
+    site = os.path.dirname(os.path.dirname(os.path.abspath(meshcat.__file__)))
+    env["PYTHONPATH"] = os.pathsep.join(x for x in (site, env.get("PYTHONPATH", "")) if x)
+    proc = subprocess.Popen(
+        [sys.executable, "-u", "-m", "meshcat.servers.zmqserver"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=env,
+        preexec_fn=functools.partial(die_with_parent, os.getpid()),
+    )
+    if proc.stdout is None or proc.stderr is None:  # pragma: no cover - PIPE always gives both
+        raise ViewerConnectionError("the Meshcat server's output pipes could not be opened")
+    deadline = time.monotonic() + timeout
+    buffer = b""
+    url: str | None = None
+    with selectors.DefaultSelector() as sel:
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        while url is None:
+            left = deadline - time.monotonic()
+            if left <= 0 or proc.poll() is not None:
+                break
+            if not sel.select(timeout=left):
+                continue
+            chunk = os.read(proc.stdout.fileno(), 4096)
+            if not chunk:
+                break
+            buffer += chunk
+            for line in buffer.decode("utf-8", "replace").splitlines():
+                if "zmq_url" in line:
+                    url = match_zmq_url(line.strip())
+    if url is None:
+        proc.kill()
+        proc.wait()
+        err = proc.stderr.read().decode("utf-8", "replace").strip()[-500:]
+        raise ViewerConnectionError(
+            f"the Meshcat server did not start within {timeout:g} s (exit status {proc.returncode}); "
+            f"{err or 'no output'}"
+        )
+    for pipe in (proc.stdout, proc.stderr):
+        threading.Thread(target=_drain, args=(pipe,), daemon=True).start()
+    return proc, url

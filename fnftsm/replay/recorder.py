@@ -18,16 +18,15 @@ guaranteed order), and the page carries a legend and a JSON description of the r
 from __future__ import annotations
 
 import base64
-import contextlib
 import html
 import math
 import os
-import tempfile
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from fnftsm._io import atomic_write
 from fnftsm.dynamics import RobotModel
 from fnftsm.dynamics import visual as vz
 from fnftsm.errors import FnftsmError, ParameterError
@@ -282,9 +281,9 @@ def record_replay(
 
     Frames lie on a uniform grid ``t0 + k / fps``; configurations are interpolated on the
     configuration manifold between samples. Recording needs no Meshcat server, no browser and
-    no network. The file is written atomically (a temporary file in the same directory, then
-    ``os.replace``), so an interrupted or refused recording never leaves a partial file at
-    ``path``.
+    no network. The file is written atomically through :mod:`fnftsm._io` (a temporary file in the
+    same directory, fsynced, then renamed), so an interrupted, refused or failed recording (full
+    disk) never leaves a partial file at ``path`` nor a temporary beside it.
 
     Size guard: when the estimated file exceeds ``max_bytes``, the animation is decimated to the
     highest frame rate that fits and a :class:`~fnftsm.replay.ReplaySizeWarning` says so; when
@@ -387,7 +386,7 @@ def record_replay(
             ReplaySizeWarning,
             stacklevel=2,
         )
-    _write_atomic(out, page)
+    atomic_write(out, page)
     return out
 
 
@@ -404,23 +403,3 @@ def _legend_detail(robot: str, metadata: dict[str, Any], reference_kind: str) ->
     if reference_kind:
         parts.append("line: reference path")
     return " · ".join(parts)
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same directory and ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    try:
-        # mkstemp creates the file private (0600); give it the permissions a plain open() would.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
