@@ -31,6 +31,7 @@ __all__ = [
     "MAX_SUBSTEPS",
     "check_run",
     "check_study",
+    "plant_rate",
     "divergence_advice",
     "estimate_run_bytes",
     "memory_limit",
@@ -154,6 +155,8 @@ def check_run(
     atol: Any,
     max_speed: Any,
     t0: Any = 0.0,
+    reference: Any = None,
+    q0: Any = None,
     **_: Any,
 ) -> None:
     """Validate a run's numbers and refuse it when its memory estimate is past :func:`memory_limit`.
@@ -193,6 +196,7 @@ def check_run(
         if isinstance(delay, bool) or int(delay) != delay or delay < 0:
             raise ParameterError(f"delay = {delay!r} must be a non-negative integer number of control periods")
         n = _whole_periods("dt", duration_f, h, "control periods") + 1
+        warn_time_scale(plant, reference, q0, float(t0), h)
         if delay >= n:
             raise ParameterError(
                 f"delay = {delay} control periods is longer than the run ({n - 1} periods): every measurement "
@@ -252,15 +256,44 @@ def check_study(n_cases: int, run_bytes: float, workers: int, keep_results: bool
         )
 
 
-def warn_time_scale(controller: Any, dt: float) -> None:
-    """Warn when the control period is far outside the plant's time scale (controller's velocity gain)."""
-    gain = float(getattr(controller, "velocity_gain", lambda: 0.0)() or 0.0)
-    if gain > 0 and dt * gain < 1e-4:
+#: A sampled loop is warned about when dt times the plant's fastest gravity rate exceeds this (fewer than
+#: four control periods per plant time scale 1/omega): the paper case at dt = 0.1 s tracks 30 times worse
+#: than at 1 ms, and diverges from dt = 0.2 s.
+TIME_SCALE_FACTOR = 0.25
+
+
+def plant_rate(plant: Any, configurations: list[Any]) -> float:
+    """Fastest gravity rate omega = sqrt(max |eig(M^-1 dG/dq)|) of the plant over ``configurations`` [rad/s].
+
+    dG/dq by forward differences on the configuration manifold (one gravity call per joint).
+    """
+    rate = 0.0
+    h = 1e-6  # [rad]: G is smooth, the difference error is ~h relative
+    for q in configurations:
+        g0 = plant.gravity(q)
+        eye = np.eye(plant.nv)
+        k = np.column_stack([(plant.gravity(plant.integrate(q, h * e)) - g0) / h for e in eye])
+        eig = np.linalg.eigvals(np.linalg.solve(plant.mass_matrix(q), k))
+        rate = max(rate, float(np.sqrt(np.max(np.abs(eig)))))
+    return rate
+
+
+def warn_time_scale(plant: Any, reference: Any, q0: Any, t0: float, dt: float) -> None:
+    """Warn (:class:`~fnftsm.errors.TimeGridWarning`) when dt is long against the plant's gravity time scale."""
+    try:
+        configs = [plant.neutral(), plant.configuration(reference.evaluate(t0)[0])]
+        if q0 is not None and np.shape(q0) == (plant.nq,):
+            configs.append(np.asarray(q0, dtype=float))
+        rate = plant_rate(plant, configs)
+    except Exception:  # noqa: BLE001 - bad inputs are reported by simulate's own checks
+        return
+    if rate > 0 and dt * rate > TIME_SCALE_FACTOR:
         warnings.warn(
-            f"dt = {dt:g} s is over 1e4 times shorter than the closed loop's time scale (1 / gain = {1 / gain:.3g} s); "
-            "the run costs much more than its accuracy needs: a larger dt gives the same result faster",
+            f"dt = {dt:g} s is {dt * rate:.2g} times the plant's gravity time scale 1 / omega = {1 / rate:.3g} s "
+            f"(omega = {rate:.3g} rad/s at the start): the sampled loop sees the plant move too far in one period "
+            f"and its result degrades or diverges whatever the gains; use dt <= {0.1 / rate:.2g} s",
             TimeGridWarning,
-            stacklevel=3,
+            stacklevel=4,
         )
 
 
@@ -291,6 +324,14 @@ def divergence_advice(result: Any, check: str) -> tuple[str, str]:
             "the controller returned NaN or inf while the state was still bounded: check the nominal model "
             "(singular mass matrix, non-finite masses) and the controller parameters (e.g. exponents or alpha "
             "at the edge of their range)",
+        )
+    dt = meta.get("dt_s")
+    if isinstance(dt, (int, float)) and n <= 50:
+        return (
+            "step",
+            f"it diverged within {n - 1} control periods of dt = {dt:g} s: the control period is too long for the "
+            "loop (or the gains too high for it). Use a shorter dt (see the TimeGridWarning, if any) or lower the "
+            "gains that act per step (velocity gain, reaching-law gains, observer gain c)",
         )
     tail = e[-min(12, e.shape[0]) :]
     if tail.shape[0] >= 6:

@@ -196,8 +196,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """Run ``simulate`` and write metrics.json and run.npz together (the old pair or the new pair, never a mix).
 
     ``--out`` is checked writable before anything is simulated. SIGINT and SIGTERM stop the run at
-    the current step; the partial run is saved marked ``interrupted`` and the exit status is 130
-    (SIGINT) or 143 (SIGTERM). A diverged run is saved too (exit 3).
+    the current step; the partial run is saved marked ``interrupted`` as ``run.interrupted.npz`` and
+    ``metrics.interrupted.json`` (so it never replaces a complete run) and the exit status is 130
+    (SIGINT) or 143 (SIGTERM). A diverged run is saved as run.npz (exit 3).
     """
     import fnftsm
     from fnftsm import metrics
@@ -259,18 +260,20 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             raise
         result = exc.result
         status = _EXIT_SIGNAL.get(stopped, 130)
-    replaced = (out / "run.npz").exists()
+    # An interrupted run is kept beside the earlier files, never over a complete run.
+    run_name, metrics_name = ("run.npz", "metrics.json") if stopped is None else _INTERRUPTED_NAMES
+    replaced = (out / run_name).exists()
     summary: dict[str, Any] = {"status": result.metadata.get("status"), "robot": robot.name, "controller": ctrl.name}
     if len(result) >= 2:
         summary.update(metrics.summary(result, t0=min(2.0, float(result.t[-1]))))
-    with atomic_group(out) as group:  # run.npz and metrics.json replace the earlier pair together
-        with group.open("run.npz") as fh:
+    with atomic_group(out) as group:  # the run and its metrics replace the earlier pair together
+        with group.open(run_name) as fh:
             result.save(fh)
-        group.write_json("metrics.json", _strict(summary))
+        group.write_json(metrics_name, _strict(summary))
     if stopped is not None:
         print(
             f"interrupted by {stopped} at t = {float(result.t[-1]):.6g} s of {args.duration:g} s: kept the partial run "
-            f"({len(result)} samples, status 'interrupted') in {out / 'run.npz'} and {out / 'metrics.json'}",
+            f"({len(result)} samples, status 'interrupted') in {out / run_name} and {out / metrics_name}",
             file=sys.stderr,
         )
         return status
@@ -285,6 +288,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return status
 
 
+#: Files of an interrupted run (beside run.npz and metrics.json, which keep the last complete or diverged run).
+_INTERRUPTED_NAMES = ("run.interrupted.npz", "metrics.interrupted.json")
 #: Exit status after a signal: 128 + its number, as a shell reports it.
 _EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143, "KeyboardInterrupt": 130}
 
