@@ -31,10 +31,10 @@ __all__ = [
     "MAX_SUBSTEPS",
     "check_run",
     "check_study",
-    "plant_rate",
     "divergence_advice",
     "estimate_run_bytes",
     "memory_limit",
+    "plant_rate",
 ]
 
 #: Largest number of RK4 plant steps per control period: below dt / 1000 an RK4 step (error ~ h^4)
@@ -157,12 +157,14 @@ def check_run(
     t0: Any = 0.0,
     reference: Any = None,
     q0: Any = None,
+    time_scale: bool = True,
     **_: Any,
 ) -> None:
     """Validate a run's numbers and refuse it when its memory estimate is past :func:`memory_limit`.
 
     Called once at the top of :func:`fnftsm.simulate` (before anything is allocated) with
-    simulate's arguments by name; arguments it does not check are ignored.
+    simulate's arguments by name; arguments it does not check are ignored. ``time_scale=False``
+    skips the plant time-scale warning (for an early check that simulate repeats).
 
     Raises:
         ParameterError: a duration that is not a whole number of control (or logging) periods, a period
@@ -196,7 +198,8 @@ def check_run(
         if isinstance(delay, bool) or int(delay) != delay or delay < 0:
             raise ParameterError(f"delay = {delay!r} must be a non-negative integer number of control periods")
         n = _whole_periods("dt", duration_f, h, "control periods") + 1
-        warn_time_scale(plant, reference, q0, float(t0), h)
+        if time_scale:
+            warn_time_scale(plant, reference, q0, float(t0), h)
         if delay >= n:
             raise ParameterError(
                 f"delay = {delay} control periods is longer than the run ({n - 1} periods): every measurement "
@@ -282,10 +285,10 @@ def warn_time_scale(plant: Any, reference: Any, q0: Any, t0: float, dt: float) -
     """Warn (:class:`~fnftsm.errors.TimeGridWarning`) when dt is long against the plant's gravity time scale."""
     try:
         configs = [plant.neutral(), plant.configuration(reference.evaluate(t0)[0])]
-        if q0 is not None and np.shape(q0) == (plant.nq,):
+        if q0 is not None and np.shape(q0) == (plant.nq,) and not np.iscomplexobj(q0):
             configs.append(np.asarray(q0, dtype=float))
         rate = plant_rate(plant, configs)
-    except Exception:  # noqa: BLE001 - bad inputs are reported by simulate's own checks
+    except Exception:  # bad inputs are reported by simulate's own checks
         return
     if rate > 0 and dt * rate > TIME_SCALE_FACTOR:
         warnings.warn(

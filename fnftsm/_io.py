@@ -209,15 +209,28 @@ class _Group:
 
     @contextlib.contextmanager
     def open(self, name: str) -> Iterator[IO[bytes]]:
-        """Open the staged file ``name`` for binary writing (e.g. ``result.save(fh)``)."""
+        """Open the staged file ``name`` for binary writing (e.g. ``result.save(fh)``).
+
+        Raises:
+            OutputError: the file cannot be written (full disk, file too large), naming it.
+        """
         tmp = self.path(name)
-        with open(tmp, "wb") as fh:
-            yield fh
+        try:
+            with open(tmp, "wb") as fh:
+                yield fh
+        except OSError as exc:
+            if isinstance(exc, OutputError):
+                raise
+            raise OutputError(
+                self.directory / name,
+                f"could not be written ({exc.strerror or exc})",
+                "free disk space or choose another location; the earlier files are unchanged",
+            ) from exc
 
     def write(self, name: str, data: bytes | str) -> Path:
         """Stage ``data`` as the file ``name``."""
-        tmp = self.path(name)
-        tmp.write_bytes(data.encode("utf-8") if isinstance(data, str) else data)
+        with self.open(name) as fh:
+            fh.write(data.encode("utf-8") if isinstance(data, str) else data)
         return self.directory / name
 
     def write_json(self, name: str, obj: Any, *, indent: int | None = 2, **kwargs: Any) -> Path:

@@ -201,7 +201,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     (SIGINT) or 143 (SIGTERM). A diverged run is saved as run.npz (exit 3).
     """
     import fnftsm
-    from fnftsm import metrics
+    from fnftsm import _guards, metrics
     from fnftsm._io import atomic_group, check_writable
     from fnftsm.disturbance import MeasurementNoise, SinusoidalDisturbance, check_seed
     from fnftsm.errors import ParameterError, SimulationDiverged, SimulationInterrupted
@@ -216,6 +216,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         lock = ["panda_finger_joint1", "panda_finger_joint2"]
     robot = fnftsm.load_robot(args.robot, lock=lock or None)
     ref, kind = _reference(args, robot)
+    # the run's size before the controller is built (compiling it costs memory): a refused run stays small
+    _guards.check_run(
+        plant=robot, controller=None, disturbance=None, duration=args.duration, mode=args.mode, dt=args.dt,
+        substeps=1, delay=0, log_dt=None, rtol=1e-6, atol=1e-8, max_speed=1e3, time_scale=False,
+    )  # fmt: skip
     ctrl = _controller(args, robot)
     plant = robot.perturbed(payload=fnftsm.Payload(robot.end_effector_frame(), args.payload)) if args.payload else robot
     amp = args.disturbance if args.disturbance is not None else (3.0 if kind == "paper" else 0.0)

@@ -21,7 +21,7 @@ import zipfile
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO, TypeVar
+from typing import IO, Any, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -358,7 +358,7 @@ class Result:
 
     # ------------------------------------------------------------------------------ I/O
 
-    def save(self, path: str | os.PathLike[str] | BinaryIO, *, compress: bool = True) -> Path:
+    def save(self, path: str | os.PathLike[str] | IO[bytes], *, compress: bool = True) -> Path:
         """Save to one ``.npz`` file, atomically.
 
         Arrays are stored under their attribute names (``t``, ``q``, ..., ``s``), each signal
@@ -389,7 +389,7 @@ class Result:
         if hasattr(path, "write"):
             saver(path, **payload)
             return Path(getattr(path, "name", ""))
-        p = Path(os.fspath(path))  # type: ignore[arg-type]
+        p = Path(os.fspath(path))
         if p.suffix.lower() != ".npz":
             p = p.with_name(p.name + ".npz")
         try:

@@ -588,17 +588,17 @@ def test_live_server_is_shut_down_on_close_and_on_error(two_link_run: Result, mo
         raise RuntimeError("scene failed")
 
     monkeypatch.setattr(ReplayScene, "load", boom)
-    import meshcat.servers.zmqserver as zmqserver
+    import fnftsm.replay.live as live_module
 
     started: list[int] = []
-    real_start = zmqserver.start_zmq_server_as_subprocess
+    real_start = live_module._start_server
 
     def spy(*args: Any, **kwargs: Any) -> Any:
-        proc, zmq_url, web_url = real_start(*args, **kwargs)
+        proc, zmq_url = real_start(*args, **kwargs)
         started.append(proc.pid)
-        return proc, zmq_url, web_url
+        return proc, zmq_url
 
-    monkeypatch.setattr(zmqserver, "start_zmq_server_as_subprocess", spy)
+    monkeypatch.setattr(live_module, "_start_server", spy)
     with pytest.raises(RuntimeError, match="scene failed"):
         play_live(two_link_run)
     assert len(started) == 1, "a server was started before the failure"

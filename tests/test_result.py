@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import io
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from fnftsm.errors import FnftsmError, ParameterError, ShapeError
+from fnftsm.errors import FnftsmError, ParameterError, ResultFileError, ShapeError
 from fnftsm.result import ARRAY_NAMES, Result, package_versions
 
 N, NQ, NV = 50, 3, 2  # nq > nv, as with a continuous joint (cos, sin) plus a revolute one
@@ -142,23 +144,108 @@ def test_other_validation_errors() -> None:
 
 
 def test_load_rejects_non_results(tmp_path: Path) -> None:
-    """Loading a foreign file raises ParameterError (an FnftsmError) naming the path and the gap."""
+    """Loading a foreign file raises ResultFileError (an FnftsmError and ValueError) naming the path and the gap."""
     other = tmp_path / "other.npz"
     np.savez(other, t=np.zeros(3), q=np.zeros((3, 1)))
-    with pytest.raises(ParameterError, match=r"missing v, tau") as info:
+    with pytest.raises(ResultFileError, match="format marker") as info:
         Result.load(other)
-    assert isinstance(info.value, FnftsmError)
+    assert isinstance(info.value, FnftsmError) and isinstance(info.value, ValueError)
     assert "other.npz" in str(info.value)
+    marked = tmp_path / "marked.npz"
+    np.savez(marked, t=np.zeros(3), q=np.zeros((3, 1)), fnftsm_result_format=np.array(1))
+    with pytest.raises(ResultFileError, match=r"missing v, tau"):
+        Result.load(marked)
     text = tmp_path / "notes.npz"
     text.write_text("not an archive")
-    with pytest.raises(ParameterError, match="cannot read"):
+    with pytest.raises(ResultFileError, match="not an .npz"):
         Result.load(text)
     single = tmp_path / "single.npy"
     np.save(single, np.zeros(3))
-    with pytest.raises(ParameterError, match="single array"):
+    with pytest.raises(ResultFileError, match="single array"):
         Result.load(single)
     with pytest.raises(FileNotFoundError):
         Result.load(tmp_path / "missing.npz")
+    with pytest.raises(ResultFileError, match="directory"):
+        Result.load(tmp_path)
+
+
+def _rewrite(src: Path, dst: Path, change: dict[str, bytes]) -> Path:
+    """Copy the archive ``src`` to ``dst`` with some entries' raw .npy bytes replaced (or added)."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for info in zin.infolist():
+            zout.writestr(info.filename, change.get(info.filename[:-4], zin.read(info)))
+        for key in set(change) - {i.filename[:-4] for i in zin.infolist()}:
+            zout.writestr(key + ".npy", change[key])
+    return dst
+
+
+def _npy(arr: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.lib.format.write_array(buf, arr, allow_pickle=False)
+    return buf.getvalue()
+
+
+def _object_npy() -> bytes:
+    """An npy entry declaring an object array (what np.save writes with pickling), with pickle-like bytes."""
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": "|O", "fortran_order": False, "shape": (N,)})
+    return buf.getvalue() + b"\x80\x04" + b"." * 64
+
+
+def test_load_bounds_sizes_depth_and_dtypes(tmp_path: Path) -> None:
+    """Malformed archives (bomb, deep metadata, string/object arrays, lying header, newer format, truncation)
+    each raise one ResultFileError naming the file, never a raw zlib/Recursion/Memory/ValueError.
+    """
+    good = _random_result().save(tmp_path / "good.npz")
+    # a decompression bomb: 40 MB of zeros in a ~40 kB entry, refused past max_bytes before decompressing
+    bomb = _rewrite(good, tmp_path / "bomb.npz", {"signal:big": _npy(np.zeros((N, 100_000)))})
+    with zipfile.ZipFile(tmp_path / "bomb_c.npz", "w", zipfile.ZIP_DEFLATED) as z:
+        with zipfile.ZipFile(bomb) as zin:
+            for info in zin.infolist():
+                z.writestr(info.filename, zin.read(info))
+    assert (tmp_path / "bomb_c.npz").stat().st_size < 1_000_000
+    with pytest.raises(ResultFileError, match="decompresses to .* over the limit"):
+        Result.load(tmp_path / "bomb_c.npz", max_bytes=10e6)
+    meta = '{"deep": ' + "[" * 5000 + "]" * 5000 + "}"  # text: json.loads would recurse on it
+    cases = {
+        "deep": ({"metadata": _npy(np.array(meta))}, "nested 5001 levels"),
+        "strings": ({"signal:gain": _npy(np.array(["a"] * N))}, "dtype <U1"),
+        "objects": ({"signal:gain": _object_npy()}, "dtype object"),
+        "lying": ({"q": _npy(np.zeros((N, NQ)))[:-8]}, "header says shape"),
+        "newer": ({"fnftsm_result_format": _npy(np.array(2))}, "newer than this fnftsm reads"),
+        "metadata_list": ({"metadata": _npy(np.array("[1, 2]"))}, "JSON object"),
+        "bad_json": ({"metadata": _npy(np.array("{"))}, "not valid JSON"),
+        "shape": ({"v": _npy(np.zeros((N, NV + 1)))}, "content is invalid"),
+    }
+    for name, (change, match) in cases.items():
+        path = _rewrite(good, tmp_path / f"{name}.npz", change)
+        with pytest.raises(ResultFileError, match=match) as info:
+            Result.load(path)
+        assert f"{name}.npz" in str(info.value), name
+    truncated = tmp_path / "truncated.npz"
+    truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    with pytest.raises(ResultFileError, match="truncated.npz"):
+        Result.load(truncated)
+    flipped = bytearray(_random_result().save(tmp_path / "c.npz", compress=True).read_bytes())
+    flipped[len(flipped) // 3] ^= 0xFF  # corrupt deflate data: zlib.error or a CRC failure inside
+    (tmp_path / "flipped.npz").write_bytes(bytes(flipped))
+    with pytest.raises(ResultFileError, match="flipped.npz"):
+        Result.load(tmp_path / "flipped.npz")
+
+
+def test_save_is_atomic_and_keeps_its_suffix(tmp_path: Path) -> None:
+    """save('x.NPZ') writes x.NPZ; a failed save leaves the earlier file byte for byte and no temporary."""
+    res = _random_result()
+    assert res.save(tmp_path / "x.NPZ").name == "x.NPZ"
+    assert not (tmp_path / "x.NPZ.npz").exists()
+    target = res.save(tmp_path / "run.npz")
+    before = target.read_bytes()
+    bad = Result.from_arrays(res.t, res.q[:, :NV], res.v, metadata={"x": 1})
+    bad.metadata["x"] = object()  # cannot be serialized: refused before the target is touched
+    with pytest.raises(ParameterError):
+        bad.save(target)
+    assert target.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.npz", "x.NPZ"]
 
 
 def test_package_versions() -> None:

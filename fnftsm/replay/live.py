@@ -233,10 +233,10 @@ def play_live(results: Result | Sequence[Result], **options: Any) -> LiveReplay:
     return LiveReplay(results, **options).start()
 
 
-def _window_class() -> type:
+def _window_class() -> Any:
     from meshcat.visualizer import ViewerWindow
 
-    class _TimedWindow(ViewerWindow):  # type: ignore[misc]
+    class _TimedWindow(ViewerWindow):
         """A ViewerWindow whose socket has its timeouts before the first round trip (the web URL request)."""
 
         timeout_ms = 10_000
