@@ -80,13 +80,16 @@ class Proc:
 
     @property
     def stdout(self) -> str:
+        """What the process wrote to stdout so far."""
         return self.out_path.read_text(errors="replace")
 
     @property
     def stderr(self) -> str:
+        """What the process wrote to stderr so far."""
         return self.err_path.read_text(errors="replace")
 
     def wait_for(self, what: Callable[[], bool], label: str) -> None:
+        """Poll ``what`` until it holds; fail (and kill the group) if the process exits first or after WAIT."""
         deadline = time.monotonic() + WAIT
         while not what():
             if self.popen.poll() is not None:
@@ -97,12 +100,15 @@ class Proc:
             time.sleep(0.01)
 
     def started(self) -> None:
+        """Wait for the progress bar to count a step: the run is in its loop."""
         self.wait_for(lambda: STARTED.search(self.stderr) is not None, "progress marker")
 
     def signal_group(self, sig: int) -> None:
+        """Send ``sig`` to the whole process group (as a terminal's Ctrl-C does)."""
         os.killpg(self.pgid, sig)
 
     def finish(self) -> int:
+        """Wait for the leader's exit and return its code (-N for signal N)."""
         try:
             return self.popen.wait(timeout=WAIT)
         except subprocess.TimeoutExpired:
@@ -110,6 +116,7 @@ class Proc:
             raise
 
     def kill_group(self) -> None:
+        """SIGKILL the group (cleanup after a failed wait)."""
         with contextlib.suppress(ProcessLookupError):
             os.killpg(self.pgid, signal.SIGKILL)
         with contextlib.suppress(subprocess.TimeoutExpired):
@@ -196,9 +203,7 @@ def small_disk(tmp_path: Path) -> Iterator[tuple[Path, Callable[[], None] | None
 
 
 def test_row1_full_disk_keeps_the_earlier_run(tmp_path: Path, small_disk: tuple[Path, Any]) -> None:
-    """A save that hits a full disk exits 2 with one line naming the file, leaves the earlier run byte for byte
-    and leaves no temporary file.
-    """
+    """A full disk during the save: exit 2, one line naming the file, the earlier run intact, no temporary."""
     disk, limit = small_disk
     out = disk / "out"
     code, proc = run_cli([*FAST, "--duration", "0.2", "--out", str(out)], tmp_path, "first")
@@ -238,8 +243,9 @@ def test_row1_corrupt_run_file_is_one_clean_error(tmp_path: Path, earlier: Any) 
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL], ids=lambda s: s.name)
 def test_row1_signal_during_the_save_keeps_the_earlier_run(tmp_path: Path, earlier: Any, sig: signal.Signals) -> None:
-    """A signal while run.npz is being written leaves the earlier pair byte for byte; SIGINT/SIGTERM remove the
-    temporary and exit 130/143; after SIGKILL the next save removes the stale temporary.
+    """A signal while run.npz is written leaves the earlier pair byte for byte and no temporary in the end.
+
+    SIGINT/SIGTERM remove the temporary and exit 130/143; after SIGKILL the next save removes it.
     """
     out, before, run = earlier
     for duration in ("20", "60"):  # a longer run if the save was too quick to catch
@@ -273,8 +279,10 @@ def test_row1_signal_during_the_save_keeps_the_earlier_run(tmp_path: Path, earli
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
 def test_row2_signal_during_the_run_keeps_the_partial_run(tmp_path: Path, earlier: Any, sig: signal.Signals) -> None:
-    """SIGINT/SIGTERM during a run stop it at the current step: the partial run is saved marked interrupted
-    beside the earlier (intact) run, one line says what was kept, exit 130/143, nothing left behind.
+    """SIGINT/SIGTERM during a run stop it at the current step and keep the partial run, exit 130/143.
+
+    The partial run is saved marked interrupted beside the earlier (intact) run, one line says what was
+    kept, and nothing is left behind.
     """
     out, before, run = earlier
     proc = Proc(["-m", "fnftsm", *FAST, "--duration", "600", "--progress", "--out", str(out)], tmp_path, "long")
@@ -331,8 +339,9 @@ def journal_records(path: Path) -> list[dict[str, Any]]:
 
 @pytest.mark.slow
 def test_row2_ctrl_c_during_a_study_keeps_records_and_resumes(tmp_path: Path) -> None:
-    """Ctrl-C (SIGINT to the group) during a process-pool study keeps every finished record in the journal and
-    leaves no worker; running it again computes only the rest (finished records come back unchanged).
+    """Ctrl-C during a process-pool study keeps every finished record, leaves no worker, and resumes.
+
+    Running it again computes only the rest: the finished records come back unchanged.
     """
     journal = tmp_path / "mc.jsonl"
     proc = Proc(["-c", STUDY, str(journal)], tmp_path, "study")
@@ -381,7 +390,8 @@ def test_row3_play_live_to_a_dead_address_raises_within_its_timeout(short_run: R
     from fnftsm.replay import play_live
 
     start = time.monotonic()
-    with pytest.raises(ViewerConnectionError, match="no Meshcat server answers at 'tcp://127.0.0.1:1' within 2 s"):
+    expected = re.escape("no Meshcat server answers at 'tcp://127.0.0.1:1' within 2 s")
+    with pytest.raises(ViewerConnectionError, match=expected):
         play_live(short_run, zmq_url="tcp://127.0.0.1:1", timeout=2)
     assert time.monotonic() - start < 2 + 3  # the timeout plus slack for a loaded machine (not a benchmark)
 
@@ -415,8 +425,9 @@ def test_row3_dask_local_cluster_workers_die_with_the_driver(tmp_path: Path) -> 
 
 
 def test_row4_huge_run_is_refused_with_the_estimate_in_little_memory(tmp_path: Path) -> None:
-    """--duration 1e7 is refused before allocation with the estimate and the fix (exit 2, one line); the
-    refused process peaks below 100 MB.
+    """--duration 1e7 is refused before allocation with the estimate and the fix, in under 100 MB.
+
+    Exit 2 and one line; the peak RSS of the refused process is measured by a small parent.
     """
     # A small parent measures: a child's peak RSS includes what it had before exec (a fork of this big process).
     probe = (
@@ -437,8 +448,9 @@ def test_row4_huge_run_is_refused_with_the_estimate_in_little_memory(tmp_path: P
 
 
 def test_row4_delay_substeps_and_the_limit(two_link: fnftsm.RobotModel, monkeypatch: pytest.MonkeyPatch) -> None:
-    """A delay line longer than the run, absurd substeps, a run past FNFTSM_MEMORY_LIMIT and a bad limit are
-    refused before anything is allocated, each naming the numbers.
+    """Delay lines, substeps and runs past FNFTSM_MEMORY_LIMIT are refused before allocation, with numbers.
+
+    A bad FNFTSM_MEMORY_LIMIT is refused too.
     """
     ctrl, ref = method1(two_link, 1e-3), PaperReference()
     with pytest.raises(ParameterError, match="delay = 200000000 control periods is longer than the run"):
@@ -455,9 +467,7 @@ def test_row4_delay_substeps_and_the_limit(two_link: fnftsm.RobotModel, monkeypa
 
 
 def test_row4_decompression_bomb_is_refused_on_load(tmp_path: Path, short_run: Result) -> None:
-    """A small archive declaring 80 MB of arrays is refused past FNFTSM_MEMORY_LIMIT before it is inflated,
-    by the CLI in one line.
-    """
+    """A small archive declaring 80 MB is refused past FNFTSM_MEMORY_LIMIT before inflating, in one CLI line."""
     path = short_run.save(tmp_path / "run.npz")
     with zipfile.ZipFile(path, "a", zipfile.ZIP_DEFLATED) as z:
         import io
@@ -482,8 +492,9 @@ def test_row4_decompression_bomb_is_refused_on_load(tmp_path: Path, short_run: R
 
 
 def test_row6_time_grids_say_what_they_do(two_link: fnftsm.RobotModel) -> None:
-    """Dt or log_dt longer than the run and durations that are not whole periods are errors with the fix;
-    complex input is refused instead of cast.
+    """Periods longer than the run and durations that are not whole periods are errors with the fix.
+
+    Complex input is refused instead of cast to its real part.
     """
     ref = PaperReference()
     with pytest.raises(ParameterError, match=r"dt = 0.5 s is longer than the run"):
@@ -542,8 +553,9 @@ def test_row8_bad_inputs_raise_fnftsm_errors(two_link: fnftsm.RobotModel, tmp_pa
 
 
 def test_row8_plots_take_a_result_or_name_the_mistake(two_link: fnftsm.RobotModel, short_run: Result) -> None:
-    """plot_tracking/plot_error accept one Result; plot_control given a dict names the fix; without matplotlib
-    a MissingDependencyError names the extra.
+    """plot_tracking/plot_error accept one Result; plot_control given a dict names the fix.
+
+    Without matplotlib a MissingDependencyError names the extra.
     """
     from fnftsm import plotting
 
@@ -565,7 +577,7 @@ def test_row8_dask_dead_address_and_closed_client(monkeypatch: pytest.MonkeyPatc
 
     monkeypatch.setattr(executor, "DASK_CONNECT_TIMEOUT", 2.0)
     case = Case.paper("method1", duration=0.01, metric_t0=0.0)
-    with pytest.raises(DaskConnectionError, match="no Dask scheduler answers at 'tcp://127.0.0.1:1'"):
+    with pytest.raises(DaskConnectionError, match=re.escape("no Dask scheduler answers at 'tcp://127.0.0.1:1'")):
         run_batch([case], executor="tcp://127.0.0.1:1")
     with distributed.LocalCluster(n_workers=1, processes=False, dashboard_address=None) as cluster:
         client = distributed.Client(cluster)
@@ -598,8 +610,10 @@ def test_row8_cli_errors_are_one_line(tmp_path: Path) -> None:
 
 
 def test_row9_minor_points(tmp_path: Path, short_run: Result) -> None:
-    """--reference paper on a 6-joint robot exits 2; a bad --q0 names --q0; --out DIR for a replay writes inside
-    DIR; save('x.NPZ') keeps its name; a second run says it replaced the first.
+    """The minor points: exit codes, option names in messages, output names, overwrite notices.
+
+    --reference paper on a 6-joint robot exits 2; a bad --q0 names --q0; --out DIR for a replay writes
+    inside DIR; save('x.NPZ') keeps its name; a second run says it replaced the first.
     """
     code, proc = run_cli(["simulate", "--robot", "ur5", "--reference", "paper", "--out", str(tmp_path / "u")], tmp_path)
     assert code == 2 and "--reference paper needs a two-joint robot" in one_line(proc.stderr)

@@ -157,7 +157,7 @@ def test_load_rejects_non_results(tmp_path: Path) -> None:
         Result.load(marked)
     text = tmp_path / "notes.npz"
     text.write_text("not an archive")
-    with pytest.raises(ResultFileError, match="not an .npz"):
+    with pytest.raises(ResultFileError, match=r"not an \.npz"):
         Result.load(text)
     single = tmp_path / "single.npy"
     np.save(single, np.zeros(3))
@@ -193,8 +193,10 @@ def _object_npy() -> bytes:
 
 
 def test_load_bounds_sizes_depth_and_dtypes(tmp_path: Path) -> None:
-    """Malformed archives (bomb, deep metadata, string/object arrays, lying header, newer format, truncation)
-    each raise one ResultFileError naming the file, never a raw zlib/Recursion/Memory/ValueError.
+    """Every malformed archive raises one ResultFileError naming the file.
+
+    Bomb, deep metadata, string/object arrays, lying header, newer format, truncation, flipped bits:
+    never a raw zlib, Recursion, Memory or Value error.
     """
     good = _random_result().save(tmp_path / "good.npz")
     # a decompression bomb: 40 MB of zeros in a ~40 kB entry, refused past max_bytes before decompressing
@@ -204,7 +206,7 @@ def test_load_bounds_sizes_depth_and_dtypes(tmp_path: Path) -> None:
             for info in zin.infolist():
                 z.writestr(info.filename, zin.read(info))
     assert (tmp_path / "bomb_c.npz").stat().st_size < 1_000_000
-    with pytest.raises(ResultFileError, match="decompresses to .* over the limit"):
+    with pytest.raises(ResultFileError, match=r"decompresses to .* over the limit"):
         Result.load(tmp_path / "bomb_c.npz", max_bytes=10e6)
     meta = '{"deep": ' + "[" * 5000 + "]" * 5000 + "}"  # text: json.loads would recurse on it
     cases = {
@@ -224,12 +226,12 @@ def test_load_bounds_sizes_depth_and_dtypes(tmp_path: Path) -> None:
         assert f"{name}.npz" in str(info.value), name
     truncated = tmp_path / "truncated.npz"
     truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
-    with pytest.raises(ResultFileError, match="truncated.npz"):
+    with pytest.raises(ResultFileError, match=r"truncated\.npz"):
         Result.load(truncated)
     flipped = bytearray(_random_result().save(tmp_path / "c.npz", compress=True).read_bytes())
     flipped[len(flipped) // 3] ^= 0xFF  # corrupt deflate data: zlib.error or a CRC failure inside
     (tmp_path / "flipped.npz").write_bytes(bytes(flipped))
-    with pytest.raises(ResultFileError, match="flipped.npz"):
+    with pytest.raises(ResultFileError, match=r"flipped\.npz"):
         Result.load(tmp_path / "flipped.npz")
 
 
