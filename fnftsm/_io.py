@@ -305,20 +305,22 @@ def append_line(path: str | os.PathLike[str], line: str) -> Path:
     data = (line + "\n").encode("utf-8")
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(target, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
-        try:
-            size = os.fstat(fd).st_size
+        with _signals_deferred():  # a line is appended whole or not at all, whatever signal comes
+            fd = os.open(target, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
             try:
-                written = os.write(fd, data)
-                if written != len(data):
-                    raise OSError(28, "short write (disk full?)")
+                size = os.fstat(fd).st_size
+                written = 0
+                try:
+                    written = os.write(fd, data)
+                    if written != len(data):
+                        raise OSError(28, "short write (disk full?)")
+                except OSError:
+                    with contextlib.suppress(OSError):
+                        os.ftruncate(fd, size)  # no partial line stays in front of the next append
+                    raise
                 os.fsync(fd)
-            except BaseException:
-                with contextlib.suppress(OSError):
-                    os.ftruncate(fd, size)  # no partial line stays in front of the next append
-                raise
-        finally:
-            os.close(fd)
+            finally:
+                os.close(fd)
     except OSError as exc:
         if isinstance(exc, OutputError):
             raise

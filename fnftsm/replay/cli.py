@@ -152,8 +152,9 @@ def _live(args: argparse.Namespace, results: list[Any], options: dict[str, Any],
             else:  # pragma: no cover - interactive
                 while True:
                     time.sleep(3600)
-        except KeyboardInterrupt:  # pragma: no cover - interactive
-            pass
+        except KeyboardInterrupt as exc:  # Ctrl-C is the way to stop serving; SIGTERM is reported (exit 143)
+            if getattr(exc, "signal_name", None) == "SIGTERM":
+                raise
     return EXIT_OK
 
 

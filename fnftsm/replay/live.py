@@ -244,6 +244,9 @@ def _window_class() -> Any:
         def connect_zmq(self) -> None:
             import zmq
 
+            old = getattr(self, "zmq_socket", None)  # meshcat connects twice and leaves the first socket open
+            if old is not None:
+                old.close(linger=0)
             super().connect_zmq()
             self.zmq_socket.setsockopt(zmq.RCVTIMEO, self.timeout_ms)
             self.zmq_socket.setsockopt(zmq.SNDTIMEO, self.timeout_ms)
