@@ -235,3 +235,38 @@ def test_import_does_not_import_dask() -> None:
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
+
+
+def test_journal_resumes_without_recomputing_and_refuses_another_study(tiny: Case, tmp_path: Any) -> None:
+    """A study journal resumes without recomputing, drops a cut last line, and refuses another study.
+
+    Run again, the study reads its finished cases back; a cut last line (a kill mid-append) is dropped and
+    that case runs again; a journal of other cases is refused.
+    """
+    from fnftsm.errors import StudyFileError
+    from fnftsm.studies import StudyJournal
+
+    journal = tmp_path / "mc.jsonl"
+    first = monte_carlo(tiny, 3, perturbation=BOUNDS, seed=5, journal=journal)
+    lines = journal.read_text().split("\n")
+    assert len(lines) == 1 + 3 + 1 and lines[-1] == ""  # header, three records, final newline
+    again = monte_carlo(tiny, 3, perturbation=BOUNDS, seed=5, journal=journal)
+    assert "3 case(s) resumed" in again.executor
+    assert [r["wall_time_s"] for r in again.records] == [r["wall_time_s"] for r in first.records]
+    _assert_same_metrics(first.records, again.records)
+    # a kill while appending the last record leaves it cut: it is dropped and that case alone runs again
+    journal.write_text("\n".join(lines[:3]) + "\n" + lines[3][: len(lines[3]) // 2])
+    third = monte_carlo(tiny, 3, perturbation=BOUNDS, seed=5, journal=journal)
+    assert "2 case(s) resumed" in third.executor
+    _assert_same_metrics(first.records, third.records)
+    header, records = StudyJournal.read(journal)
+    assert header["kind"] == "monte_carlo" and sorted(records) == [0, 1, 2]
+    # a larger n extends the study (the first samples' seeds do not change)
+    grown = monte_carlo(tiny, 4, perturbation=BOUNDS, seed=5, journal=journal)
+    assert "3 case(s) resumed" in grown.executor and len(grown.records) == 4
+    with pytest.raises(StudyFileError, match="belongs to another study"):
+        monte_carlo(tiny, 3, perturbation=BOUNDS, seed=6, journal=journal)
+    assert StudyResult.from_journal(journal).records[0]["index"] == 0
+    (tmp_path / "junk.jsonl").write_text("not json\n")
+    with pytest.raises(StudyFileError, match="not a study journal"):
+        StudyResult.from_journal(tmp_path / "junk.jsonl")
