@@ -28,7 +28,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
-from fnftsm.errors import OutputError
+from fnftsm.errors import OutputError, ParameterError
 
 __all__ = [
     "append_line",
@@ -139,7 +139,7 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "wb", encoding: str | 
         encoding: text encoding for mode ``"w"``.
     """
     if mode not in {"w", "wb"}:
-        raise ValueError(f"mode = {mode!r}: atomic_open writes whole files, use 'w' or 'wb'")
+        raise ParameterError(f"mode = {mode!r}: atomic_open writes whole files, use 'w' or 'wb'")
     with atomic_path(path) as tmp:
         try:
             fh: IO[Any] = open(tmp, mode, encoding=(encoding or "utf-8") if mode == "w" else None)
@@ -202,7 +202,7 @@ class _Group:
         """A temporary path for the file ``name`` of the group (write it completely)."""
         target = _prepare(self.directory / name)
         if any(t == target for t, _ in self.staged):
-            raise ValueError(f"{name!r} is staged twice in this group")
+            raise ParameterError(f"{name!r} is staged twice in this group; stage each file once")
         tmp = _temp_name(target)
         self.staged.append((target, tmp))
         return tmp
@@ -300,7 +300,7 @@ def append_line(path: str | os.PathLike[str], line: str) -> Path:
         OutputError: the file cannot be written (full disk, no permission).
     """
     if "\n" in line:
-        raise ValueError("append_line writes one line: the text must not contain a newline")
+        raise ParameterError("append_line writes one line: the text must not contain a newline")
     target = Path(path)
     data = (line + "\n").encode("utf-8")
     try:

@@ -156,6 +156,9 @@ class Result:
     metadata: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        for name in ARRAY_NAMES:
+            if np.iscomplexobj(getattr(self, name)):
+                raise ParameterError(f"{name} is complex; a Result holds real arrays (pass .real if that is meant)")
         t = np.asarray(self.t, dtype=np.float64)
         if t.ndim != 1 or t.size < 1:
             raise ShapeError("t", (-1,), t.shape, "pass the sample times as a non-empty 1-D array [s]")

@@ -65,9 +65,8 @@ class RandomPerturbation:
             bound = getattr(self, fname)
             if isinstance(bound, bool) or not isinstance(bound, (int, float, np.integer, np.floating)):
                 raise ParameterError(f"RandomPerturbation.{fname} = {bound!r} must be a number")
-            if not np.isfinite(bound) or bound < 0 or (fname != "com" and bound >= 1):
-                rule = "0 <= com (a finite shift [m])" if fname == "com" else f"0 <= {fname} < 1"
-                raise ParameterError(f"RandomPerturbation.{fname} = {bound!r} must satisfy {rule}")
+            if not np.isfinite(bound):  # the ranges are checked where the bounds are used (perturb)
+                raise ParameterError(f"RandomPerturbation.{fname} = {bound!r} must be a finite number")
         seed = self.seed
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ParameterError(

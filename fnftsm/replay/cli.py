@@ -134,10 +134,13 @@ def _record(args: argparse.Namespace, results: list[Any], options: dict[str, Any
     if args.out is not None and (Path(args.out).is_dir() or str(args.out).endswith(("/", os.sep))):
         path = Path(args.out) / Path(args.runs[0]).with_suffix(".html").name  # --out DIR: a file inside it
     start = time.perf_counter()
+    target = Path(path) if Path(path).suffix.lower() in {".html", ".htm"} else Path(f"{path}.html")
+    replaced = target.exists()
     written = record_replay(results, path, fps=args.fps, force=args.force, **options)
     elapsed = time.perf_counter() - start
     size = written.stat().st_size
-    print(f"wrote {written} ({size / 2**20:.1f} MiB, {elapsed:.2f} s); open it in a browser", file=out)
+    note = " (replacing the earlier file)" if replaced else ""
+    print(f"wrote {written}{note} ({size / 2**20:.1f} MiB, {elapsed:.2f} s); open it in a browser", file=out)
     return EXIT_OK
 
 
