@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from fnftsm.errors import ParameterError, ResourceLimitError, TimeGridWarning
+from fnftsm.errors import ParameterError, ResourceLimitError, StabilityError, TimeGridWarning
 
 __all__ = [
     "MAX_SUBSTEPS",
@@ -199,7 +199,7 @@ def check_run(
             raise ParameterError(f"delay = {delay!r} must be a non-negative integer number of control periods")
         n = _whole_periods("dt", duration_f, h, "control periods") + 1
         if time_scale:
-            warn_time_scale(plant, reference, q0, float(t0), h)
+            warn_time_scale(plant, reference, q0, float(t0), h, controller)
         if delay >= n:
             raise ParameterError(
                 f"delay = {delay} control periods is longer than the run ({n - 1} periods): every measurement "
@@ -260,8 +260,9 @@ def check_study(n_cases: int, run_bytes: float, workers: int, keep_results: bool
 
 
 #: A sampled loop is warned about when dt times the plant's fastest gravity rate exceeds this (fewer than
-#: four control periods per plant time scale 1/omega): the paper case at dt = 0.1 s tracks 30 times worse
-#: than at 1 ms, and diverges from dt = 0.2 s.
+#: four control periods per plant time scale 1/omega), and refused past 1: the paper case at dt = 0.1 s
+#: tracks 30 times worse than at 1 ms, diverges from dt = 0.2 s, and at dt = 0.3 s over 0.9 s ends
+#: "complete" with 6-12 rad RMSE.
 TIME_SCALE_FACTOR = 0.25
 
 
@@ -281,8 +282,13 @@ def plant_rate(plant: Any, configurations: list[Any]) -> float:
     return rate
 
 
-def warn_time_scale(plant: Any, reference: Any, q0: Any, t0: float, dt: float) -> None:
-    """Warn (:class:`~fnftsm.errors.TimeGridWarning`) when dt is long against the plant's gravity time scale."""
+def warn_time_scale(plant: Any, reference: Any, q0: Any, t0: float, dt: float, controller: Any = None) -> None:
+    """Refuse or warn about a control period that is long against the plant's gravity time scale.
+
+    ``dt * omega > 1`` (a period longer than the plant's time scale: no sampled loop can follow it) raises
+    :class:`~fnftsm.errors.StabilityError` unless the controller has ``allow_unstable``; above
+    :data:`TIME_SCALE_FACTOR` a :class:`~fnftsm.errors.TimeGridWarning` says the result degrades.
+    """
     try:
         configs = [plant.neutral(), plant.configuration(reference.evaluate(t0)[0])]
         if q0 is not None and np.shape(q0) == (plant.nq,) and not np.iscomplexobj(q0):
@@ -290,14 +296,16 @@ def warn_time_scale(plant: Any, reference: Any, q0: Any, t0: float, dt: float) -
         rate = plant_rate(plant, configs)
     except Exception:  # bad inputs are reported by simulate's own checks
         return
-    if rate > 0 and dt * rate > TIME_SCALE_FACTOR:
-        warnings.warn(
-            f"dt = {dt:g} s is {dt * rate:.2g} times the plant's gravity time scale 1 / omega = {1 / rate:.3g} s "
-            f"(omega = {rate:.3g} rad/s at the start): the sampled loop sees the plant move too far in one period "
-            f"and its result degrades or diverges whatever the gains; use dt <= {0.1 / rate:.2g} s",
-            TimeGridWarning,
-            stacklevel=4,
-        )
+    if not (rate > 0 and dt * rate > TIME_SCALE_FACTOR):
+        return
+    msg = (
+        f"dt = {dt:g} s is {dt * rate:.2g} times the plant's gravity time scale 1 / omega = {1 / rate:.3g} s "
+        f"(omega = {rate:.3g} rad/s at the start): the sampled loop sees the plant move too far in one period "
+        f"and its result degrades or diverges whatever the gains; use dt <= {0.1 / rate:.2g} s"
+    )
+    if dt * rate > 1.0 and not getattr(controller, "allow_unstable", False):
+        raise StabilityError(msg + " (allow_unstable=True, --allow-unstable, runs it anyway with a warning)")
+    warnings.warn(msg, TimeGridWarning, stacklevel=4)
 
 
 def divergence_advice(result: Any, check: str) -> tuple[str, str]:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -204,7 +205,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from fnftsm import _guards, metrics
     from fnftsm._io import atomic_group, check_writable
     from fnftsm.disturbance import MeasurementNoise, SinusoidalDisturbance, check_seed
-    from fnftsm.errors import ParameterError, SimulationDiverged, SimulationInterrupted
+    from fnftsm.errors import FnftsmWarning, ParameterError, SimulationDiverged, SimulationInterrupted
     from fnftsm.simulation import simulate
 
     out = check_writable(args.out)  # before any work: a bad --out is found in a second, not after the run
@@ -241,20 +242,23 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     noise = MeasurementNoise(args.noise_q, args.noise_v, seed) if (args.noise_q or args.noise_v) else None
     status = 0
     stopped: str | None = None
+    caught: list[warnings.WarningMessage] = []
     try:
-        result = simulate(
-            plant,
-            ctrl,
-            ref,
-            duration=args.duration,
-            q0=q0,
-            v0=v0,
-            mode=args.mode,
-            disturbance=dist,
-            torque_limit=args.torque_limit,
-            noise=noise,
-            progress=args.progress,
-        )
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", FnftsmWarning)
+            result = simulate(
+                plant,
+                ctrl,
+                ref,
+                duration=args.duration,
+                q0=q0,
+                v0=v0,
+                mode=args.mode,
+                disturbance=dist,
+                torque_limit=args.torque_limit,
+                noise=noise,
+                progress=args.progress,
+            )
     except SimulationDiverged as exc:
         print(f"error: {exc}", file=sys.stderr)
         result = exc.result
@@ -265,10 +269,17 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             raise
         result = exc.result
         status = _EXIT_SIGNAL.get(stopped, 130)
+    for w in caught:  # shown, and kept in the run's metadata and metrics: a degraded run says so
+        warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    notes = [f"{w.category.__name__}: {w.message}" for w in caught if issubclass(w.category, FnftsmWarning)]
+    if notes:
+        result.metadata["warnings"] = list(dict.fromkeys(notes))
     # An interrupted run is kept beside the earlier files, never over a complete run.
     run_name, metrics_name = ("run.npz", "metrics.json") if stopped is None else _INTERRUPTED_NAMES
     replaced = (out / run_name).exists()
     summary: dict[str, Any] = {"status": result.metadata.get("status"), "robot": robot.name, "controller": ctrl.name}
+    if notes:
+        summary["warnings"] = result.metadata["warnings"]
     if len(result) >= 2:
         summary.update(metrics.summary(result, t0=min(2.0, float(result.t[-1]))))
     with atomic_group(out) as group:  # the run and its metrics replace the earlier pair together
@@ -310,6 +321,22 @@ def _strict(x: Any) -> Any:
     return x
 
 
+def _one_line_warnings() -> None:
+    """Show fnftsm's warnings as one ``warning: ...`` line (the library's own format shows a source line)."""
+    import warnings
+
+    from fnftsm.errors import FnftsmWarning
+
+    plain = warnings.formatwarning
+
+    def fmt(message: Any, category: Any, filename: str, lineno: int, line: str | None = None) -> str:
+        if isinstance(category, type) and issubclass(category, FnftsmWarning):
+            return f"warning: {message} ({category.__name__})\n"
+        return plain(message, category, filename, lineno, line)
+
+    warnings.formatwarning = fmt
+
+
 def _terminate(signum: int, frame: Any) -> None:
     from fnftsm.errors import Terminated
 
@@ -328,6 +355,7 @@ def main(argv: list[str] | None = None) -> int:
     from fnftsm.errors import FnftsmError
 
     args = build_parser().parse_args(argv)
+    _one_line_warnings()
     previous = signal.getsignal(signal.SIGTERM)
     if previous is not signal.SIG_IGN:
         signal.signal(signal.SIGTERM, _terminate)

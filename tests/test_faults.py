@@ -385,7 +385,7 @@ def short_run() -> Result:
 
 def test_row3_play_live_to_a_dead_address_raises_within_its_timeout(short_run: Result) -> None:
     """play_live(zmq_url=<nothing listening>, timeout=2) raises ViewerConnectionError instead of blocking."""
-    import meshcat  # noqa: F401 - imported first so that only the connection is within the timeout
+    fnftsm.dynamics.visual.import_meshcat()  # imported first so that only the connection is within the timeout
 
     from fnftsm.replay import play_live
 
@@ -509,12 +509,22 @@ def test_row6_time_grids_say_what_they_do(two_link: fnftsm.RobotModel) -> None:
 
 @pytest.mark.slow
 def test_row6_paper_case_at_dt_03_is_never_silently_complete(tmp_path: Path) -> None:
-    """--dt 0.3 on the paper case warns about the plant's time scale and ends diverged (exit 3), never "complete"."""
-    code, proc = run_cli(["simulate", "--dt", "0.3", "--duration", "9", "--out", str(tmp_path / "o")], tmp_path)
-    assert "TimeGridWarning" in proc.stderr and "use dt <=" in proc.stderr
-    assert code == 3, proc.stderr
-    assert json.loads((tmp_path / "o" / "metrics.json").read_text())["status"] == "diverged"
-    assert "Likely cause (step)" in proc.stderr
+    """--dt 0.3 on the paper case is refused (exit 2, one line with the largest sensible dt).
+
+    Forced with --allow-unstable, the run that ends "complete" with 6-12 rad RMSE carries the
+    TimeGridWarning in its metrics.json and its metadata.
+    """
+    out = tmp_path / "o"
+    code, proc = run_cli(["simulate", "--dt", "0.3", "--duration", "0.9", "--out", str(out)], tmp_path)
+    assert code == 2 and "gravity time scale" in one_line(proc.stderr) and "use dt <=" in proc.stderr
+    assert not out.joinpath("run.npz").exists()
+    forced = ["simulate", "--dt", "0.3", "--duration", "0.9", "--allow-unstable", "--out", str(out)]
+    code, proc = run_cli(forced, tmp_path)
+    assert code == 0, proc.stderr
+    summary = json.loads((out / "metrics.json").read_text())
+    assert summary["status"] == "complete" and max(summary["rmse_after_0.9s_rad"]) > 1.0  # what it would hide
+    assert any(w.startswith("TimeGridWarning: dt = 0.3 s") for w in summary["warnings"])
+    assert Result.load(out / "run.npz").metadata["warnings"] == summary["warnings"]
 
 
 # ----------------------------------------------------------------------------- row 8: raw tracebacks
