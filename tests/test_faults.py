@@ -385,7 +385,9 @@ def short_run() -> Result:
 
 def test_row3_play_live_to_a_dead_address_raises_within_its_timeout(short_run: Result) -> None:
     """play_live(zmq_url=<nothing listening>, timeout=2) raises ViewerConnectionError instead of blocking."""
-    fnftsm.dynamics.visual.import_meshcat()  # imported first so that only the connection is within the timeout
+    from fnftsm.dynamics.visual import import_meshcat
+
+    import_meshcat()  # imported first so that only the connection is within the timeout
 
     from fnftsm.replay import play_live
 
