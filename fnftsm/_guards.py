@@ -109,10 +109,10 @@ def estimate_run_bytes(
         n_extra_signals: extra (N, nv) controller signals logged.
         n_states: controller states integrated with the plant (continuous mode: the solver's output).
     """
-    # logged: q, q_ref (nq); v, tau, tau_cmd, v_ref, a_ref, e, tau_dist, tau_hat, s (nv), t; the Result
-    # copies them once at construction when a slice is taken (factor 2 covers it).
+    # logged: q, q_ref (nq); v, tau, tau_cmd, v_ref, a_ref, e, tau_dist, tau_hat, s and the extra signals (nv);
+    # t. The Result holds views of them; 25 % covers the temporaries of the vectorized post-processing.
     per_sample = 8.0 * (2 * nq + (9 + n_extra_signals) * nv + 1)
-    total = 2.0 * per_sample * n_samples
+    total = 1.25 * per_sample * n_samples
     total += 8.0 * (2 * nv + n_states) * n_samples  # the solver's dense output (continuous) or reference temporaries
     if time_only_disturbance:
         total += 2 * 8.0 * nv * (max(n_samples - 1, 0) * substeps + 1)  # stage grid and midpoints
