@@ -28,9 +28,10 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
-from fnftsm.errors import OutputError
+from fnftsm.errors import OutputError, ParameterError
 
 __all__ = [
+    "append_line",
     "atomic_group",
     "atomic_open",
     "atomic_path",
@@ -138,7 +139,7 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "wb", encoding: str | 
         encoding: text encoding for mode ``"w"``.
     """
     if mode not in {"w", "wb"}:
-        raise ValueError(f"mode = {mode!r}: atomic_open writes whole files, use 'w' or 'wb'")
+        raise ParameterError(f"mode = {mode!r}: atomic_open writes whole files, use 'w' or 'wb'")
     with atomic_path(path) as tmp:
         try:
             fh: IO[Any] = open(tmp, mode, encoding=(encoding or "utf-8") if mode == "w" else None)
@@ -201,15 +202,35 @@ class _Group:
         """A temporary path for the file ``name`` of the group (write it completely)."""
         target = _prepare(self.directory / name)
         if any(t == target for t, _ in self.staged):
-            raise ValueError(f"{name!r} is staged twice in this group")
+            raise ParameterError(f"{name!r} is staged twice in this group; stage each file once")
         tmp = _temp_name(target)
         self.staged.append((target, tmp))
         return tmp
 
+    @contextlib.contextmanager
+    def open(self, name: str) -> Iterator[IO[bytes]]:
+        """Open the staged file ``name`` for binary writing (e.g. ``result.save(fh)``).
+
+        Raises:
+            OutputError: the file cannot be written (full disk, file too large), naming it.
+        """
+        tmp = self.path(name)
+        try:
+            with open(tmp, "wb") as fh:
+                yield fh
+        except OSError as exc:
+            if isinstance(exc, OutputError):
+                raise
+            raise OutputError(
+                self.directory / name,
+                f"could not be written ({exc.strerror or exc})",
+                "free disk space or choose another location; the earlier files are unchanged",
+            ) from exc
+
     def write(self, name: str, data: bytes | str) -> Path:
         """Stage ``data`` as the file ``name``."""
-        tmp = self.path(name)
-        tmp.write_bytes(data.encode("utf-8") if isinstance(data, str) else data)
+        with self.open(name) as fh:
+            fh.write(data.encode("utf-8") if isinstance(data, str) else data)
         return self.directory / name
 
     def write_json(self, name: str, obj: Any, *, indent: int | None = 2, **kwargs: Any) -> Path:
@@ -267,3 +288,43 @@ def write_with(path: str | os.PathLike[str], writer: Callable[[Path], Any]) -> P
     with atomic_path(path) as tmp:
         writer(tmp)
     return Path(path)
+
+
+def append_line(path: str | os.PathLike[str], line: str) -> Path:
+    """Append one line of text to ``path`` (created if missing) with a single ``write``, then fsync.
+
+    For append-only journals: a reader sees whole lines, except that a kill during the write can cut
+    the last one (readers drop a last line without its newline). The line must not contain a newline.
+
+    Raises:
+        OutputError: the file cannot be written (full disk, no permission).
+    """
+    if "\n" in line:
+        raise ParameterError("append_line writes one line: the text must not contain a newline")
+    target = Path(path)
+    data = (line + "\n").encode("utf-8")
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with _signals_deferred():  # a line is appended whole or not at all, whatever signal comes
+            fd = os.open(target, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+            try:
+                size = os.fstat(fd).st_size
+                written = 0
+                try:
+                    written = os.write(fd, data)
+                    if written != len(data):
+                        raise OSError(28, "short write (disk full?)")
+                except OSError:
+                    with contextlib.suppress(OSError):
+                        os.ftruncate(fd, size)  # no partial line stays in front of the next append
+                    raise
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+    except OSError as exc:
+        if isinstance(exc, OutputError):
+            raise
+        raise OutputError(
+            target, f"could not be appended to ({exc.strerror or exc})", "free disk space or choose another location"
+        ) from exc
+    return target

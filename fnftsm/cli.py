@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -174,7 +175,12 @@ def _reference(args: argparse.Namespace, robot: Any) -> Any:
         kind = "paper" if robot.nv == 2 and robot.name == "two_link" else "sinusoid"
     if kind == "paper":
         if robot.nv != 2:
-            raise SystemExit(f"error: --reference paper needs a two-joint robot; {robot.name} has nv = {robot.nv}")
+            from fnftsm.errors import ParameterError
+
+            raise ParameterError(
+                f"--reference paper needs a two-joint robot; {robot.name} has nv = {robot.nv}: use --reference "
+                "sinusoid or hold"
+            )
         return PaperReference(), kind
     home = np.zeros(robot.nv)  # joint coordinates of the home posture [rad]
     if kind == "hold":
@@ -202,57 +208,106 @@ def _controller(args: argparse.Namespace, robot: Any) -> Any:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    """Run ``simulate`` and write metrics.json and run.npz."""
+    """Run ``simulate`` and write metrics.json and run.npz together (the old pair or the new pair, never a mix).
+
+    ``--out`` is checked writable before anything is simulated. SIGINT and SIGTERM stop the run at
+    the current step; the partial run is saved marked ``interrupted`` as ``run.interrupted.npz`` and
+    ``metrics.interrupted.json`` (so it never replaces a complete run) and the exit status is 130
+    (SIGINT) or 143 (SIGTERM). A diverged run is saved as run.npz (exit 3).
+    """
     import fnftsm
-    from fnftsm import metrics
-    from fnftsm.disturbance import MeasurementNoise, SinusoidalDisturbance
-    from fnftsm.errors import SimulationDiverged
+    from fnftsm import _guards, metrics
+    from fnftsm._io import atomic_group, check_writable
+    from fnftsm.disturbance import MeasurementNoise, SinusoidalDisturbance, check_seed
+    from fnftsm.errors import FnftsmWarning, ParameterError, SimulationDiverged, SimulationInterrupted
     from fnftsm.simulation import simulate
 
+    out = check_writable(args.out)  # before any work: a bad --out is found in a second, not after the run
+    if args.replay is not None:
+        check_writable(Path(args.replay).parent)
+    seed = check_seed("--seed", args.seed)
     robot = fnftsm.load_robot(args.robot, lock=args.lock)
     ref, kind = _reference(args, robot)
+    # the run's size before the controller is built (compiling it costs memory): a refused run stays small
+    _guards.check_run(
+        plant=robot, controller=None, disturbance=None, duration=args.duration, mode=args.mode, dt=args.dt,
+        substeps=1, delay=0, log_dt=None, rtol=1e-6, atol=1e-8, max_speed=1e3, time_scale=False,
+    )  # fmt: skip
     ctrl = _controller(args, robot)
     plant = robot.perturbed(payload=fnftsm.Payload(robot.end_effector_frame(), args.payload)) if args.payload else robot
     amp = args.disturbance if args.disturbance is not None else (3.0 if kind == "paper" else 0.0)
     dist = SinusoidalDisturbance(robot.nv, amp, 1.0) if amp else None
-    if args.q0 is not None:
-        q0 = robot.configuration(args.q0)
-    elif kind == "paper":
-        q0 = robot.configuration([0.0, 1.0])
-    else:
-        q0 = None
-    v0 = args.v0 if args.v0 is not None else ([3.0, 0.0] if kind == "paper" else None)
-    noise = MeasurementNoise(args.noise_q, args.noise_v, args.seed) if (args.noise_q or args.noise_v) else None
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    status = 0
     try:
-        result = simulate(
-            plant,
-            ctrl,
-            ref,
-            duration=args.duration,
-            q0=q0,
-            v0=v0,
-            mode=args.mode,
-            disturbance=dist,
-            torque_limit=args.torque_limit,
-            noise=noise,
-            progress=args.progress,
-        )
+        if args.q0 is not None:
+            q0 = robot.configuration(args.q0)
+        elif kind == "paper":
+            q0 = robot.configuration([0.0, 1.0])
+        else:
+            q0 = None
+    except (ParameterError, ValueError) as exc:
+        raise ParameterError(
+            f"--q0 {' '.join(f'{x:g}' for x in args.q0 or [])}: {exc}; give one joint coordinate [rad] per "
+            f"joint ({robot.nv} for {robot.name})"
+        ) from exc
+    v0 = args.v0 if args.v0 is not None else ([3.0, 0.0] if kind == "paper" else None)
+    noise = MeasurementNoise(args.noise_q, args.noise_v, seed) if (args.noise_q or args.noise_v) else None
+    status = 0
+    stopped: str | None = None
+    caught: list[warnings.WarningMessage] = []
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", FnftsmWarning)
+            result = simulate(
+                plant,
+                ctrl,
+                ref,
+                duration=args.duration,
+                q0=q0,
+                v0=v0,
+                mode=args.mode,
+                disturbance=dist,
+                torque_limit=args.torque_limit,
+                noise=noise,
+                progress=args.progress,
+            )
     except SimulationDiverged as exc:
         print(f"error: {exc}", file=sys.stderr)
         result = exc.result
         status = 3
-    result.save(out / "run.npz")
+    except SimulationInterrupted as exc:
+        stopped = exc.signal_name
+        if exc.result is None:
+            raise
+        result = exc.result
+        status = _EXIT_SIGNAL.get(stopped, 130)
+    for w in caught:  # shown, and kept in the run's metadata and metrics: a degraded run says so
+        warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    notes = [f"{w.category.__name__}: {w.message}" for w in caught if issubclass(w.category, FnftsmWarning)]
+    if notes:
+        result.metadata["warnings"] = list(dict.fromkeys(notes))
+    # An interrupted run is kept beside the earlier files, never over a complete run.
+    run_name, metrics_name = ("run.npz", "metrics.json") if stopped is None else _INTERRUPTED_NAMES
+    replaced = (out / run_name).exists()
     summary: dict[str, Any] = {"status": result.metadata.get("status"), "robot": robot.name, "controller": ctrl.name}
+    if notes:
+        summary["warnings"] = result.metadata["warnings"]
     if len(result) >= 2:
         summary.update(metrics.summary(result, t0=min(2.0, float(result.t[-1]))))
-    (out / "metrics.json").write_text(json.dumps(summary, indent=2))
+    with atomic_group(out) as group:  # the run and its metrics replace the earlier pair together
+        with group.open(run_name) as fh:
+            result.save(fh)
+        group.write_json(metrics_name, _strict(summary))
+    if stopped is not None:
+        print(
+            f"interrupted by {stopped} at t = {float(result.t[-1]):.6g} s of {args.duration:g} s: kept the partial run "
+            f"({len(result)} samples, status 'interrupted') in {out / run_name} and {out / metrics_name}",
+            file=sys.stderr,
+        )
+        return status
     print(
         json.dumps({k: v for k, v in summary.items() if k in {"status", "first_reach_s"} or k.startswith("rmse_after")})
     )
-    print(f"wrote {out / 'metrics.json'} and {out / 'run.npz'}")
+    print(f"wrote {out / 'metrics.json'} and {out / 'run.npz'}" + (" (replacing the earlier run)" if replaced else ""))
     if args.replay is not None:
         from fnftsm.replay import record_replay
 
@@ -277,11 +332,61 @@ def cmd_robots() -> int:
     return 0
 
 
+#: Files of an interrupted run (beside run.npz and metrics.json, which keep the last complete or diverged run).
+_INTERRUPTED_NAMES = ("run.interrupted.npz", "metrics.interrupted.json")
+#: Exit status after a signal: 128 + its number, as a shell reports it.
+_EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143, "KeyboardInterrupt": 130}
+
+
+def _strict(x: Any) -> Any:
+    """``x`` with NaN and inf replaced by None (strict JSON)."""
+    if isinstance(x, float):
+        return x if np.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _strict(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_strict(v) for v in x]
+    return x
+
+
+def _one_line_warnings() -> None:
+    """Show fnftsm's warnings as one ``warning: ...`` line (the library's own format shows a source line)."""
+    import warnings
+
+    from fnftsm.errors import FnftsmWarning
+
+    plain = warnings.formatwarning
+
+    def fmt(message: Any, category: Any, filename: str, lineno: int, line: str | None = None) -> str:
+        if isinstance(category, type) and issubclass(category, FnftsmWarning):
+            return f"warning: {message} ({category.__name__})\n"
+        return plain(message, category, filename, lineno, line)
+
+    warnings.formatwarning = fmt
+
+
+def _terminate(signum: int, frame: Any) -> None:
+    from fnftsm.errors import Terminated
+
+    raise Terminated("SIGTERM")
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point."""
+    """Entry point: one line on stderr for every fnftsm error (exit 2) and for interrupts (exit 130/143).
+
+    For the command's duration SIGTERM raises :class:`fnftsm.errors.Terminated` (a
+    ``KeyboardInterrupt``) like SIGINT, so that cleanups run (temporary files removed, child
+    processes stopped) before the process exits.
+    """
+    import signal
+
     from fnftsm.errors import FnftsmError
 
     args = build_parser().parse_args(argv)
+    _one_line_warnings()
+    previous = signal.getsignal(signal.SIGTERM)
+    if previous is not signal.SIG_IGN:
+        signal.signal(signal.SIGTERM, _terminate)
     try:
         if args.command == "simulate":
             return cmd_simulate(args)
@@ -298,6 +403,13 @@ def main(argv: list[str] | None = None) -> int:
 
             return run_replay(args)
         return cmd_robots()
-    except (FnftsmError, OSError) as exc:
+    except (FnftsmError, OSError) as exc:  # MissingDependencyError included: one line, no traceback
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as exc:
+        name = getattr(exc, "signal_name", None) or (str(exc) if str(exc) in _EXIT_SIGNAL else "SIGINT")
+        print(f"interrupted by {name}; nothing more was written", file=sys.stderr)
+        return _EXIT_SIGNAL.get(name, 130)
+    finally:
+        if previous is not signal.SIG_IGN and previous is not None:
+            signal.signal(signal.SIGTERM, previous)

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fnftsm import _guards
 from fnftsm._validation import as_vector, per_joint, positive_scalar
 from fnftsm.control.controller import Controller
 from fnftsm.disturbance import Disturbance, FunctionDisturbance, MeasurementNoise, NoDisturbance
@@ -160,6 +161,7 @@ def simulate(
     """
     if not isinstance(plant, RobotModel):
         raise ParameterError(f"plant must be a fnftsm.RobotModel, got {type(plant)!r}")
+    _guards.check_run(**locals())  # time grids and the memory estimate, before anything is allocated
     if plant.nv != controller.nv or plant.nq != controller.robot.nq:
         raise ParameterError(
             f"plant has nq={plant.nq}, nv={plant.nv} but the controller's model has nq={controller.robot.nq}, "
@@ -222,6 +224,7 @@ def simulate(
                 **plant_step.metadata(),
                 **(metadata or {}),
             )
+            _guards.STOP.install()  # SIGINT/SIGTERM stop the loop at the current step (restored below)
             return _simulate_sampled(run, h, int(substeps), noise, int(delay), plant_step)
         if mode == "continuous":
             if noise is not None or delay:
@@ -232,6 +235,7 @@ def simulate(
             return _simulate_continuous(run, ld, method, rtol, atol)
         raise ParameterError(f"mode = {mode!r} must be 'sampled' or 'continuous'")
     finally:
+        _guards.STOP.restore()
         controller.torque_limit = previous_limit
 
 
@@ -379,6 +383,7 @@ def _simulate_sampled(
     step = ctrl.step_unchecked
     signal_values = ctrl.signal_values
     advance = plant_step.step
+    stop = _guards.STOP
     # divergence bounds on squared norms, checked while packing the row (NaN fails every comparison)
     v2max, q2max = max_speed**2, (MAX_COORDINATE**2 if euclid else math.inf)
     k = 0
@@ -400,6 +405,9 @@ def _simulate_sampled(
                     break
             if k == n - 1:
                 break
+            if stop.signal is not None:  # SIGINT/SIGTERM: stop at the end of this step, keep it
+                interrupted = True
+                break
             q, v = advance(q, v, tau, t, k)
             if progress and k % 500 == 0:
                 bar.update(k)
@@ -413,7 +421,7 @@ def _simulate_sampled(
     if interrupted:
         t_stop = float(T[k_done - 1]) if k_done else t0
         result.metadata.update(status="interrupted", interrupted_at_s=t_stop)
-        raise SimulationInterrupted(t_stop, "SIGINT", result)
+        raise SimulationInterrupted(t_stop, _guards.STOP.signal or "SIGINT", result)
     if failure is not None:
         t_fail = float(T[k_done - 1])
         result.metadata.update(status="diverged", diverged_at_s=t_fail, divergence=failure)
