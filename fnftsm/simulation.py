@@ -12,7 +12,7 @@ import warnings
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -22,10 +22,12 @@ from fnftsm._validation import as_vector, per_joint, positive_scalar
 from fnftsm.control.controller import Controller
 from fnftsm.disturbance import Disturbance, FunctionDisturbance, MeasurementNoise, NoDisturbance
 from fnftsm.dynamics import RobotModel
-from fnftsm.dynamics.integrator import PlantIntegrator, log_row
 from fnftsm.errors import FnftsmWarning, ParameterError, ShapeError, SimulationDiverged, SimulationInterrupted
 from fnftsm.reference import Reference
 from fnftsm.result import Result, package_versions
+
+if TYPE_CHECKING:  # the integrator compiles with numba: imported when a sampled run starts, not by `import fnftsm`
+    from fnftsm.dynamics.integrator import PlantIntegrator
 
 FloatArray = NDArray[np.float64]
 
@@ -267,6 +269,8 @@ def _plant_integrator(run: _Run, h: float, substeps: int, scheme: str) -> PlantI
         times = run.t0 + hs * np.arange((n - 1) * substeps + 1, dtype=np.float64)
         mids = dist.evaluate_many(times[:-1] + 0.5 * hs) if n > 1 else np.zeros((0, run.plant.nv))
         grid = (dist.evaluate_many(times), mids)
+    from fnftsm.dynamics.integrator import PlantIntegrator
+
     return PlantIntegrator(run.plant, h, substeps, scheme, q0=run.q0, disturbance=dist, grid=grid)
 
 
@@ -382,6 +386,8 @@ def _simulate_sampled(
     k_done = 0
     step = ctrl.step_unchecked
     signal_values = ctrl.signal_values
+    from fnftsm.dynamics.integrator import log_row
+
     advance = plant_step.step
     stop = _guards.STOP
     # divergence bounds on squared norms, checked while packing the row (NaN fails every comparison)

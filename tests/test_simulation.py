@@ -302,3 +302,18 @@ def test_step_unchecked_uses_the_limit_it_is_given(two_link):
     tau = ctrl.step_unchecked(0.0, q, v, ref, np.array([1.0, 2.0]))
     assert ctrl.torque_limit is None
     assert np.all(np.abs(tau) <= [1.0, 2.0]) and np.max(np.abs(ctrl.signals["tau_cmd"])) > 2.0
+
+
+def test_import_is_light():
+    """``import fnftsm`` (and its CLI module) loads neither matplotlib, meshcat nor numba.
+
+    numba is imported when a sampled run or a compiled controller is built: a refused or
+    listing-only CLI call stays small and quick.
+    """
+    import subprocess
+    import sys
+
+    heavy = "('matplotlib', 'meshcat', 'numba')"
+    code = f"import sys, fnftsm, fnftsm.cli; print(sorted(m for m in {heavy} if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
+    assert out.stdout.strip() == "[]"
