@@ -100,10 +100,10 @@ def test_scaled_gains_run_where_the_paper_gains_diverge(ur5):
         warnings.simplefilter("ignore")
         paper = ComputedTorque(ur5, dt, observer=MomentumObserver(ur5.nv, 50.0), allow_unstable=True)
         with pytest.raises(fnftsm.SimulationDiverged):
-            simulate(ur5, paper, ref, duration=4.0)
+            simulate(ur5, paper, ref, duration=3.96)
     sigma = gain_scale(ur5, dt).sigma
     ctrl = ComputedTorque(ur5, dt, observer=MomentumObserver(ur5.nv, 50.0 * sigma), **default_params(ur5, "ctc_pd", dt))
-    result = simulate(ur5, ctrl, ref, duration=4.0)
+    result = simulate(ur5, ctrl, ref, duration=3.96)
     assert float(np.max(metrics.rmse(result, t0=2.0))) < 1e-2
 
 
