@@ -1,9 +1,9 @@
 """Reproduce the paper's Table 1 and Figures 2-5 on the built-in two-joint arm, plus a realistic variant.
 
-The steps are library calls (see ``fnftsm.paper``): ``run_table1`` simulates the three methods on
-the paper's case, ``run_realistic`` the same at 1 kHz with torque limits and sensor noise,
-``report`` formats both tables beside the paper's values with every assumption, ``save_outputs``
-writes ``table1.json``, ``table1.md``, the figures and the runs.
+The steps are library calls: ``fnftsm.paper.run_table1`` simulates the three methods on the paper's
+case, ``run_realistic`` the same at 1 kHz with torque limits and sensor noise, ``report`` formats both
+tables beside the paper's values with every assumption; ``fnftsm.paper_cli`` parses the options, prints
+and writes ``table1.json``, ``table1.md``, the figures and the runs (as ``python -m fnftsm table1``).
 """
 
 from __future__ import annotations
@@ -11,7 +11,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from fnftsm.paper import add_arguments, reproduce
+from fnftsm.paper_cli import add_table1_arguments, run_table1_command
 
 if __name__ == "__main__":
-    sys.exit(reproduce(add_arguments(argparse.ArgumentParser(description=__doc__.splitlines()[0])).parse_args()))
+    parser = add_table1_arguments(argparse.ArgumentParser(description=__doc__.splitlines()[0]))
+    sys.exit(run_table1_command(parser.parse_args()))

@@ -1,4 +1,4 @@
-"""Command-line interface: ``python -m fnftsm simulate|table1|replay|robots``.
+"""Command-line interface: ``python -m fnftsm simulate|table1|tune|compare|replay|robots``.
 
 A thin argparse layer over library calls; every option is documented in ``--help``.
 """
@@ -13,7 +13,10 @@ from typing import Any
 
 import numpy as np
 
-CONTROLLERS = ("method1", "method2", "method3", "ctc_pd", "ctc_pid", "bl_smc")
+from fnftsm.control.registry import controller_names
+
+#: Every accepted ``--method`` name: the registry's names and aliases (fnftsm.control.registry).
+CONTROLLERS = tuple(controller_names(aliases=True))
 
 
 def _floats(text: str) -> list[float]:
@@ -60,7 +63,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--method",
         choices=CONTROLLERS,
         default="method1",
-        help="the paper's methods 1-3 (eqs. 31-33) or a baseline: computed-torque PD/PID, boundary-layer SMC",
+        help="the paper's methods 1-3 (eqs. 31-33) or a baseline: computed-torque PD/PID (ctc_pd, alias ctc, "
+        "computed_torque; ctc_pid), boundary-layer SMC (bl_smc, alias boundary_layer_smc)",
+    )
+    sim.add_argument(
+        "--params",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="controller gains from a JSON file: the best.json of 'tune' or a plain object name -> value "
+        "(they override the defaults and --c)",
     )
     sim.add_argument("--duration", type=float, default=5.0, help="simulated time [s] (default 5)")
     sim.add_argument("--dt", type=float, default=1e-3, help="control period [s] (sampled mode; default 1e-3)")
@@ -135,9 +147,28 @@ def build_parser() -> argparse.ArgumentParser:
         help="reproduce the paper's Table 1 (as examples/two_link.py)",
         description="Run the paper's three methods and print Table 1 beside the paper's values.",
     )
-    from fnftsm.paper import add_arguments
+    from fnftsm.paper_cli import add_table1_arguments
 
-    add_arguments(tab)
+    add_table1_arguments(tab)
+
+    from fnftsm.tuning.cli import add_compare_arguments, add_tune_arguments
+
+    add_tune_arguments(
+        sub.add_parser(
+            "tune",
+            help="tune one controller's gains on a robot with Optuna; writes best.json, trials.csv, figures",
+            description="Tune a controller's gains on a scenario (robust over sampled plants), then evaluate "
+            "the default and tuned gains on held-out seeds.",
+        )
+    )
+    add_compare_arguments(
+        sub.add_parser(
+            "compare",
+            help="tune every (robot, method) with the same budget and compare held out; writes compare.json/.md",
+            description="Tune every controller on every robot with the same budget and compare default and "
+            "tuned gains on held-out seeds.",
+        )
+    )
 
     rep = sub.add_parser(
         "replay",
@@ -169,22 +200,16 @@ def _reference(args: argparse.Namespace, robot: Any) -> Any:
 
 
 def _controller(args: argparse.Namespace, robot: Any) -> Any:
-    from fnftsm.control import ComputedTorque, MomentumObserver, boundary_layer_smc, method1, method2, method3
+    from fnftsm.control.registry import get_controller, load_params
 
+    spec = get_controller(args.method)
     dt = args.dt if args.mode == "sampled" else None
-    frac = {"scheme": args.scheme, "semantics": args.semantics, "allow_unstable": args.allow_unstable, "c": args.c}
-    if args.method == "method1":
-        return method1(robot, dt, **frac)
-    if args.method == "method3":
-        return method3(robot, dt, **frac)
-    if args.method == "method2":
-        return method2(robot, dt, c=args.c)
-    obs = MomentumObserver(robot.nv, args.c)
-    if args.method == "ctc_pd":
-        return ComputedTorque(robot, dt, observer=obs, allow_unstable=args.allow_unstable)
-    if args.method == "ctc_pid":
-        return ComputedTorque(robot, dt, ki=2000.0, observer=obs, allow_unstable=args.allow_unstable)
-    return boundary_layer_smc(robot, dt, observer=obs, allow_unstable=args.allow_unstable)
+    names = set(spec.parameters(args.scheme))
+    options = {"scheme": args.scheme, "semantics": args.semantics, "allow_unstable": args.allow_unstable, "c": args.c}
+    params = {k: v for k, v in options.items() if k in names}
+    if getattr(args, "params", None) is not None:
+        params.update(load_params(args.params, args.method))
+    return spec.build(robot, dt, **params)
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -258,9 +283,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "simulate":
             return cmd_simulate(args)
         if args.command == "table1":
-            from fnftsm.paper import reproduce
+            from fnftsm.paper_cli import run_table1_command
 
-            return reproduce(args)
+            return run_table1_command(args)
+        if args.command in {"tune", "compare"}:
+            from fnftsm.tuning.cli import run_compare, run_tune
+
+            return run_tune(args) if args.command == "tune" else run_compare(args)
         if args.command == "replay":
             from fnftsm.replay.cli import run_replay
 

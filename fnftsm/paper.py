@@ -2,7 +2,7 @@
 
 The paper's numbers in :data:`PAPER_TABLE1` are *targets to compare against*; every number
 fnftsm reports is computed by a simulation. Every assumption the paper leaves open is an
-argument of :func:`run_table1` and is reported with the table (numerics §5-§6):
+argument of :func:`run_table1` and is reported with the table (see docs/reproduction.md):
 
 - mode: continuous time (controller states integrated with the plant, as the paper's
   MATLAB/FOMCON run) or sampled data,
@@ -23,14 +23,14 @@ from typing import Any
 import numpy as np
 
 from fnftsm import metrics
-from fnftsm.control import method1, method2, method3
 from fnftsm.control.methods import FOMCON_BAND
-from fnftsm.disturbance import MeasurementNoise, SinusoidalDisturbance
+from fnftsm.control.registry import get_controller, resolve_name
+from fnftsm.disturbance import MeasurementNoise
 from fnftsm.dynamics import RobotModel, load_robot
 from fnftsm.errors import ParameterError
-from fnftsm.reference import PaperReference
 from fnftsm.result import Result
 from fnftsm.simulation import simulate
+from fnftsm.studies.case import Case
 
 #: Table 1 of the paper (targets, not outputs): per method, [joint 1, joint 2].
 PAPER_TABLE1: dict[str, dict[str, list[float]]] = {
@@ -48,35 +48,67 @@ INITIAL_STATE_READINGS: dict[str, tuple[list[float], list[float]]] = {
 }
 
 
-def paper_controller(
+def paper_params(
     name: str,
-    robot: RobotModel,
-    dt: float | None,
     *,
     c: float = 50.0,
     band: tuple[float, float] | None = None,
     oustaloup_order: int = 5,
     semantics: str = "rl",
     scheme: str = "oustaloup",
-    **kwargs: Any,
-) -> Any:
-    """One of the paper's three methods with the paper's gains and the given open choices."""
-    if name == "method2":
-        return method2(robot, dt, c=c, **kwargs)
-    factory = {"method1": method1, "method3": method3}.get(name)
-    if factory is None:
-        raise ParameterError(f"method {name!r} is unknown; the paper's methods are {', '.join(METHODS)}")
-    return factory(
-        robot,
-        dt,
-        c=c,
-        band=band,
-        surface_band=band,
-        oustaloup_order=oustaloup_order,
-        semantics=semantics,
-        scheme=scheme,
-        **kwargs,
-    )
+    controller_options: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Factory keywords of one of the paper's methods with the paper's gains and the given open choices."""
+    name = resolve_name(name)
+    if name not in METHODS:
+        raise ParameterError(f"method {name!r} is not one of the paper's methods {', '.join(METHODS)}")
+    params: dict[str, Any] = {"c": c}
+    if name != "method2":
+        params.update(oustaloup_order=oustaloup_order, semantics=semantics, scheme=scheme)
+        if band is not None:
+            params.update(band=list(band), surface_band=list(band))
+    params.update(_options_for(name, controller_options))
+    return params
+
+
+def paper_controller(name: str, robot: RobotModel, dt: float | None, **choices: Any) -> Any:
+    """One of the paper's methods with the paper's gains (see :func:`paper_params` for ``choices``)."""
+    return get_controller(name).build(robot, dt, **paper_params(name, **choices))
+
+
+def paper_case(controller: str = "method1", *, initial_state: str = "q1_dq1_q2_dq2", **overrides: Any) -> Case:
+    """The paper's case (section 4) as a :class:`~fnftsm.studies.Case`: the one place it is assembled.
+
+    The paper's arm, ``q_ref = (cos πt, sin πt)``, ``tau_d = 3 sin(2πt)`` [N m] on each joint, the
+    initial state of ``initial_state`` (:data:`INITIAL_STATE_READINGS`), T = 10 s, continuous time
+    (the paper's FOMCON run; pass ``mode="sampled", dt=1e-3`` for 1 kHz sampled data).
+
+    Args:
+        controller: any registered controller name.
+        initial_state: reading of the paper's "[q1 q2 q3 q4] = [0 3 1 0]".
+        **overrides: any other :class:`~fnftsm.studies.Case` field (``params``, ``duration``, ...).
+    """
+    if initial_state not in INITIAL_STATE_READINGS:
+        raise ParameterError(
+            f"initial_state = {initial_state!r} is unknown; readings: {', '.join(INITIAL_STATE_READINGS)}"
+        )
+    q0, v0 = INITIAL_STATE_READINGS[initial_state]
+    mode = overrides.get("mode", "continuous")
+    base: dict[str, Any] = {
+        "controller": controller,
+        "robot": "two_link",
+        "reference": {"type": "PaperReference"},
+        "disturbance": {"type": "sinusoidal", "amplitude": 3.0, "frequency": 1.0},
+        "q0": q0,
+        "v0": v0,
+        "duration": 10.0,
+        "mode": mode,
+        "dt": 1e-3 if mode == "sampled" else None,
+        "label": controller,
+    }
+    base.update(overrides)
+    base.setdefault("metric_t0", min(2.0, float(base["duration"])))
+    return Case(**base)
 
 
 def run_paper_case(
@@ -96,40 +128,47 @@ def run_paper_case(
     progress: bool = False,
     controller_options: dict[str, Any] | None = None,
 ) -> Result:
-    """Simulate one method on the paper's case and return the result.
+    """Simulate one method on the paper's case (:func:`paper_case`) and return the result.
 
     ``controller_options`` go to the method's factory (e.g. ``{"eps": 0.1}``, ``{"paper_literal": True}``,
     ``{"refined": True}``); for method 2 only its own parameters apply.
     """
-    if initial_state not in INITIAL_STATE_READINGS:
-        raise ParameterError(
-            f"initial_state = {initial_state!r} is unknown; readings: {', '.join(INITIAL_STATE_READINGS)}"
-        )
-    arm = load_robot("two_link") if robot is None else robot
-    q0, v0 = INITIAL_STATE_READINGS[initial_state]
-    ctrl = paper_controller(
+    from fnftsm.studies.worker import build_case
+
+    params = paper_params(
         name,
-        arm,
-        dt if mode == "sampled" else None,
         c=c,
         band=band,
         oustaloup_order=oustaloup_order,
         semantics=semantics,
-        **_options_for(name, controller_options),
+        controller_options=controller_options,
     )
-    return simulate(
-        arm,
-        ctrl,
-        PaperReference(),
-        duration=duration,
-        q0=q0,
-        v0=v0,
+    case = paper_case(
+        name,
+        initial_state=initial_state,
+        params=params,
         mode=mode,
-        disturbance=SinusoidalDisturbance(2, 3.0, 1.0),
+        dt=dt if mode == "sampled" else None,
+        duration=duration,
         torque_limit=torque_limit,
         noise=noise,
+    )
+    plant, ctrl, reference, disturbance = build_case(case)
+    if robot is not None:
+        plant, ctrl = robot, get_controller(case.controller).build(robot, case.dt, **case.params)
+    return simulate(
+        plant,
+        ctrl,
+        reference,
+        duration=case.duration,
+        q0=case.q0,
+        v0=case.v0,
+        mode=case.mode,
+        disturbance=disturbance,
+        torque_limit=case.torque_limit,
+        noise=case.noise,
         progress=progress,
-        metadata={"label": name, "paper_case": True, "initial_state_reading": initial_state},
+        metadata={"label": case.controller, "paper_case": True, "initial_state_reading": initial_state},
     )
 
 
@@ -298,45 +337,6 @@ def run_realistic(duration: float = 10.0, **kwargs: Any) -> tuple[dict[str, Any]
     return run_table1(mode="sampled", duration=duration, dt=1e-3, torque_limit="urdf", **kwargs)
 
 
-def save_outputs(
-    out: Any, table: dict[str, Any], results: dict[str, Result], realistic: dict[str, Any] | None = None
-) -> list[str]:
-    """Write ``table1.json``, ``table1.md``, ``fig2_tracking.png`` ... ``fig5_disturbance.png`` and the runs.
-
-    Returns:
-        The names of the files written in ``out``.
-    """
-    import json
-    from pathlib import Path
-
-    from fnftsm import plotting
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    written = ["table1.json", "table1.md"]
-    (out / "table1.json").write_text(json.dumps(table, indent=2))
-    md = format_table1(table, "Table 1 (paper case)")
-    if realistic is not None:
-        md += "\n\n" + format_table1(realistic, "Realistic: 1 kHz, |tau| <= 800/400 N m, noise")
-        (out / "table1_realistic.json").write_text(json.dumps(realistic, indent=2))
-        written.append("table1_realistic.json")
-    (out / "table1.md").write_text(md + "\n")
-    for name, r in results.items():
-        r.save(out / f"{name}.npz")
-        written.append(f"{name}.npz")
-    labelled = {name.replace("method", "method "): r for name, r in results.items()}
-    for fname, fig in (
-        ("fig2_tracking.png", plotting.plot_tracking(labelled)),
-        ("fig3_error.png", plotting.plot_error(labelled)),
-        ("fig4_control.png", plotting.plot_control(results["method1"])),
-        ("fig5_disturbance.png", plotting.plot_disturbance(results["method1"])),
-    ):
-        fig.savefig(out / fname, dpi=120)
-        plotting.close(fig)
-        written.append(fname)
-    return written
-
-
 def report(table: dict[str, Any], realistic: dict[str, Any] | None = None) -> str:
     """The text the example and ``python -m fnftsm table1`` print: tables, assumptions, ranking."""
     lines = [format_table1(table, "Table 1 (paper case)"), "", "Assumptions (the paper leaves these open):"]
@@ -358,68 +358,3 @@ def report(table: dict[str, Any], realistic: dict[str, Any] | None = None) -> st
             "  sets the floor under the RMSE.",
         ]
     return "\n".join(lines)
-
-
-def add_arguments(parser: Any) -> Any:
-    """Add the options of the paper reproduction (``examples/two_link.py``, ``python -m fnftsm table1``)."""
-    import argparse
-    import sys
-    from pathlib import Path
-
-    parser.add_argument("--out", type=Path, default=None, help="directory for table1.json/.md, figures and runs")
-    parser.add_argument(
-        "--mode",
-        choices=["continuous", "sampled"],
-        default="continuous",
-        help="continuous: controller states integrated with the plant, as the paper's FOMCON run "
-        "(default); sampled: zero-order hold at --dt",
-    )
-    parser.add_argument("--duration", type=float, default=10.0, help="simulated time T [s] (the paper gives none)")
-    parser.add_argument("--dt", type=float, default=1e-3, help="control period [s] in sampled mode")
-    parser.add_argument("--c", type=float, default=50.0, help="observer gain c [1/s] (the paper gives none)")
-    parser.add_argument(
-        "--semantics",
-        choices=["rl", "caputo"],
-        default="rl",
-        help="fractional initial-value semantics (default rl, as FOMCON's filters at rest)",
-    )
-    parser.add_argument(
-        "--initial-state",
-        choices=sorted(INITIAL_STATE_READINGS),
-        default="q1_dq1_q2_dq2",
-        help="reading of the paper's [q1 q2 q3 q4] = [0 3 1 0]",
-    )
-    parser.add_argument("--quick", action="store_true", help="a 3 s run for CI (the ranking is still checked)")
-    parser.add_argument("--no-realistic", action="store_true", help="skip the realistic-conditions table")
-    parser.add_argument("--replay", type=Path, default=None, help="write a Meshcat HTML replay of the three methods")
-    parser.add_argument(
-        "--progress",
-        action=argparse.BooleanOptionalAction,
-        default=sys.stderr.isatty(),
-        help="show progress of each run (default: when run in a terminal)",
-    )
-    return parser
-
-
-def reproduce(args: Any) -> int:
-    """Run Table 1 (and the realistic table), print the report, write outputs and a replay.
-
-    Returns:
-        0 when the ranking method 1 < method 3 < method 2 holds on every row, else 1.
-    """
-    import time
-
-    t_start = time.perf_counter()
-    duration = 3.0 if args.quick else args.duration
-    choices = {"c": args.c, "semantics": args.semantics, "initial_state": args.initial_state}
-    table, results = run_table1(mode=args.mode, duration=duration, dt=args.dt, progress=args.progress, **choices)
-    realistic = None if args.no_realistic else run_realistic(duration, progress=args.progress, **choices)[0]
-    print(report(table, realistic))
-    if args.out is not None:
-        print(f"\nwrote {', '.join(save_outputs(args.out, table, results, realistic))} in {args.out}")
-    if args.replay is not None:
-        from fnftsm.replay import record_replay
-
-        print(f"wrote replay {record_replay(list(results.values()), args.replay, labels=list(results))}")
-    print(f"done in {time.perf_counter() - t_start:.1f} s")
-    return 0 if all(ranking_holds(table).values()) else 1

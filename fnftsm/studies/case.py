@@ -9,28 +9,24 @@ from __future__ import annotations
 
 import inspect
 import math
+import os
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
-from fnftsm.control import ComputedTorque, boundary_layer_smc, method1, method2, method3
 from fnftsm.control.controller import Controller
+from fnftsm.control.registry import CONTROLLER_SPECS, controller_names, get_controller, load_params, resolve_name
 from fnftsm.disturbance import ConstantDisturbance, Disturbance, MeasurementNoise, SinusoidalDisturbance
 from fnftsm.dynamics import Payload, RandomPerturbation, perturb
 from fnftsm.errors import ParameterError
-from fnftsm.fractional.factory import SCHEMES
 from fnftsm.reference import ConstantReference, PaperReference, QuinticReference, Reference, SinusoidReference
 from fnftsm.simulation import simulate
 
 __all__ = ["CONTROLLERS", "DISTURBANCES", "REFERENCES", "Case", "controller_parameters", "jsonable"]
 
-#: Controller name -> factory ``f(robot, dt, **params)``.
+#: Controller name or alias -> factory ``f(robot, dt, **params)``, from :mod:`fnftsm.control.registry`.
 CONTROLLERS: dict[str, Callable[..., Controller]] = {
-    "method1": method1,
-    "method2": method2,
-    "method3": method3,
-    "computed_torque": ComputedTorque,
-    "boundary_layer_smc": boundary_layer_smc,
+    n: CONTROLLER_SPECS[resolve_name(n)].factory for n in controller_names(aliases=True)
 }
 
 #: Reference ``type`` -> class; the other keys of the description are its constructor's arguments
@@ -84,26 +80,16 @@ def controller_parameters(controller: str, scheme: str = "oustaloup") -> list[st
     """Names of the parameters a controller factory accepts (besides ``robot`` and ``dt``).
 
     Args:
-        controller: a name in :data:`CONTROLLERS`.
+        controller: a controller name or alias of :mod:`fnftsm.control.registry`.
         scheme: the fractional scheme in effect; methods 1 and 3 also accept its options.
 
     Returns:
         The sorted names.
 
     Raises:
-        ParameterError: the controller name is unknown.
+        ParameterError: the controller name is unknown (the valid ones are listed).
     """
-    if controller not in CONTROLLERS:
-        raise ParameterError(f"controller {controller!r} is unknown; valid controllers: {', '.join(CONTROLLERS)}")
-    sig = inspect.signature(CONTROLLERS[controller])
-    names = {p for p, par in sig.parameters.items() if par.kind == par.KEYWORD_ONLY}
-    if controller in {"method1", "method3"}:
-        names |= set(inspect.signature(method1).parameters) - {"robot", "dt", "scheme_options"}
-        # method1 sets band, N and refined of its Oustaloup operators itself (from band, oustaloup_order, refined).
-        names |= (set(SCHEMES[scheme][1]) - {"band", "N", "refined"}) if scheme in SCHEMES else set()
-        if controller == "method3":
-            names.discard("k3")  # eq. (33) has no k3 s term
-    return sorted(names)
+    return get_controller(controller).parameters(scheme)
 
 
 @dataclass(frozen=True)
@@ -111,8 +97,9 @@ class Case:
     """One closed-loop run, described by names and numbers only (picklable, JSON round trip).
 
     Args:
-        controller: controller name, a key of :data:`CONTROLLERS`.
-        params: keyword arguments of the controller factory (gains, scheme, ...).
+        controller: controller name or alias (:mod:`fnftsm.control.registry`); stored as the canonical name.
+        params: keyword arguments of the controller factory (gains, scheme, ...), or the path of a JSON
+            file holding them (a ``best.json`` of ``python -m fnftsm tune`` or a plain object).
         robot: robot name or URDF path, as for :func:`fnftsm.load_robot`.
         lock: joints to lock (a list of names or a mapping name -> coordinate [rad or m]), or None.
         gravity: gravity for :func:`fnftsm.load_robot` [m/s^2], or None (the model's).
@@ -164,10 +151,9 @@ class Case:
         def put(name: str, value: Any) -> None:
             object.__setattr__(self, name, value)
 
-        if self.controller not in CONTROLLERS:
-            raise ParameterError(
-                f"controller {self.controller!r} is unknown; valid controllers: {', '.join(CONTROLLERS)}"
-            )
+        put("controller", resolve_name(self.controller))
+        if isinstance(self.params, str | os.PathLike):
+            put("params", load_params(self.params, self.controller))
         if not isinstance(self.params, Mapping):
             raise ParameterError(f"params = {self.params!r} must be a mapping of controller keyword arguments")
         # Tuples and numpy values become lists, so that a JSON round trip gives an equal case.
@@ -242,7 +228,7 @@ class Case:
 
     @classmethod
     def paper(cls, controller: str = "method1", **overrides: Any) -> Case:
-        """The paper's case (section 4) at 1 kHz sampled data, for one controller.
+        """The paper's case (section 4) at 1 kHz sampled data, for one controller: :func:`fnftsm.paper.paper_case`.
 
         The paper's arm, ``q_ref = (cos πt, sin πt)``, ``tau_d = 3 sin(2πt)`` [N m] on each joint,
         the initial state read as ``q0 = (0, 1)`` [rad], ``v0 = (3, 0)`` [rad/s] (fnftsm.paper's
@@ -252,23 +238,9 @@ class Case:
             controller: controller name (default ``"method1"``).
             **overrides: any other :class:`Case` field.
         """
-        from fnftsm.paper import INITIAL_STATE_READINGS
+        from fnftsm.paper import paper_case
 
-        q0, v0 = INITIAL_STATE_READINGS["q1_dq1_q2_dq2"]
-        base: dict[str, Any] = {
-            "controller": controller,
-            "robot": "two_link",
-            "reference": {"type": "PaperReference"},
-            "disturbance": {"type": "sinusoidal", "amplitude": 3.0, "frequency": 1.0},
-            "q0": q0,
-            "v0": v0,
-            "duration": 10.0,
-            "dt": 1e-3,
-            "mode": "sampled",
-            "label": controller,
-        }
-        base.update(overrides)
-        return cls(**base)
+        return paper_case(controller, **{"mode": "sampled", "dt": 1e-3, **overrides})
 
     def with_params(self, **params: Any) -> Case:
         """A copy with these controller parameters added or replaced."""

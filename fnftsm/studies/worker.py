@@ -18,12 +18,13 @@ from typing import Any
 
 from fnftsm import metrics
 from fnftsm.control.controller import Controller
+from fnftsm.control.registry import get_controller
 from fnftsm.disturbance import Disturbance
 from fnftsm.dynamics import RobotModel, load_robot, perturb
 from fnftsm.errors import ParameterError, SimulationDiverged
 from fnftsm.reference import Reference
 from fnftsm.simulation import simulate
-from fnftsm.studies.case import CONTROLLERS, DISTURBANCES, REFERENCES, Case, controller_parameters, jsonable
+from fnftsm.studies.case import DISTURBANCES, REFERENCES, Case, jsonable
 
 __all__ = ["build_case", "nominal_robot", "run_case"]
 
@@ -60,14 +61,7 @@ def build_case(case: Case) -> tuple[RobotModel, Controller, Reference, Disturban
     """
     nominal = nominal_robot(case)
     plant = perturb(nominal, **case.perturbation) if case.perturbation else nominal.copy()
-    valid = controller_parameters(case.controller, case.params.get("scheme", "oustaloup"))
-    unknown = sorted(set(case.params) - set(valid))
-    if unknown:
-        raise ParameterError(
-            f"unknown parameter(s) {', '.join(unknown)} for controller {case.controller!r}; "
-            f"valid parameters: {', '.join(valid)}"
-        )
-    controller = CONTROLLERS[case.controller](nominal, case.dt, **case.params)
+    controller = get_controller(case.controller).build(nominal, case.dt, **case.params)  # checks the names
     ref_args = {k: v for k, v in case.reference.items() if k != "type"}
     reference = REFERENCES[case.reference["type"]](**ref_args)
     if reference.nv != nominal.nv:

@@ -1,0 +1,565 @@
+"""One registry of controller names: factory, aliases, tunable parameter space, default gains.
+
+Every part of fnftsm that takes a controller by name (the CLI's ``--method``, :class:`fnftsm.studies.Case`,
+:mod:`fnftsm.paper`, ``python -m fnftsm tune``) resolves it here::
+
+    from fnftsm.control.registry import get_controller
+    spec = get_controller("ctc")            # an alias of "ctc_pd"
+    ctrl = spec.build(robot, 1e-3, kp=900.0)
+    space = spec.space.narrowed(kp=(100.0, 2000.0)).extended(Param("ki", 1.0, 100.0, log=True))
+
+Each entry declares the parameters a tuner may vary: a range (linear or logarithmic, real or
+integer) or a categorical choice, e.g. the odd pair ``p/q`` of eq. (12) as one of the pairs with
+``1 < q/p < 2``. Every sampled gain is the same on all joints (a scalar), which keeps the space's
+size independent of the robot.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from numpy.typing import ArrayLike
+
+from fnftsm.control.baselines import ComputedTorque, boundary_layer_smc
+from fnftsm.control.controller import Controller
+from fnftsm.control.methods import make_observer, method1, method2, method3
+from fnftsm.dynamics import RobotModel
+from fnftsm.errors import ParameterError
+
+__all__ = [
+    "CONTROLLER_SPECS",
+    "ROBOT_DEFAULTS",
+    "ControllerSpec",
+    "Param",
+    "ParameterSpace",
+    "bl_smc",
+    "controller_names",
+    "ctc_pd",
+    "ctc_pid",
+    "describe",
+    "get_controller",
+    "load_params",
+    "register",
+    "resolve_name",
+    "split_pq",
+]
+
+
+# --- baselines with an observer chosen by name (so that a Case stays names and numbers) -----------------
+
+
+def ctc_pd(
+    robot: RobotModel,
+    dt: float | None = None,
+    *,
+    kp: ArrayLike = 400.0,
+    kd: ArrayLike = 40.0,
+    c: ArrayLike = 50.0,
+    observer: str = "momentum",
+    torque_limit: ArrayLike | None = None,
+    allow_unstable: bool = False,
+    name: str = "ctc_pd",
+) -> ComputedTorque:
+    """Computed-torque PD with the paper's disturbance observer (eq. 18, momentum form, gain ``c`` [1/s]).
+
+    Args:
+        robot: nominal model.
+        dt: control period [s] or None (continuous time).
+        kp: proportional gain [1/s^2].
+        kd: derivative gain [1/s].
+        c: observer gain [1/s].
+        observer: ``"momentum"``, ``"inverse_inertia"`` or ``"none"``.
+        torque_limit: effort limit [N m] or None.
+        allow_unstable: run even if dt * kd >= 2.
+        name: display name.
+    """
+    obs = make_observer(observer, robot.nv, c)
+    return ComputedTorque(
+        robot, dt, kp=kp, kd=kd, observer=obs, torque_limit=torque_limit, allow_unstable=allow_unstable, name=name
+    )
+
+
+def ctc_pid(
+    robot: RobotModel,
+    dt: float | None = None,
+    *,
+    kp: ArrayLike = 400.0,
+    kd: ArrayLike = 40.0,
+    ki: ArrayLike = 2000.0,
+    c: ArrayLike = 50.0,
+    observer: str = "momentum",
+    torque_limit: ArrayLike | None = None,
+    allow_unstable: bool = False,
+    name: str = "ctc_pid",
+) -> ComputedTorque:
+    """Computed-torque PID with the paper's disturbance observer; ``ki`` [1/s^3], the rest as :func:`ctc_pd`."""
+    obs = make_observer(observer, robot.nv, c)
+    return ComputedTorque(
+        robot,
+        dt,
+        kp=kp,
+        kd=kd,
+        ki=ki,
+        observer=obs,
+        torque_limit=torque_limit,
+        allow_unstable=allow_unstable,
+        name=name,
+    )
+
+
+def bl_smc(
+    robot: RobotModel,
+    dt: float | None = None,
+    *,
+    lam: ArrayLike = 20.0,
+    k: ArrayLike = 5.0,
+    phi: ArrayLike = 0.05,
+    eta: ArrayLike = 20.0,
+    c: ArrayLike = 50.0,
+    observer: str = "momentum",
+    torque_limit: ArrayLike | None = None,
+    allow_unstable: bool = False,
+) -> Controller:
+    """Boundary-layer SMC (:func:`fnftsm.control.boundary_layer_smc`) with the observer of eq. (18).
+
+    Args:
+        robot: nominal model.
+        dt: control period [s] or None.
+        lam: surface slope [1/s].
+        k: switching gain [rad/s^2].
+        phi: boundary-layer width [rad/s].
+        eta: linear reaching gain [1/s].
+        c: observer gain [1/s].
+        observer: ``"momentum"``, ``"inverse_inertia"`` or ``"none"``.
+        torque_limit: effort limit [N m] or None.
+        allow_unstable: run a configuration that fails the sampled-data check.
+    """
+    obs = make_observer(observer, robot.nv, c)
+    return boundary_layer_smc(
+        robot,
+        dt,
+        lam=lam,
+        k=k,
+        phi=phi,
+        eta=eta,
+        observer=obs,
+        torque_limit=torque_limit,
+        allow_unstable=allow_unstable,
+    )
+
+
+# --- parameter spaces -------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Param:
+    """One tunable parameter: a range ``[low, high]`` (log or linear, real or integer) or a choice.
+
+    Args:
+        name: the name in the space (a factory keyword, or a name that :attr:`expand` maps to keywords).
+        low: lower bound (ranges).
+        high: upper bound (ranges), > low.
+        log: sample the range on a logarithmic scale (needs low > 0).
+        integer: integer values.
+        choices: the values of a categorical parameter (str, int, float or bool), instead of a range.
+        expand: turns a value into factory keywords (e.g. ``"3/5"`` -> ``{"p": 3, "q": 5}``); default
+            ``{name: value}``.
+    """
+
+    name: str
+    low: float | None = None
+    high: float | None = None
+    log: bool = False
+    integer: bool = False
+    choices: tuple[Any, ...] | None = None
+    expand: Callable[[Any], dict[str, Any]] | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.choices is not None:
+            if self.low is not None or self.high is not None:
+                raise ParameterError(f"parameter {self.name!r}: give either choices or low/high, not both")
+            if len(self.choices) == 0:
+                raise ParameterError(f"parameter {self.name!r}: choices must not be empty")
+            object.__setattr__(self, "choices", tuple(self.choices))
+            return
+        if self.low is None or self.high is None:
+            raise ParameterError(f"parameter {self.name!r} needs low and high (a range) or choices")
+        low, high = float(self.low), float(self.high)
+        if not (math.isfinite(low) and math.isfinite(high) and low < high):
+            raise ParameterError(f"parameter {self.name!r}: range [{low!r}, {high!r}] must be finite with low < high")
+        if self.log and low <= 0:
+            raise ParameterError(f"parameter {self.name!r}: a log range needs low > 0 (got low = {low!r})")
+        object.__setattr__(self, "low", low)
+        object.__setattr__(self, "high", high)
+
+    def contains(self, value: Any) -> bool:
+        """Whether ``value`` lies in this parameter's range or choices."""
+        if self.choices is not None:
+            return value in self.choices
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            return False
+        assert self.low is not None and self.high is not None  # set by __post_init__ for ranges
+        if self.integer and x != int(x):
+            return False
+        return self.low <= x <= self.high
+
+    def suggest(self, trial: Any) -> Any:
+        """Draw a value from an Optuna trial."""
+        if self.choices is not None:
+            return trial.suggest_categorical(self.name, list(self.choices))
+        if self.integer:
+            return trial.suggest_int(self.name, int(self.low or 0), int(self.high or 0), log=self.log)
+        return trial.suggest_float(self.name, self.low, self.high, log=self.log)
+
+    def kwargs(self, value: Any) -> dict[str, Any]:
+        """The factory keywords for ``value``."""
+        return self.expand(value) if self.expand is not None else {self.name: value}
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-friendly description (what a study stores to recognise its space)."""
+        if self.choices is not None:
+            return {"name": self.name, "choices": list(self.choices)}
+        return {"name": self.name, "low": self.low, "high": self.high, "log": self.log, "integer": self.integer}
+
+
+@dataclass(frozen=True)
+class ParameterSpace:
+    """An ordered set of :class:`Param`; narrow it, extend it, draw from it, check values against it."""
+
+    params: tuple[Param, ...] = ()
+
+    def __post_init__(self) -> None:
+        names = [p.name for p in self.params]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ParameterError(f"parameter space has duplicate name(s) {', '.join(dup)}")
+
+    @property
+    def names(self) -> list[str]:
+        """Parameter names, in order."""
+        return [p.name for p in self.params]
+
+    def __getitem__(self, name: str) -> Param:
+        for p in self.params:
+            if p.name == name:
+                return p
+        raise ParameterError(f"parameter {name!r} is not in the space; its parameters: {', '.join(self.names)}")
+
+    def narrowed(self, **bounds: Any) -> ParameterSpace:
+        """A copy with some ranges or choices replaced: ``narrowed(kp=(100, 900), pq=["3/5"])``.
+
+        A range must lie inside the current one and a choice list must be a subset of the current
+        choices (use :meth:`extended` to widen). A single number fixes the parameter (a one-value choice).
+        """
+        out = list(self.params)
+        for name, value in bounds.items():
+            cur = self[name]
+            idx = out.index(cur)
+            if (
+                cur.choices is not None
+                or not isinstance(value, tuple | list)
+                or len(value) != 2
+                or isinstance(value[0], str)
+            ):
+                vals = tuple(value) if isinstance(value, tuple | list) else (value,)
+                bad = [v for v in vals if not cur.contains(v)]
+                if bad:
+                    raise ParameterError(f"{name} = {bad!r} is outside the space's {cur.to_dict()}")
+                out[idx] = Param(name, choices=vals, expand=cur.expand)
+                continue
+            low, high = float(value[0]), float(value[1])
+            assert cur.low is not None and cur.high is not None
+            if not (cur.low <= low < high <= cur.high):
+                raise ParameterError(
+                    f"narrowing {name} to [{low!r}, {high!r}] must stay inside its range [{cur.low!r}, {cur.high!r}] "
+                    "with low < high; use extended() to widen a range"
+                )
+            out[idx] = replace(cur, low=low, high=high)
+        return ParameterSpace(tuple(out))
+
+    def extended(self, *params: Param) -> ParameterSpace:
+        """A copy with parameters added, or replaced when the name exists (this may widen a range)."""
+        out = list(self.params)
+        for p in params:
+            names = [q.name for q in out]
+            if p.name in names:
+                out[names.index(p.name)] = p
+            else:
+                out.append(p)
+        return ParameterSpace(tuple(out))
+
+    def without(self, *names: str) -> ParameterSpace:
+        """A copy without these parameters (they keep the factory's defaults)."""
+        for n in names:
+            self[n]
+        return ParameterSpace(tuple(p for p in self.params if p.name not in names))
+
+    def suggest(self, trial: Any) -> dict[str, Any]:
+        """Draw every parameter from an Optuna trial: ``{name: value}`` in space names."""
+        return {p.name: p.suggest(trial) for p in self.params}
+
+    def kwargs(self, values: Mapping[str, Any]) -> dict[str, Any]:
+        """Factory keywords for a point given in space names (``pq`` -> ``p``, ``q``)."""
+        out: dict[str, Any] = {}
+        for name, value in values.items():
+            out.update(self[name].kwargs(value))
+        return out
+
+    def check(self, values: Mapping[str, Any]) -> None:
+        """Raise :class:`ParameterError` naming any value that is unknown to the space or outside it."""
+        for name, value in values.items():
+            p = self[name]
+            if not p.contains(value):
+                raise ParameterError(f"{name} = {value!r} is outside its space {p.to_dict()}")
+
+    def to_dict(self) -> list[dict[str, Any]]:
+        """JSON-friendly description."""
+        return [p.to_dict() for p in self.params]
+
+
+def _odd_pairs(max_odd: int = 15) -> tuple[str, ...]:
+    """The pairs ``"p/q"`` of positive odd integers with 1 < q/p < 2 and q <= max_odd (eq. 12)."""
+    odds = range(1, max_odd + 1, 2)
+    return tuple(f"{p}/{q}" for p in odds for q in odds if 1 < q / p < 2)
+
+
+def split_pq(value: Any) -> dict[str, Any]:
+    """``"3/5"`` -> ``{"p": 3, "q": 5}``: the odd pair of the terminal term of eq. (12)."""
+    try:
+        p, q = (int(x) for x in str(value).split("/"))
+    except ValueError as exc:
+        raise ParameterError(f"pq = {value!r} must be written 'p/q' with odd integers, e.g. '3/5'") from exc
+    return {"p": p, "q": q}
+
+
+_C = Param("c", 5.0, 500.0, log=True)  # observer gain [1/s]
+_REACHING = (
+    Param("k1", 1.0, 300.0, log=True),
+    Param("k2", 1.0, 1000.0, log=True),
+    Param("k3", 0.1, 100.0, log=True),
+    Param("eps", 0.01, 10.0, log=True),
+)
+_FRACTIONAL = (
+    Param("a", 5.0, 300.0, log=True),
+    Param("b", 0.5, 50.0, log=True),
+    Param("pq", choices=_odd_pairs(), expand=split_pq),
+    Param("alpha", 0.05, 0.6),
+)
+
+
+# --- the registry -----------------------------------------------------------------------------------------
+
+
+def _no_robot_defaults(robot: RobotModel, method: str, dt: float | None) -> dict[str, Any]:
+    return {}
+
+
+#: Hook for robot-derived default gains, ``f(robot, method, dt) -> {factory keyword: value}``. It returns
+#: ``{}`` here (every factory's own defaults, the paper's gains); ``fnftsm.control.defaults.default_params``
+#: plugs in by assigning it: ``ROBOT_DEFAULTS = default_params``.
+ROBOT_DEFAULTS: Callable[[RobotModel, str, float | None], dict[str, Any]] = _no_robot_defaults
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A registered controller: its name, aliases, factory ``f(robot, dt, **params)`` and parameter space.
+
+    Args:
+        name: the canonical name (what results record).
+        factory: builds the controller.
+        space: the parameters a tuner varies (in space names, see :meth:`ParameterSpace.kwargs`).
+        aliases: other accepted names.
+        description: one line for ``--help`` and the docs.
+    """
+
+    name: str
+    factory: Callable[..., Controller]
+    space: ParameterSpace
+    aliases: tuple[str, ...] = ()
+    description: str = ""
+
+    def parameters(self, scheme: str = "oustaloup") -> list[str]:
+        """Names of the keyword arguments the factory accepts (besides ``robot`` and ``dt``)."""
+        import inspect
+
+        from fnftsm.fractional.factory import SCHEMES
+
+        sig = inspect.signature(self.factory)
+        names = {p for p, par in sig.parameters.items() if par.kind == par.KEYWORD_ONLY}
+        if self.name in {"method1", "method3"}:
+            names |= set(inspect.signature(method1).parameters) - {"robot", "dt", "scheme_options"}
+            # method1 sets band, N and refined of its Oustaloup operators itself.
+            names |= (set(SCHEMES[scheme][1]) - {"band", "N", "refined"}) if scheme in SCHEMES else set()
+            if self.name == "method3":
+                names.discard("k3")  # eq. (33) has no k3 s term
+        return sorted(names)
+
+    def defaults(self, robot: RobotModel, dt: float | None) -> dict[str, Any]:
+        """Default factory keywords for this robot (empty: the factory's own defaults); see ROBOT_DEFAULTS."""
+        return dict(ROBOT_DEFAULTS(robot, self.name, dt))
+
+    def check_params(self, params: Mapping[str, Any]) -> None:
+        """Raise :class:`ParameterError` naming any keyword the factory does not accept."""
+        valid = self.parameters(params.get("scheme", "oustaloup"))
+        unknown = sorted(set(params) - set(valid))
+        if unknown:
+            raise ParameterError(
+                f"unknown parameter(s) {', '.join(unknown)} for controller {self.name!r}; "
+                f"valid parameters: {', '.join(valid)}"
+            )
+
+    def build(self, robot: RobotModel, dt: float | None, **params: Any) -> Controller:
+        """The controller with the robot's defaults overridden by ``params`` (factory keywords)."""
+        self.check_params(params)
+        return self.factory(robot, dt, **{**self.defaults(robot, dt), **params})
+
+
+CONTROLLER_SPECS: dict[str, ControllerSpec] = {}
+_ALIASES: dict[str, str] = {}
+
+
+def register(spec: ControllerSpec) -> ControllerSpec:
+    """Add a controller (or replace one of the same name); its aliases must not name another controller."""
+    for alias in (spec.name, *spec.aliases):
+        owner = _ALIASES.get(alias)
+        if owner is not None and owner != spec.name:
+            raise ParameterError(f"controller name {alias!r} is already taken by {owner!r}")
+    CONTROLLER_SPECS[spec.name] = spec
+    for alias in (spec.name, *spec.aliases):
+        _ALIASES[alias] = spec.name
+    return spec
+
+
+def controller_names(*, aliases: bool = False) -> list[str]:
+    """Canonical controller names (and, with ``aliases=True``, every accepted name)."""
+    return list(_ALIASES) if aliases else list(CONTROLLER_SPECS)
+
+
+def resolve_name(name: str) -> str:
+    """The canonical name of ``name`` (an alias or the name itself); unknown names list the valid ones."""
+    try:
+        return _ALIASES[name]
+    except (KeyError, TypeError):
+        valid = ", ".join(
+            f"{n} (alias {', '.join(s.aliases)})" if s.aliases else n for n, s in CONTROLLER_SPECS.items()
+        )
+        raise ParameterError(f"controller {name!r} is unknown; valid controllers: {valid}") from None
+
+
+def get_controller(name: str) -> ControllerSpec:
+    """The :class:`ControllerSpec` registered under ``name`` or one of its aliases."""
+    return CONTROLLER_SPECS[resolve_name(name)]
+
+
+for _spec in (
+    ControllerSpec(
+        "method1",
+        method1,
+        ParameterSpace((*_FRACTIONAL, *_REACHING, _C)),
+        description="the paper's method 1, eq. (31): fractional NFTSM + super-twisting + NDO",
+    ),
+    ControllerSpec(
+        "method2",
+        method2,
+        ParameterSpace(
+            (Param("lam", 0.1, 50.0, log=True), Param("gamma", 1.05, 1.95), *_REACHING, _C),
+        ),
+        description="the paper's method 2, eq. (32): integer-order NFTSM + super-twisting + NDO",
+    ),
+    ControllerSpec(
+        "method3",
+        method3,
+        ParameterSpace((*_FRACTIONAL, *(p for p in _REACHING if p.name != "k3"), _C)),
+        description="the paper's method 3, eq. (33): method 1 without the k3 s term",
+    ),
+    ControllerSpec(
+        "ctc_pd",
+        ctc_pd,
+        ParameterSpace((Param("kp", 10.0, 1e5, log=True), Param("kd", 1.0, 1000.0, log=True), _C)),
+        aliases=("ctc", "computed_torque"),
+        description="computed-torque PD with the NDO",
+    ),
+    ControllerSpec(
+        "ctc_pid",
+        ctc_pid,
+        ParameterSpace(
+            (
+                Param("kp", 10.0, 1e5, log=True),
+                Param("kd", 1.0, 1000.0, log=True),
+                Param("ki", 1.0, 1e5, log=True),
+                _C,
+            )
+        ),
+        description="computed-torque PID with the NDO",
+    ),
+    ControllerSpec(
+        "bl_smc",
+        bl_smc,
+        ParameterSpace(
+            (
+                Param("lam", 1.0, 200.0, log=True),
+                Param("k", 0.1, 100.0, log=True),
+                Param("phi", 1e-3, 1.0, log=True),
+                Param("eta", 1.0, 500.0, log=True),
+                _C,
+            )
+        ),
+        aliases=("boundary_layer_smc",),
+        description="boundary-layer sliding mode control (Slotine) with the NDO",
+    ),
+):
+    register(_spec)
+
+
+def describe(names: Iterable[str] | None = None) -> str:
+    """One line per controller: name, aliases, description (for ``--help`` and the docs)."""
+    lines = []
+    for n in names or CONTROLLER_SPECS:
+        s = get_controller(n)
+        alias = f" (alias {', '.join(s.aliases)})" if s.aliases else ""
+        lines.append(f"{s.name}{alias}: {s.description}")
+    return "\n".join(lines)
+
+
+def load_params(source: Any, method: str | None = None) -> dict[str, Any]:
+    """Controller parameters from a mapping or a JSON file: a ``best.json`` of ``tune`` or a plain object.
+
+    Args:
+        source: a mapping, or the path of a JSON file. A ``best.json`` (keys ``method`` and ``params``)
+            gives its ``params``; any other object is taken as the parameters themselves.
+        method: the controller they are for; a ``best.json`` written for another one is refused.
+
+    Returns:
+        The factory keywords.
+
+    Raises:
+        ParameterError: the file cannot be read or parsed, is not an object, or was tuned for another method.
+    """
+    import json
+    import os
+
+    if isinstance(source, str | os.PathLike):
+        try:
+            with open(source, encoding="utf-8") as fh:
+                data = json.load(fh)
+        except (OSError, ValueError) as exc:
+            raise ParameterError(f"cannot read parameters from {str(source)!r}: {exc}") from exc
+    else:
+        data = source
+    if not isinstance(data, Mapping):
+        raise ParameterError(f"parameters {data!r} must be a JSON object name -> value (or a best.json of tune)")
+    if "params" in data and "method" in data:
+        if method is not None and resolve_name(str(data["method"])) != resolve_name(method):
+            raise ParameterError(
+                f"{source!r} holds parameters tuned for {data['method']!r}, not {method!r}; "
+                f"pass --method {data['method']} or another file"
+            )
+        data = data["params"]
+        if not isinstance(data, Mapping):
+            raise ParameterError(f"'params' of {source!r} must be an object name -> value")
+    return {str(k): v for k, v in data.items()}

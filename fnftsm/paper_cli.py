@@ -1,0 +1,117 @@
+"""``python -m fnftsm table1`` and ``examples/two_link.py``: options, printing and files of the paper reproduction.
+
+The computation is :mod:`fnftsm.paper` (``run_table1``, ``run_realistic``, ``report``); this module only
+parses arguments, prints the report and writes ``table1.json``, ``table1.md``, Figures 2-5 and the runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from fnftsm._io import atomic_path, atomic_write, atomic_write_json, check_writable
+from fnftsm.paper import INITIAL_STATE_READINGS, format_table1, ranking_holds, report, run_realistic, run_table1
+from fnftsm.result import Result
+
+__all__ = ["add_table1_arguments", "run_table1_command", "save_table1_outputs"]
+
+
+def save_table1_outputs(
+    out: Any, table: dict[str, Any], results: dict[str, Result], realistic: dict[str, Any] | None = None
+) -> list[str]:
+    """Write ``table1.json``, ``table1.md``, ``fig2_tracking.png`` ... ``fig5_disturbance.png`` and the runs.
+
+    Returns:
+        The names of the files written in ``out``.
+    """
+    from fnftsm import plotting
+
+    out = check_writable(out)
+    written = ["table1.json", "table1.md"]
+    atomic_write_json(out / "table1.json", table)
+    md = format_table1(table, "Table 1 (paper case)")
+    if realistic is not None:
+        md += "\n\n" + format_table1(realistic, "Realistic: 1 kHz, |tau| <= 800/400 N m, noise")
+        atomic_write_json(out / "table1_realistic.json", realistic)
+        written.append("table1_realistic.json")
+    atomic_write(out / "table1.md", md + "\n")
+    for name, r in results.items():
+        r.save(out / f"{name}.npz")
+        written.append(f"{name}.npz")
+    labelled = {name.replace("method", "method "): r for name, r in results.items()}
+    for fname, fig in (
+        ("fig2_tracking.png", plotting.plot_tracking(labelled)),
+        ("fig3_error.png", plotting.plot_error(labelled)),
+        ("fig4_control.png", plotting.plot_control(results["method1"])),
+        ("fig5_disturbance.png", plotting.plot_disturbance(results["method1"])),
+    ):
+        with atomic_path(out / fname) as tmp:
+            fig.savefig(tmp, dpi=120, format="png")
+        plotting.close(fig)
+        written.append(fname)
+    return written
+
+
+def add_table1_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the options of the paper reproduction (``examples/two_link.py``, ``python -m fnftsm table1``)."""
+    parser.add_argument("--out", type=Path, default=None, help="directory for table1.json/.md, figures and runs")
+    parser.add_argument(
+        "--mode",
+        choices=["continuous", "sampled"],
+        default="continuous",
+        help="continuous: controller states integrated with the plant, as the paper's FOMCON run "
+        "(default); sampled: zero-order hold at --dt",
+    )
+    parser.add_argument("--duration", type=float, default=10.0, help="simulated time T [s] (the paper gives none)")
+    parser.add_argument("--dt", type=float, default=1e-3, help="control period [s] in sampled mode")
+    parser.add_argument("--c", type=float, default=50.0, help="observer gain c [1/s] (the paper gives none)")
+    parser.add_argument(
+        "--semantics",
+        choices=["rl", "caputo"],
+        default="rl",
+        help="fractional initial-value semantics (default rl, as FOMCON's filters at rest)",
+    )
+    parser.add_argument(
+        "--initial-state",
+        choices=sorted(INITIAL_STATE_READINGS),
+        default="q1_dq1_q2_dq2",
+        help="reading of the paper's [q1 q2 q3 q4] = [0 3 1 0]",
+    )
+    parser.add_argument("--quick", action="store_true", help="a 3 s run for CI (the ranking is still checked)")
+    parser.add_argument("--no-realistic", action="store_true", help="skip the realistic-conditions table")
+    parser.add_argument("--replay", type=Path, default=None, help="write a Meshcat HTML replay of the three methods")
+    parser.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=sys.stderr.isatty(),
+        help="show progress of each run (default: when run in a terminal)",
+    )
+    return parser
+
+
+def run_table1_command(args: argparse.Namespace) -> int:
+    """Run Table 1 (and the realistic table), print the report, write outputs and a replay.
+
+    Returns:
+        0 when the ranking method 1 < method 3 < method 2 holds on every row, else 1.
+    """
+    import time
+
+    t_start = time.perf_counter()
+    if args.out is not None:
+        check_writable(args.out)
+    duration = 3.0 if args.quick else args.duration
+    choices = {"c": args.c, "semantics": args.semantics, "initial_state": args.initial_state}
+    table, results = run_table1(mode=args.mode, duration=duration, dt=args.dt, progress=args.progress, **choices)
+    realistic = None if args.no_realistic else run_realistic(duration, progress=args.progress, **choices)[0]
+    print(report(table, realistic))
+    if args.out is not None:
+        print(f"\nwrote {', '.join(save_table1_outputs(args.out, table, results, realistic))} in {args.out}")
+    if args.replay is not None:
+        from fnftsm.replay import record_replay
+
+        print(f"wrote replay {record_replay(list(results.values()), args.replay, labels=list(results))}")
+    print(f"done in {time.perf_counter() - t_start:.1f} s")
+    return 0 if all(ranking_holds(table).values()) else 1
