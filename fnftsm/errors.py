@@ -145,6 +145,14 @@ class OutputError(FnftsmError, OSError):
         return f"output {self.path!r} {self.reason}; {self.fix}"
 
 
+class StudyStorageError(FnftsmError, OSError):
+    """A tuning study's storage (an SQLite file or an SQLAlchemy URL) cannot be opened."""
+
+
+class StudyMismatchError(FnftsmError, ValueError):
+    """A stored tuning study was created with another robot, method, scenario, space or objective."""
+
+
 class MissingDependencyError(FnftsmError, ImportError):
     """An optional dependency is not installed; the message names the extra that brings it.
 

@@ -1,0 +1,328 @@
+"""Scenarios: named, declared conditions shared by ``tune``, ``compare`` and the Monte Carlo studies.
+
+A :class:`Scenario` says everything about a run except the robot and the controller: reference,
+disturbance, plant perturbations (payload, seeded random mass and inertia), measurement noise, torque
+limits, control period, duration and the metrics window. :meth:`Scenario.case` turns it into a
+:class:`fnftsm.studies.Case` for one robot, controller and pair of seeds; :meth:`Scenario.base_case`
+gives the case that :func:`fnftsm.studies.monte_carlo` perturbs::
+
+    from fnftsm.scenarios import get_scenario
+    from fnftsm.studies import monte_carlo
+
+    realistic = get_scenario("realistic")
+    mc = monte_carlo(realistic.base_case("ur5", "method1"), 32, seed=1, vary_noise=True)
+
+Built in: ``paper`` (the paper's case at 1 kHz, two_link only) and ``realistic``. Users declare their own
+in a TOML or JSON file holding the fields of :class:`Scenario` (``base = "realistic"`` starts from a
+built-in one); :func:`get_scenario` accepts a name or such a path.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fnftsm.disturbance import MeasurementNoise
+from fnftsm.dynamics import Payload, RandomPerturbation
+from fnftsm.errors import ParameterError
+from fnftsm.studies.case import Case
+
+__all__ = ["SCENARIOS", "Scenario", "default_lock", "get_scenario", "load_scenario", "scenario_seeds"]
+
+#: Seed streams of :func:`scenario_seeds`: tuning and held-out evaluation never share a stream.
+STREAMS = {"tuning": 0, "heldout": 1}
+
+_REFERENCES = ("paper", "sinusoid", "hold")
+
+
+def default_lock(robot: str) -> list[str] | None:
+    """Joints locked by default (as the CLI does): Panda's two finger joints, else none."""
+    return ["panda_finger_joint1", "panda_finger_joint2"] if robot == "panda" else None
+
+
+@functools.lru_cache(maxsize=16)
+def _robot_info(robot: str, lock: tuple[str, ...] | None) -> tuple[int, str]:
+    from fnftsm.dynamics import load_robot
+
+    model = load_robot(robot, lock=list(lock) if lock else None, geometry=False)
+    return model.nv, model.end_effector_frame()
+
+
+def scenario_seeds(seed: int, n: int, stream: str = "tuning") -> list[tuple[int, int]]:
+    """(plant, noise) seeds of samples 0 .. n-1 of a stream (``"tuning"`` or ``"heldout"``).
+
+    Sample ``i`` of stream ``s`` uses ``numpy.random.SeedSequence(seed, spawn_key=(s, i))``: the two
+    streams are independent draws of 64-bit seeds (disjoint in practice, and checked where it matters),
+    and a larger ``n`` keeps the first samples.
+    """
+    if int(seed) != seed or seed < 0:
+        raise ParameterError(f"seed = {seed!r} must be a non-negative integer")
+    if stream not in STREAMS:
+        raise ParameterError(f"stream = {stream!r} is unknown; valid streams: {', '.join(STREAMS)}")
+    out = []
+    for i in range(int(n)):
+        ss = np.random.SeedSequence(int(seed), spawn_key=(STREAMS[stream], i))
+        state = ss.generate_state(2, dtype=np.uint64)
+        out.append((int(state[0]), int(state[1])))
+    return out
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Declared conditions of a run, for any robot and controller.
+
+    Args:
+        name: the scenario's name.
+        description: one line for the docs and the outputs.
+        reference: ``"paper"`` (the paper's case, two-joint robots; :func:`fnftsm.paper.paper_case`),
+            ``"sinusoid"`` (the CLI's default: per-joint sinusoids about the zero posture) or ``"hold"``.
+        amplitude: sinusoid amplitude [rad].
+        frequency: sinusoid frequency [Hz].
+        disturbance: ``{"type": "sinusoidal" | "constant", ...}`` as in :class:`~fnftsm.studies.Case`, or None
+            (for ``reference="paper"``: the paper's 3 sin(2 pi t) N m unless given).
+        payload: point mass [kg] at the robot's last frame, on the plant only (the controller's model
+            does not know it).
+        mass: seeded relative bound of each link's mass on the plant (0.1: ±10 %).
+        inertia: seeded relative bound of each link's rotational inertia on the plant.
+        com: seeded bound of each link's c.o.m. shift per axis [m].
+        noise_q: measurement-noise standard deviation on q [rad].
+        noise_v: measurement-noise standard deviation on v [rad/s].
+        torque_limit: None, ``"urdf"`` (the URDF's effort limits, on the plant) or limits [N m].
+        dt: control period [s] (sampled data, one RK4 plant step per period).
+        duration: simulated time [s].
+        metric_t0: start of the metrics window [s] (RMSE after it).
+        robots: the robots the scenario applies to (None: any).
+    """
+
+    name: str
+    description: str = ""
+    reference: str = "sinusoid"
+    amplitude: float = 0.3
+    frequency: float = 0.25
+    disturbance: dict[str, Any] | None = None
+    payload: float = 0.0
+    mass: float = 0.0
+    inertia: float = 0.0
+    com: float = 0.0
+    noise_q: float = 0.0
+    noise_v: float = 0.0
+    torque_limit: Any = None
+    dt: float = 1e-3
+    duration: float = 10.0
+    metric_t0: float = 2.0
+    robots: tuple[str, ...] | None = None
+    options: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.reference not in _REFERENCES:
+            raise ParameterError(
+                f"scenario {self.name!r}: reference = {self.reference!r} is unknown; valid: {', '.join(_REFERENCES)}"
+            )
+        for name in ("amplitude", "frequency", "payload", "mass", "inertia", "com", "noise_q", "noise_v"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+                raise ParameterError(f"scenario {self.name!r}: {name} = {value!r} must be a finite number >= 0")
+        for name in ("dt", "duration"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ParameterError(f"scenario {self.name!r}: {name} = {value!r} must be a positive number")
+        if not 0 <= self.metric_t0 < self.duration:
+            raise ParameterError(
+                f"scenario {self.name!r}: metric_t0 = {self.metric_t0!r} s must lie in [0, duration = "
+                f"{self.duration!r} s)"
+            )
+        if self.robots is not None:
+            object.__setattr__(self, "robots", tuple(self.robots))
+
+    @property
+    def randomized(self) -> bool:
+        """Whether plants differ by seed (random mass, inertia or c.o.m.)."""
+        return bool(self.mass or self.inertia or self.com)
+
+    @property
+    def noisy(self) -> bool:
+        """Whether the run has measurement noise."""
+        return bool(self.noise_q or self.noise_v)
+
+    def check_robot(self, robot: str) -> None:
+        """Refuse a robot the scenario does not apply to."""
+        if self.robots is not None and robot not in self.robots:
+            raise ParameterError(
+                f"scenario {self.name!r} applies to {', '.join(self.robots)} only, not {robot!r}; "
+                "use --scenario realistic (any robot) or declare your own in a TOML/JSON file"
+            )
+
+    def base_case(
+        self,
+        robot: str,
+        controller: str,
+        params: Mapping[str, Any] | None = None,
+        *,
+        plant_seed: int = 0,
+        noise_seed: int = 0,
+        **overrides: Any,
+    ) -> Case:
+        """The scenario's :class:`~fnftsm.studies.Case` for one robot and controller.
+
+        Args:
+            robot: robot name or URDF path.
+            controller: controller name or alias.
+            params: controller factory keywords.
+            plant_seed: seed of the random plant perturbation (when the scenario has one).
+            noise_seed: seed of the measurement noise (when the scenario has noise).
+            **overrides: any other Case field (e.g. ``duration``).
+        """
+        self.check_robot(robot)
+        lock = default_lock(robot)
+        perturbation: dict[str, Any] = {}
+        if self.randomized:
+            perturbation["random"] = RandomPerturbation(self.mass, self.inertia, self.com, seed=int(plant_seed))
+        if self.payload:
+            perturbation["payload"] = [Payload(_robot_info(robot, tuple(lock) if lock else None)[1], self.payload)]
+        noise = MeasurementNoise(self.noise_q, self.noise_v, int(noise_seed)) if self.noisy else None
+        common: dict[str, Any] = {
+            "params": dict(params or {}),
+            "perturbation": perturbation,
+            "noise": noise,
+            "torque_limit": self.torque_limit,
+            "duration": self.duration,
+            "dt": self.dt,
+            "mode": "sampled",
+            "metric_t0": self.metric_t0,
+            "options": dict(self.options),
+            "label": f"{self.name}:{robot}:{controller}",
+        }
+        if self.reference == "paper":
+            from fnftsm.paper import paper_case
+
+            if robot != "two_link":
+                raise ParameterError(f"reference 'paper' is the paper's two-joint arm, not {robot!r}")
+            extra = {"disturbance": self.disturbance} if self.disturbance is not None else {}
+            return paper_case(controller, **{**common, **extra, **overrides})
+        nv = _robot_info(robot, tuple(lock) if lock else None)[0]
+        home = [0.0] * nv  # the zero posture [rad], as the CLI's sinusoid reference
+        if self.reference == "sinusoid":
+            reference = {"type": "SinusoidReference", "home": home, "amplitude": self.amplitude}
+            reference["frequency"] = self.frequency
+        else:
+            reference = {"type": "ConstantReference", "q": home}
+        base = {
+            "controller": controller,
+            "robot": robot,
+            "lock": lock,
+            "reference": reference,
+            "disturbance": self.disturbance,
+            **common,
+        }
+        return Case(**{**base, **overrides})
+
+    def cases(
+        self,
+        robot: str,
+        controller: str,
+        params: Mapping[str, Any] | None,
+        seeds: list[tuple[int, int]],
+        **overrides: Any,
+    ) -> list[Case]:
+        """One case per (plant, noise) seed pair (see :func:`scenario_seeds`)."""
+        return [self.base_case(robot, controller, params, plant_seed=p, noise_seed=n, **overrides) for p, n in seeds]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-friendly description (what outputs and studies record)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["robots"] = None if self.robots is None else list(self.robots)
+        return out
+
+
+#: Built-in scenarios.
+SCENARIOS: dict[str, Scenario] = {
+    "paper": Scenario(
+        "paper",
+        "the paper's case (section 4) at 1 kHz: two_link, q_ref = (cos pi t, sin pi t), 3 sin(2 pi t) N m, 10 s",
+        reference="paper",
+        robots=("two_link",),
+    ),
+    "realistic": Scenario(
+        "realistic",
+        "URDF effort limits, 1 kg payload at the last frame and seeded ±10 % mass and inertia per link on the "
+        "plant, noise 1e-4 rad and 1e-2 rad/s, 1 kHz, sinusoid 0.3 rad at 0.25 Hz, 10 s, metrics after 2 s",
+        reference="sinusoid",
+        amplitude=0.3,
+        frequency=0.25,
+        payload=1.0,
+        mass=0.1,
+        inertia=0.1,
+        noise_q=1e-4,
+        noise_v=1e-2,
+        torque_limit="urdf",
+        dt=1e-3,
+        duration=10.0,
+        metric_t0=2.0,
+    ),
+}
+
+
+def load_scenario(path: str | os.PathLike[str]) -> Scenario:
+    """Read a scenario from a TOML or JSON file of :class:`Scenario` fields.
+
+    ``base = "realistic"`` starts from a built-in scenario; ``name`` defaults to the file's stem.
+
+    Raises:
+        ParameterError: the file cannot be read or parsed, or a key is not a field.
+    """
+    p = Path(path)
+    try:
+        if p.suffix.lower() == ".toml":
+            try:
+                import tomllib
+            except ImportError:  # pragma: no cover - Python 3.10
+                import tomli as tomllib  # type: ignore[no-redef]
+            with open(p, "rb") as fh:
+                data = tomllib.load(fh)
+        elif p.suffix.lower() == ".json":
+            with open(p, encoding="utf-8") as fh:
+                data = json.load(fh)
+        else:
+            raise ParameterError(f"scenario file {str(p)!r} must end in .toml or .json")
+    except (OSError, ValueError) as exc:
+        if isinstance(exc, ParameterError):
+            raise
+        raise ParameterError(f"cannot read scenario file {str(p)!r}: {exc}") from exc
+    if not isinstance(data, Mapping):
+        raise ParameterError(f"scenario file {str(p)!r} must hold a table/object of scenario fields")
+    data = dict(data)
+    base_name = data.pop("base", None)
+    names = {f.name for f in fields(Scenario)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ParameterError(
+            f"unknown scenario field(s) {', '.join(unknown)} in {str(p)!r}; valid: base, {', '.join(sorted(names))}"
+        )
+    data.setdefault("name", p.stem)
+    if base_name is not None:
+        if base_name not in SCENARIOS:
+            raise ParameterError(f"base = {base_name!r} is unknown; built-in scenarios: {', '.join(SCENARIOS)}")
+        return replace(SCENARIOS[base_name], **data)
+    return Scenario(**data)
+
+
+def get_scenario(name: str | os.PathLike[str] | Scenario) -> Scenario:
+    """A built-in scenario by name, or one read from a TOML/JSON file; unknown names list the valid ones."""
+    if isinstance(name, Scenario):
+        return name
+    if isinstance(name, str) and name in SCENARIOS:
+        return SCENARIOS[name]
+    if Path(name).suffix.lower() in {".toml", ".json"}:
+        return load_scenario(name)
+    raise ParameterError(
+        f"scenario {str(name)!r} is unknown; built-in scenarios: {', '.join(SCENARIOS)}, or the path of a "
+        ".toml/.json file of scenario fields"
+    )

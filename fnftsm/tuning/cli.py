@@ -1,0 +1,229 @@
+"""``python -m fnftsm tune`` and ``python -m fnftsm compare``: options and printing over :mod:`fnftsm.tuning.run`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from fnftsm.errors import ParameterError
+
+__all__ = ["add_compare_arguments", "add_tune_arguments", "run_compare", "run_tune"]
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from exc
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be a positive integer (>= 1)")
+    return value
+
+
+def _names(text: str) -> list[str]:
+    return [x.strip() for x in text.split(",") if x.strip()]
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    from fnftsm.scenarios import SCENARIOS
+    from fnftsm.tuning.objectives import AGGREGATES, OBJECTIVES
+
+    parser.add_argument(
+        "--trials", type=_positive_int, required=True, help="finished trials per study (complete or infeasible)"
+    )
+    parser.add_argument(
+        "--scenario",
+        default="realistic",
+        help=f"built-in scenario ({', '.join(SCENARIOS)}) or a .toml/.json file of scenario fields (default realistic)",
+    )
+    parser.add_argument(
+        "--objective",
+        default="rmse",
+        help=f"objective(s) to minimise: one of {', '.join(OBJECTIVES)}; 'rmse,chattering' for a Pareto front; "
+        "'rmse=1,chattering=1e-6' for a weighted sum (default rmse)",
+    )
+    parser.add_argument(
+        "--aggregate", choices=AGGREGATES, default="mean", help="over the K cases of a trial (default mean)"
+    )
+    parser.add_argument("--cvar-level", type=float, default=0.75, help="level of --aggregate cvar (default 0.75)")
+    parser.add_argument(
+        "--plants", type=_positive_int, default=3, help="K: sampled plants and noise seeds per trial (default 3)"
+    )
+    parser.add_argument(
+        "--heldout", type=_positive_int, default=8, help="held-out cases (seeds never used in tuning; default 8)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="master seed of the sampler and the case seeds")
+    parser.add_argument(
+        "--storage",
+        default=None,
+        metavar="PATH_OR_URL",
+        help="Optuna storage: an SQLite file path or any SQLAlchemy URL (default OUT/study.db); rerun to resume",
+    )
+    parser.add_argument(
+        "--executor", choices=["serial", "process", "dask"], default="serial", help="where the cases run"
+    )
+    parser.add_argument("--workers", type=_positive_int, default=None, help="worker processes (process, local dask)")
+    parser.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS", help="address of a running Dask scheduler (implies dask)"
+    )
+    parser.add_argument(
+        "--constraint",
+        action="append",
+        default=[],
+        metavar="NAME<=BOUND",
+        help="keep an objective under a bound: a number or 'default' (the default gains' value), e.g. "
+        "'chattering<=default'; a trial that breaks it is never the best; repeatable",
+    )
+    parser.add_argument("--out", type=Path, required=True, help="output directory")
+    parser.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=sys.stderr.isatty(),
+        help="progress bar (tqdm; default: when run in a terminal)",
+    )
+
+
+def add_tune_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Options of ``python -m fnftsm tune``."""
+    from fnftsm.control.registry import controller_names
+
+    parser.add_argument("--robot", required=True, help="robot name (two_link, ur5, panda, ...) or URDF path")
+    parser.add_argument(
+        "--method", required=True, choices=controller_names(aliases=True), help="controller to tune (registry name)"
+    )
+    _common(parser)
+    parser.add_argument("--study-name", default=None, help="study name in the storage (default ROBOT-METHOD-SCENARIO)")
+    parser.add_argument(
+        "--space",
+        action="append",
+        default=[],
+        metavar="NAME=LOW:HIGH|NAME=A/B,...",
+        help="narrow or fix a parameter of the space: 'a=10:100' (a range inside the default one), "
+        "'pq=3/5,5/7' (choices), 'alpha=0.1' (fixed); repeatable",
+    )
+    return parser
+
+
+def add_compare_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Options of ``python -m fnftsm compare``."""
+    parser.add_argument(
+        "--robots", type=_names, default=["ur5", "panda", "kinova", "two_link"], help="comma-separated robot names"
+    )
+    parser.add_argument(
+        "--methods",
+        type=_names,
+        default=["method1", "method3", "bl_smc", "ctc_pd"],
+        help="comma-separated controller names",
+    )
+    _common(parser)
+    parser.add_argument("--no-replays", action="store_true", help="skip the replays of the median held-out runs")
+    return parser
+
+
+def _number(text: str) -> Any:
+    try:
+        return int(text)
+    except ValueError:
+        try:
+            return float(text)
+        except ValueError:
+            return text
+
+
+def narrowed_space(space: Any, items: list[str]) -> Any:
+    """Apply ``--space`` items to a :class:`~fnftsm.control.registry.ParameterSpace`."""
+    bounds: dict[str, Any] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not value:
+            raise ParameterError(f"--space {item!r} must be NAME=LOW:HIGH, NAME=A,B or NAME=VALUE")
+        param = space[name.strip()]
+        if ":" in value and param.choices is None:
+            low, _, high = value.partition(":")
+            bounds[param.name] = (float(low), float(high))
+        else:
+            bounds[param.name] = [_number(v.strip()) for v in value.split(",")]
+    return space.narrowed(**bounds)
+
+
+def _tuner_args(args: argparse.Namespace) -> dict[str, Any]:
+    return {
+        "objective": args.objective,
+        "aggregate": args.aggregate,
+        "cvar_level": args.cvar_level,
+        "plants": args.plants,
+        "seed": args.seed,
+        "constraints": tuple(args.constraint),
+    }
+
+
+def _interrupted(out: Path) -> int:
+    print(
+        f"\ninterrupted: finished trials are stored; rerun the same command to resume (outputs in {out})",
+        file=sys.stderr,
+    )
+    return 130
+
+
+def run_tune(args: argparse.Namespace) -> int:
+    """Run ``tune``: print the tuned gains and the held-out scores; write best.json, trials.csv, figures."""
+    from fnftsm._io import check_writable
+    from fnftsm.control.registry import get_controller
+    from fnftsm.tuning.run import tune
+    from fnftsm.tuning.study import Evaluator, Tuner, storage_url
+
+    check_writable(args.out)
+    space = narrowed_space(get_controller(args.method).space, args.space)
+    tuner = Tuner(
+        args.robot,
+        args.method,
+        args.scenario,
+        space=space,
+        storage=storage_url(args.storage, args.out),
+        study_name=args.study_name,
+        **_tuner_args(args),
+    )
+    try:
+        with Evaluator(args.executor, args.workers, args.scheduler) as ev:
+            best, _ = tune(tuner, args.trials, ev, args.out, heldout=args.heldout, progress=args.progress)
+    except KeyboardInterrupt:
+        return _interrupted(args.out)
+    print(json.dumps({"params": best["params"], "tuning": best["tuning"]["values"]}))
+    for gains in ("default", "tuned"):
+        s = best["heldout"][gains]
+        print(
+            f"held out, {gains} gains: RMSE median {s['rmse_median_rad']} rad (p95 {s['rmse_p95_rad']}), chattering "
+            f"{s['chattering_median']} N m/s, diverged {s['diverged']}/{s['n']}"
+        )
+    print(f"wrote {args.out / 'best.json'}, {args.out / 'trials.csv'} and figures")
+    return 0
+
+
+def run_compare(args: argparse.Namespace) -> int:
+    """Run ``compare``: tune every (robot, method), write compare.json, compare.md, figures and replays."""
+    from fnftsm.tuning.run import compare, compare_markdown
+    from fnftsm.tuning.study import Evaluator
+
+    try:
+        with Evaluator(args.executor, args.workers, args.scheduler) as ev:
+            table = compare(
+                args.robots,
+                args.methods,
+                args.trials,
+                args.out,
+                ev,
+                scenario=args.scenario,
+                heldout=args.heldout,
+                storage=args.storage,
+                progress=args.progress,
+                replays=not args.no_replays,
+                **_tuner_args(args),
+            )
+    except KeyboardInterrupt:
+        return _interrupted(args.out)
+    print(compare_markdown(table))
+    print(f"wrote {args.out / 'compare.json'}, {args.out / 'compare.md'}, figures and replays")
+    return 0

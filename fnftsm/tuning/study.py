@@ -1,0 +1,566 @@
+"""Tuning studies: Optuna asks for gains, fnftsm's executors run the trial's cases, Optuna is told the score.
+
+One trial evaluates the controller on K cases of a :class:`~fnftsm.scenarios.Scenario` (sampled plants and
+noise seeds from the ``"tuning"`` seed stream, the same K for every trial), aggregates each objective over
+them (:mod:`fnftsm.tuning.objectives`) and tells Optuna. Everything a trial did is stored with it as user
+attributes: the factory keywords, the per-case values, the divergences (time and check) and, for a sample the
+controller refuses (the sampled-data stability check, an invalid combination), the reason.
+
+The study lives in Optuna storage (an SQLite file by default, any SQLAlchemy URL otherwise) and is
+recognised by its name and by what it was created with (robot, method, scenario, space, objective,
+aggregation, K, seed): running the same command again resumes it, and a study created differently is an
+error. A finished trial is committed as soon as it is told, so Ctrl-C or ``kill -9`` loses only the trials
+in flight; trials left ``RUNNING`` by a dead process of this host are marked failed (``interrupted``) and do
+not count. A study ends with exactly the requested number of *finished* trials (complete or infeasible).
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import os
+import socket
+import warnings
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fnftsm.control.registry import ControllerSpec, ParameterSpace, get_controller
+from fnftsm.errors import FnftsmError, ParameterError, StudyMismatchError, StudyStorageError, require
+from fnftsm.scenarios import Scenario, get_scenario, scenario_seeds
+from fnftsm.studies.case import Case, jsonable
+from fnftsm.studies.executor import EXECUTORS, execute
+from fnftsm.tuning.objectives import AGGREGATES, ObjectiveSpec, aggregate, case_values, parse_objective
+
+__all__ = ["Evaluator", "Tuner", "heldout_score", "storage_url"]
+
+#: Fields of a held-out score (``best.json``'s ``heldout.default`` / ``heldout.tuned``, compare rows).
+SCORE_FIELDS = (
+    "n",
+    "diverged",
+    "rmse_median_rad",
+    "rmse_p95_rad",
+    "chattering_median",
+    "effort_rms_median",
+    "peak_torque_median",
+    "saturation_median",
+)
+
+
+def _optuna() -> Any:
+    optuna = require("optuna", "tune", "tuning (python -m fnftsm tune / compare)")
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    return optuna
+
+
+def storage_url(storage: str | os.PathLike[str] | None, out: str | os.PathLike[str] | None) -> str:
+    """The SQLAlchemy URL of a study's storage: a URL as given, a path as SQLite, None as ``out/study.db``."""
+    if storage is None:
+        if out is None:
+            raise ParameterError("a study needs storage: pass storage=PATH_OR_URL or an output directory")
+        storage = Path(out) / "study.db"
+    text = os.fspath(storage)
+    if "://" in text:
+        return text
+    return f"sqlite:///{Path(text).resolve()}"
+
+
+class Evaluator:
+    """Runs batches of cases on one executor kept open across trials (a pool or cluster is started once).
+
+    Args:
+        executor: ``"serial"``, ``"process"`` or ``"dask"`` (a ``LocalCluster``, or the cluster at
+            ``scheduler``).
+        workers: worker processes for ``"process"`` and a local ``"dask"`` (default 2).
+        scheduler: address of a running Dask scheduler (``tcp://host:8786``); implies ``"dask"``.
+    """
+
+    def __init__(self, executor: str = "serial", workers: int | None = None, scheduler: str | None = None) -> None:
+        if scheduler is not None:
+            executor = "dask"
+        if executor not in EXECUTORS:
+            raise ParameterError(f"executor = {executor!r} is unknown; valid executors: {', '.join(EXECUTORS)}")
+        if workers is not None and (int(workers) != workers or workers < 1):
+            raise ParameterError(f"workers = {workers!r} must be a positive integer")
+        if executor == "serial" and workers not in (None, 1):
+            raise ParameterError(f"workers = {workers!r} needs --executor process or dask")
+        self.kind = executor
+        self.workers = 1 if executor == "serial" else int(workers or 2)
+        self.scheduler = scheduler
+        self._backend: Any = "serial"
+        self._owned: list[Any] = []
+
+    def __enter__(self) -> Evaluator:
+        if self.kind == "process":
+            import concurrent.futures
+
+            self._backend = concurrent.futures.ProcessPoolExecutor(max_workers=self.workers)
+            self._owned.append(self._backend)
+        elif self.kind == "dask":
+            distributed = require("distributed", "dask", "the Dask executor")
+            if self.scheduler is not None:
+                client = distributed.Client(self.scheduler, timeout=30)
+                self.workers = max(1, len(client.scheduler_info().get("workers", {})))
+            else:
+                import logging
+
+                cluster = distributed.LocalCluster(
+                    n_workers=self.workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    silence_logs=logging.ERROR,
+                )
+                self._owned.append(cluster)
+                client = distributed.Client(cluster)
+            self._owned.insert(0, client)
+            self._backend = client
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for obj in self._owned:
+            try:
+                if hasattr(obj, "shutdown"):
+                    obj.shutdown(wait=True, cancel_futures=True)
+                else:
+                    obj.close()
+            except Exception:  # closing is best effort: the work is already stored
+                pass
+        self._owned.clear()
+        self._backend = "serial"
+
+    @property
+    def description(self) -> str:
+        """What runs the cases."""
+        if self.kind == "dask" and self.scheduler:
+            return f"dask({self.scheduler})"
+        return self.kind if self.kind == "serial" else f"{self.kind}({self.workers} workers)"
+
+    def run(self, cases: Sequence[Case], keep_results: bool = False) -> list[dict[str, Any]]:
+        """The cases' records, in order (a case that raises gives a record with status ``"error"``)."""
+        if not cases:
+            return []
+        records, _ = execute(list(cases), executor=self._backend, keep_results=keep_results, on_error="record")
+        return records
+
+
+def _worst(values: Any) -> float | None:
+    vals = [float(v) for v in values if v is not None]
+    return max(vals) if vals and len(vals) == len(values) and all(math.isfinite(v) for v in vals) else None
+
+
+def case_summary(record: Mapping[str, Any], t0: float) -> dict[str, Any]:
+    """One case's worst-joint metrics (None where the run diverged)."""
+    m = record.get("metrics") if record.get("status") == "complete" else None
+    tag = f"{float(t0):g}"
+    keys = {
+        "rmse": f"rmse_after_{tag}s_rad",
+        "chattering": "chattering_Nm_per_s",
+        "effort_rms": "torque_rms_Nm",
+        "peak_torque": "torque_peak_Nm",
+        "saturation": "saturation_fraction",
+    }
+    return {k: (None if m is None else _worst(m[key])) for k, key in keys.items()}
+
+
+def heldout_score(records: Sequence[Mapping[str, Any]], t0: float) -> dict[str, Any]:
+    """The held-out score S of a set of runs: per case the worst joint, then median / 95th percentile.
+
+    Diverged (or failed) cases are counted in ``diverged`` and left out of the medians; a statistic
+    with no complete case is None.
+    """
+    rows = [case_summary(r, t0) for r in records]
+    ok = [r for r in rows if r["rmse"] is not None]
+
+    def stat(key: str, q: float) -> float | None:
+        vals = [r[key] for r in ok if r[key] is not None]
+        return float(np.percentile(vals, q)) if vals else None
+
+    return {
+        "n": len(records),
+        "diverged": len(records) - len(ok),
+        "rmse_median_rad": stat("rmse", 50),
+        "rmse_p95_rad": stat("rmse", 95),
+        "chattering_median": stat("chattering", 50),
+        "effort_rms_median": stat("effort_rms", 50),
+        "peak_torque_median": stat("peak_torque", 50),
+        "saturation_median": stat("saturation", 50),
+    }
+
+
+def default_point(spec: ControllerSpec, space: ParameterSpace, defaults: Mapping[str, Any]) -> dict[str, Any] | None:
+    """The factory's default gains as a point of ``space`` (space names), or None if one lies outside it."""
+    sig = inspect.signature(spec.factory if spec.name != "method3" else get_controller("method1").factory)
+    kw = {n: p.default for n, p in sig.parameters.items() if p.default is not inspect.Parameter.empty}
+    kw.update(defaults)
+    point: dict[str, Any] = {}
+    for p in space.params:
+        value = f"{kw.get('p')}/{kw.get('q')}" if p.name == "pq" else kw.get(p.name)
+        if isinstance(value, list | tuple | np.ndarray):
+            arr = np.asarray(value, dtype=float).ravel()
+            if arr.size == 0 or not np.all(arr == arr[0]):
+                return None
+            value = float(arr[0])
+        if value is None or not p.contains(value):
+            return None
+        point[p.name] = value
+    return point
+
+
+@dataclass
+class Tuner:
+    """A tuning study of one controller on one robot and scenario.
+
+    Args:
+        robot: robot name or URDF path.
+        method: controller name or alias.
+        scenario: a :class:`~fnftsm.scenarios.Scenario`, a built-in name or a TOML/JSON path.
+        objective: objective specification (see :func:`~fnftsm.tuning.objectives.parse_objective`).
+        aggregate: ``"mean"``, ``"worst"`` or ``"cvar"`` over the K cases of a trial.
+        cvar_level: level of ``cvar`` (the mean of the worst ``1 - level`` fraction).
+        plants: K, cases per trial (plant and noise seeds; 1 when the scenario has neither).
+        seed: master seed of the sampler and of the case seeds.
+        space: the parameter space (default: the registry's), e.g. ``spec.space.narrowed(a=(10, 100))``.
+        fixed: factory keywords set in every trial (not tuned).
+        storage: SQLAlchemy URL (see :func:`storage_url`).
+        study_name: name in the storage (default ``"<robot>-<method>-<scenario>"``).
+        constraints: ``"NAME<=BOUND"`` with an objective name and a number or ``default`` (the aggregated
+            value of the default gains, trial 0), e.g. ``("chattering<=default",)``; a trial that breaks one
+            is kept but never chosen as the best (Optuna's constrained optimisation).
+    """
+
+    robot: str
+    method: str
+    scenario: Scenario | str = "realistic"
+    objective: str = "rmse"
+    aggregate: str = "mean"
+    cvar_level: float = 0.75
+    plants: int = 3
+    seed: int = 0
+    space: ParameterSpace | None = None
+    fixed: dict[str, Any] = field(default_factory=dict)
+    storage: str = ""
+    study_name: str | None = None
+    constraints: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        self.spec = get_controller(self.method)
+        self.method = self.spec.name
+        self.scenario = get_scenario(self.scenario)
+        self.scenario.check_robot(self.robot)
+        self.objective_spec: ObjectiveSpec = parse_objective(self.objective)
+        self.objective = self.objective_spec.text()
+        if self.aggregate not in AGGREGATES:
+            raise ParameterError(f"aggregate = {self.aggregate!r} is unknown; valid: {', '.join(AGGREGATES)}")
+        if int(self.plants) != self.plants or self.plants < 1:
+            raise ParameterError(f"plants = {self.plants!r} must be a positive integer")
+        if not (self.scenario.randomized or self.scenario.noisy):
+            self.plants = 1  # every case would be the same run
+        if self.space is None:
+            self.space = self.spec.space
+        self.spec.check_params({**self.space.kwargs({p.name: _any_value(p) for p in self.space.params}), **self.fixed})
+        if not self.storage:
+            raise ParameterError("storage is empty: pass an SQLAlchemy URL, e.g. sqlite:///study.db")
+        self.study_name = self.study_name or f"{self.robot}-{self.method}-{self.scenario.name}"
+        self.seeds = scenario_seeds(self.seed, self.plants, "tuning")
+        self.constraints = tuple(self.constraints)
+        self._constraints = [_parse_constraint(c) for c in self.constraints]
+
+    # -- description and storage ---------------------------------------------------------------------------
+
+    def identity(self) -> dict[str, Any]:
+        """What the study was created with; a stored study must match it to be resumed."""
+        assert isinstance(self.scenario, Scenario) and self.space is not None
+        return jsonable(
+            {
+                "robot": self.robot,
+                "method": self.method,
+                "scenario": self.scenario.to_dict(),
+                "objective": self.objective,
+                "aggregate": self.aggregate,
+                "cvar_level": self.cvar_level if self.aggregate == "cvar" else None,
+                "plants": self.plants,
+                "seed": self.seed,
+                "space": self.space.to_dict(),
+                "fixed": self.fixed,
+                "constraints": list(self.constraints),
+            }
+        )
+
+    def open_study(self) -> Any:
+        """Create the study, or load it and check it was created with the same identity."""
+        optuna = _optuna()
+        try:
+            storage = optuna.storages.RDBStorage(self.storage)
+        except Exception as exc:
+            raise StudyStorageError(
+                f"cannot open study storage {self.storage!r}: {type(exc).__name__}: {exc}. Pass --storage a "
+                "writable SQLite path or a reachable SQLAlchemy URL (e.g. postgresql://user@host/db)"
+            ) from exc
+        directions = ["minimize"] * self.objective_spec.n_values
+        study = optuna.create_study(
+            storage=storage, study_name=self.study_name, directions=directions, load_if_exists=True
+        )
+        ident = self.identity()
+        stored = study.user_attrs.get("fnftsm")
+        if stored is None:
+            if study.trials:
+                raise StudyMismatchError(
+                    f"study {self.study_name!r} in {self.storage!r} was not created by fnftsm tune; choose another "
+                    "--study-name or --storage"
+                )
+            study.set_user_attr("fnftsm", ident)
+        elif stored != ident:
+            diff = sorted(k for k in set(stored) | set(ident) if stored.get(k) != ident.get(k))
+            raise StudyMismatchError(
+                f"study {self.study_name!r} in {self.storage!r} was created with another {', '.join(diff)} "
+                f"(stored: {', '.join(f'{k}={stored.get(k)!r}' for k in diff)}); a study is never silently mixed. "
+                "Rerun with the same options to resume it, or pass another --out, --storage or --study-name"
+            )
+        if len(study.directions) != len(directions):
+            raise StudyMismatchError(
+                f"study {self.study_name!r} has {len(study.directions)} objectives, not {len(directions)}"
+            )
+        return study
+
+    # -- trials --------------------------------------------------------------------------------------------
+
+    def cases(self, params: Mapping[str, Any], seeds: Sequence[tuple[int, int]]) -> list[Case]:
+        """The cases of a parameter set on these (plant, noise) seeds."""
+        assert isinstance(self.scenario, Scenario)
+        return self.scenario.cases(self.robot, self.method, {**self.fixed, **params}, list(seeds))
+
+    def check_feasible(self, cases: Sequence[Case]) -> None:
+        """Build the first case's controller on this process (ms); raises what the controller refuses."""
+        from fnftsm.studies.worker import build_case
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            build_case(cases[0])
+
+    def finished(self, study: Any) -> list[Any]:
+        """The trials that count: complete ones and infeasible ones (recorded with their reason)."""
+        optuna = _optuna()
+        ts = optuna.trial.TrialState
+        return [
+            t
+            for t in study.get_trials(deepcopy=False)
+            if t.state == ts.COMPLETE or (t.state == ts.FAIL and "infeasible" in t.user_attrs)
+        ]
+
+    def _fail_stale(self, study: Any) -> None:
+        """Mark RUNNING trials of dead processes on this host as failed (``interrupted``; they do not count)."""
+        optuna = _optuna()
+        host = socket.gethostname()
+        for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
+            owner = t.user_attrs.get("owner", {})
+            if owner.get("host") == host and not _pid_alive(int(owner.get("pid", -1))):
+                study.tell(t.number, state=optuna.trial.TrialState.FAIL, skip_if_finished=True)
+
+    def _tell(self, study: Any, trial: Any, records: Sequence[Mapping[str, Any]]) -> None:
+        optuna = _optuna()
+        assert isinstance(self.scenario, Scenario)
+        errors = [r for r in records if r.get("status") == "error"]
+        if errors:
+            err = errors[0]["error"]
+            trial.set_user_attr("infeasible", f"{err['type']}: {err['message']}")
+            study.tell(trial, state=optuna.trial.TrialState.FAIL)
+            return
+        names = list(dict.fromkeys([*self.objective_spec.names, *(c[0] for c in self._constraints)]))
+        per_case = [case_values(r, names, self.scenario.metric_t0) for r in records]
+        agg = {n: aggregate([v[n] for v in per_case], self.aggregate, self.cvar_level) for n in names}
+        for (name, bound), text in zip(self._constraints, self.constraints, strict=True):
+            limit = self._default_value(study, name, trial, agg) if bound is None else bound
+            trial.set_constraint(text, agg[name] - limit)
+        diverged = [
+            {"case": i, "time_s": r["divergence"]["time_s"], "reason": r["divergence"]["check"]}
+            for i, r in enumerate(records)
+            if r.get("status") == "diverged"
+        ]
+        trial.set_user_attr("objectives", agg)
+        trial.set_user_attr("cases", per_case)
+        trial.set_user_attr("diverged", diverged)
+        if diverged:
+            trial.set_user_attr(
+                "penalty", "a diverged case counts as each objective's penalty (fnftsm.tuning.OBJECTIVES)"
+            )
+        study.tell(trial, self.objective_spec.combine(agg))
+
+    def _default_value(self, study: Any, name: str, trial: Any, agg: Mapping[str, float]) -> float:
+        if trial.user_attrs.get("default_gains"):
+            return agg[name]
+        for t in study.get_trials(deepcopy=False):
+            if t.user_attrs.get("default_gains") and "objectives" in t.user_attrs:
+                return float(t.user_attrs["objectives"][name])
+        raise ParameterError(
+            f"constraint '{name}<=default' needs the default gains evaluated as trial 0, but they are not in the "
+            "space (or were infeasible); give a number instead of 'default'"
+        )
+
+    def optimize(
+        self,
+        trials: int,
+        evaluator: Evaluator,
+        *,
+        progress: bool = False,
+        on_trial: Callable[[int, int], None] | None = None,
+    ) -> Any:
+        """Run trials until the study holds exactly ``trials`` finished ones; return the study.
+
+        Trials run ``evaluator.workers`` at a time (one batch of their cases on the executor).
+        """
+        optuna = _optuna()
+        if int(trials) != trials or trials < 1:
+            raise ParameterError(f"trials = {trials!r} must be a positive integer (>= 1)")
+        study = self.open_study()
+        self._fail_stale(study)
+        done = len(self.finished(study))
+        # Seeded from the seed and the history: a rerun of the same command draws the same trials.
+        ss = np.random.SeedSequence(int(self.seed), spawn_key=(len(study.trials),))
+        study.sampler = optuna.samplers.TPESampler(seed=int(ss.generate_state(1)[0] % 2**31))
+        assert self.space is not None
+        if not study.trials:
+            point = default_point(self.spec, self.space, self.spec.defaults(_nominal(self.robot), self.scenario.dt))  # type: ignore[union-attr]
+            if point is not None:
+                study.enqueue_trial(point, user_attrs={"default_gains": True})
+        bar = _bar(int(trials), done, progress, f"{self.robot} {self.method}")
+        owner = {"host": socket.gethostname(), "pid": os.getpid()}
+        try:
+            while done < trials:
+                batch = min(evaluator.workers, int(trials) - done)
+                pending: list[tuple[Any, list[Case]]] = []
+                for _ in range(batch):
+                    trial = study.ask()
+                    trial.set_user_attr("owner", owner)
+                    values = self.space.suggest(trial)
+                    params = jsonable(self.space.kwargs(values))
+                    trial.set_user_attr("params", {**self.fixed, **params})
+                    try:
+                        cases = self.cases(params, self.seeds)
+                        self.check_feasible(cases)
+                    except FnftsmError as exc:
+                        trial.set_user_attr("infeasible", f"{type(exc).__name__}: {exc}")
+                        study.tell(trial, state=optuna.trial.TrialState.FAIL)
+                        done += 1
+                        bar.update(1)
+                        continue
+                    pending.append((trial, cases))
+                flat = [c for _, cs in pending for c in cs]
+                try:
+                    records = evaluator.run(flat)
+                except BaseException:
+                    for trial, _ in pending:
+                        trial.set_user_attr("interrupted", True)
+                        study.tell(trial, state=optuna.trial.TrialState.FAIL, skip_if_finished=True)
+                    raise
+                k = 0
+                for trial, cases in pending:
+                    self._tell(study, trial, records[k : k + len(cases)])
+                    k += len(cases)
+                    done += 1
+                    bar.update(1)
+                if on_trial is not None:
+                    on_trial(done, int(trials))
+        finally:
+            bar.close()
+        return study
+
+    # -- results -------------------------------------------------------------------------------------------
+
+    def best_trial(self, study: Any) -> Any:
+        """The best complete trial (multi-objective: the Pareto trial best on the first objective)."""
+        if self.objective_spec.multi:
+            front = study.best_trials
+            if not front:
+                raise ParameterError(f"study {self.study_name!r} has no complete trial (all infeasible?)")
+            return min(front, key=lambda t: t.values[0])
+        try:
+            return study.best_trial
+        except ValueError as exc:
+            raise ParameterError(
+                f"study {self.study_name!r} has no complete trial: every sample was infeasible or diverged; "
+                "narrow the space or check the scenario"
+            ) from exc
+
+    def heldout_seeds(self, n: int) -> list[tuple[int, int]]:
+        """Seeds of the held-out set: the ``"heldout"`` stream, checked disjoint from the tuning seeds."""
+        seeds = scenario_seeds(self.seed, n, "heldout")
+        shared = {s for pair in seeds for s in pair} & {s for pair in self.seeds for s in pair}
+        if shared:  # pragma: no cover - 64-bit draws from independent streams
+            raise ParameterError(f"held-out seeds {sorted(shared)} also appear in tuning; pass another seed")
+        return seeds
+
+    def evaluate(
+        self, params: Mapping[str, Any], n: int, evaluator: Evaluator, keep_results: bool = False
+    ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+        """Held-out score of a parameter set on ``n`` fresh cases, and their records."""
+        assert isinstance(self.scenario, Scenario)
+        records = evaluator.run(self.cases(params, self.heldout_seeds(n)), keep_results=keep_results)
+        return heldout_score(records, self.scenario.metric_t0), records
+
+
+def _parse_constraint(text: str) -> tuple[str, float | None]:
+    from fnftsm.tuning.objectives import OBJECTIVES
+
+    name, sep, bound = str(text).partition("<=")
+    name, bound = name.strip(), bound.strip()
+    if not sep or name not in OBJECTIVES:
+        raise ParameterError(
+            f"constraint {text!r} must be NAME<=BOUND with NAME one of {', '.join(OBJECTIVES)} and BOUND a number "
+            "or 'default', e.g. 'chattering<=default'"
+        )
+    if bound == "default":
+        return name, None
+    try:
+        return name, float(bound)
+    except ValueError as exc:
+        raise ParameterError(f"constraint {text!r}: bound {bound!r} must be a number or 'default'") from exc
+
+
+def _any_value(p: Any) -> Any:
+    return p.choices[0] if p.choices is not None else p.low
+
+
+def _nominal(robot: str) -> Any:
+    from fnftsm.dynamics import load_robot
+    from fnftsm.scenarios import default_lock
+
+    return load_robot(robot, lock=default_lock(robot), geometry=False)
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+class _NoBar:
+    def update(self, n: int) -> None:
+        """Nothing to show."""
+
+    def close(self) -> None:
+        """Nothing to close."""
+
+
+def _bar(total: int, initial: int, enabled: bool, desc: str) -> Any:
+    if not enabled:
+        return _NoBar()
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return _NoBar()
+    return tqdm(total=total, initial=initial, desc=desc, unit="trial")
+
+
+def iter_trials(study: Any) -> Iterator[Any]:
+    """The study's trials in number order."""
+    yield from sorted(study.get_trials(deepcopy=False), key=lambda t: t.number)
