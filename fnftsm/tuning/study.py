@@ -420,7 +420,11 @@ class Tuner:
         done = len(self.finished(study))
         # Seeded from the seed and the history: a rerun of the same command draws the same trials.
         ss = np.random.SeedSequence(int(self.seed), spawn_key=(len(study.trials),))
-        study.sampler = optuna.samplers.TPESampler(seed=int(ss.generate_state(1)[0] % 2**31))
+        # Random start-up trials: a quarter of the budget, 5 to 10 (Optuna's default is 10 whatever the budget).
+        startup = max(5, min(10, int(trials) // 4))
+        study.sampler = optuna.samplers.TPESampler(
+            seed=int(ss.generate_state(1)[0] % 2**31), n_startup_trials=startup, multivariate=True
+        )
         assert self.space is not None
         if not study.trials:
             point = default_point(self.spec, self.space, self.spec.defaults(_nominal(self.robot), self.scenario.dt))  # type: ignore[union-attr]
