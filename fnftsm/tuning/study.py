@@ -94,6 +94,10 @@ class Evaluator:
         self._owned: list[Any] = []
 
     def __enter__(self) -> Evaluator:
+        self._start()
+        return self
+
+    def _start(self) -> None:
         if self.kind == "process":
             import concurrent.futures
 
@@ -118,7 +122,6 @@ class Evaluator:
                 client = distributed.Client(cluster)
             self._owned.insert(0, client)
             self._backend = client
-        return self
 
     def __exit__(self, *exc: object) -> None:
         for obj in self._owned:
@@ -143,8 +146,28 @@ class Evaluator:
         """The cases' records, in order (a case that raises gives a record with status ``"error"``)."""
         if not cases:
             return []
-        records, _ = execute(list(cases), executor=self._backend, keep_results=keep_results, on_error="record")
+        try:
+            records, _ = execute(list(cases), executor=self._backend, keep_results=keep_results, on_error="record")
+        except Exception as exc:
+            if type(exc).__name__ not in _LOST_WORKER:
+                raise
+            records = [{"status": "error", "error": {"type": type(exc).__name__, "message": str(exc)}}] * len(cases)
+        lost = [i for i, r in enumerate(records) if r.get("status") == "error" and r["error"]["type"] in _LOST_WORKER]
+        if lost and self.kind == "process":
+            # A worker died (killed, out of memory): the pool is broken. Start a new one and run those cases once
+            # more; a case that kills its worker twice is recorded as failed.
+            self.__exit__()
+            self._start()
+            again, _ = execute(
+                [cases[i] for i in lost], executor=self._backend, keep_results=keep_results, on_error="record"
+            )
+            for i, rec in zip(lost, again, strict=True):
+                records[i] = {**rec, "index": i}
         return records
+
+
+#: Exceptions that mean a worker was lost rather than that the case failed.
+_LOST_WORKER = {"BrokenProcessPool", "KilledWorker", "CancelledError"}
 
 
 def _worst(values: Any) -> float | None:
@@ -360,15 +383,18 @@ class Tuner:
             if owner.get("host") == host and not _pid_alive(int(owner.get("pid", -1))):
                 study.tell(t.number, state=optuna.trial.TrialState.FAIL, skip_if_finished=True)
 
-    def _tell(self, study: Any, trial: Any, records: Sequence[Mapping[str, Any]]) -> None:
+    def _tell(self, study: Any, trial: Any, records: Sequence[Mapping[str, Any]]) -> bool:
+        """Tell the study a trial's outcome; False when a lost worker left it unevaluated (it does not count)."""
         optuna = _optuna()
         assert isinstance(self.scenario, Scenario)
         errors = [r for r in records if r.get("status") == "error"]
         if errors:
             err = errors[0]["error"]
-            trial.set_user_attr("infeasible", f"{err['type']}: {err['message']}")
+            lost = err["type"] in _LOST_WORKER  # a lost worker says nothing about the sample: not counted
+            if not lost:
+                trial.set_user_attr("infeasible", f"{err['type']}: {err['message']}")
             study.tell(trial, state=optuna.trial.TrialState.FAIL)
-            return
+            return not lost
         names = list(dict.fromkeys([*self.objective_spec.names, *(c[0] for c in self._constraints)]))
         per_case = [case_values(r, names, self.scenario.metric_t0) for r in records]
         agg = {n: aggregate([v[n] for v in per_case], self.aggregate, self.cvar_level) for n in names}
@@ -388,6 +414,7 @@ class Tuner:
                 "penalty", "a diverged case counts as each objective's penalty (fnftsm.tuning.OBJECTIVES)"
             )
         study.tell(trial, self.objective_spec.combine(agg))
+        return True
 
     def _default_value(self, study: Any, name: str, trial: Any, agg: Mapping[str, float]) -> float:
         if trial.user_attrs.get("default_gains"):
@@ -462,10 +489,11 @@ class Tuner:
                     raise
                 k = 0
                 for trial, cases in pending:
-                    self._tell(study, trial, records[k : k + len(cases)])
+                    counted = self._tell(study, trial, records[k : k + len(cases)])
                     k += len(cases)
-                    done += 1
-                    bar.update(1)
+                    if counted:
+                        done += 1
+                        bar.update(1)
                 if on_trial is not None:
                     on_trial(done, int(trials))
         finally:
