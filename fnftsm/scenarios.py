@@ -23,6 +23,7 @@ import functools
 import json
 import math
 import os
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -281,10 +282,10 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
     p = Path(path)
     try:
         if p.suffix.lower() == ".toml":
-            try:
+            if sys.version_info >= (3, 11):
                 import tomllib
-            except ImportError:  # pragma: no cover - Python 3.10
-                import tomli as tomllib  # type: ignore[no-redef]
+            else:  # pragma: no cover - Python 3.10
+                import tomli as tomllib
             with open(p, "rb") as fh:
                 data = tomllib.load(fh)
         elif p.suffix.lower() == ".json":

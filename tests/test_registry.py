@@ -94,7 +94,7 @@ def test_space_narrow_extend_and_check():
         space.narrowed(kp=(1.0, 10.0))
     wide = space.extended(Param("kp", 1.0, 1e6, log=True), Param("ki", 1.0, 10.0))
     assert wide["kp"].low == 1.0 and "ki" in wide.names
-    with pytest.raises(ParameterError, match="kd = 1000000000.0 is outside its space"):
+    with pytest.raises(ParameterError, match=r"kd = 1000000000\.0 is outside its space"):
         space.check({"kd": 1e9})
     with pytest.raises(ParameterError, match="'zz' is not in the space"):
         space.check({"zz": 1.0})

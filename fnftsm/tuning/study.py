@@ -316,6 +316,10 @@ class Tuner:
     def open_study(self) -> Any:
         """Create the study, or load it and check it was created with the same identity."""
         optuna = _optuna()
+        if self.storage.startswith("sqlite:///") and len(self.storage) > len("sqlite:///"):
+            from fnftsm._io import check_writable
+
+            check_writable(Path(self.storage[len("sqlite:///") :]).parent)
         try:
             storage = optuna.storages.RDBStorage(self.storage)
         except Exception as exc:
@@ -406,6 +410,7 @@ class Tuner:
             for i, r in enumerate(records)
             if r.get("status") == "diverged"
         ]
+        trial.set_user_attr("workers", sorted({f"{r['worker']['host']}:{r['worker']['pid']}" for r in records}))
         trial.set_user_attr("objectives", agg)
         trial.set_user_attr("cases", per_case)
         trial.set_user_attr("diverged", diverged)

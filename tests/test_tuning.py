@@ -1,0 +1,264 @@
+"""Tuning studies: infeasible samples, resume after SIGKILL, reproducibility, held-out seeds, CLI, Dask."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from fnftsm.control.registry import Param, get_controller
+from fnftsm.errors import ParameterError, StudyMismatchError
+from fnftsm.scenarios import get_scenario, load_scenario
+from fnftsm.tuning import Evaluator, Tuner, parse_objective, storage_url, tune
+from fnftsm.tuning.study import SCORE_FIELDS
+
+optuna = pytest.importorskip("optuna")
+
+#: Short runs keep the tests at seconds: the realistic conditions (noise, ±10 % plants, payload, limits) on 0.25 s.
+SHORT = replace(get_scenario("realistic"), name="short", duration=0.25, metric_t0=0.1)
+
+
+def _env() -> dict[str, str]:
+    root = str(Path(__file__).resolve().parents[1])
+    return {**os.environ, "PYTHONPATH": root + os.pathsep + os.environ.get("PYTHONPATH", "")}
+
+
+def _short_file(tmp_path: Path, duration: float = 0.25) -> Path:
+    path = tmp_path / "short.toml"
+    path.write_text(f'base = "realistic"\nname = "short"\nduration = {duration}\nmetric_t0 = 0.1\n')
+    return path
+
+
+def _finished(url: str, name: str) -> list:
+    study = optuna.load_study(study_name=name, storage=url)
+    return [t for t in study.trials if t.state.name == "COMPLETE" or "infeasible" in t.user_attrs]
+
+
+def test_infeasible_samples_are_recorded(tmp_path):
+    """Samples the controller refuses (dt kd >= 2 fails the sampled-data check) are kept with the reason.
+
+    kd in [1500, 2500] 1/s at dt = 1 ms: about half the samples are infeasible; the study still ends
+    with exactly the requested number of finished trials, and the feasible ones are complete.
+    """
+    space = get_controller("ctc_pd").space.extended(Param("kd", 1500.0, 2500.0))
+    tuner = Tuner("two_link", "ctc_pd", SHORT, space=space, plants=1, storage=storage_url(None, tmp_path))
+    with Evaluator() as ev:
+        study = tuner.optimize(6, ev)
+    finished = tuner.finished(study)
+    assert len(finished) == 6
+    infeasible = [t for t in finished if "infeasible" in t.user_attrs]
+    assert infeasible, "no sample was infeasible"
+    for t in infeasible:
+        assert t.params["kd"] >= 2000.0 and "StabilityError" in t.user_attrs["infeasible"]
+    assert all(t.params["kd"] < 2000.0 for t in finished if t.state.name == "COMPLETE")
+
+
+def test_same_seed_same_trials(tmp_path):
+    """Two serial studies with the same seed draw the same parameters and get the same values."""
+    runs = []
+    for i in range(2):
+        tuner = Tuner("two_link", "ctc_pd", SHORT, plants=2, seed=7, storage=storage_url(None, tmp_path / str(i)))
+        with Evaluator() as ev:
+            study = tuner.optimize(4, ev)
+        runs.append([(t.params, t.values) for t in sorted(study.trials, key=lambda t: t.number)])
+    assert runs[0] == runs[1]
+
+
+def test_heldout_seeds_disjoint_and_scores(tmp_path):
+    """Held-out cases use seeds that never appear in tuning; best.json has the specified layout."""
+    tuner = Tuner("two_link", "bl_smc", SHORT, plants=3, storage=storage_url(None, tmp_path))
+    with Evaluator() as ev:
+        best, records = tune(tuner, 2, ev, tmp_path, heldout=4, figures=False)
+    tuning = {s for pair in tuner.seeds for s in pair}
+    held = {(r["case"]["perturbation"]["random"]["seed"], r["case"]["noise"]["seed"]) for r in records["tuned"]}
+    assert len(held) == 4 and not ({s for pair in held for s in pair} & tuning)
+    study = optuna.load_study(study_name=tuner.study_name, storage=tuner.storage)
+    assert set(best) == {"robot", "method", "scenario", "params", "tuning", "heldout"}
+    for gains in ("default", "tuned"):
+        assert tuple(best["heldout"][gains]) == SCORE_FIELDS and best["heldout"][gains]["n"] == 4
+    assert len(study.trials) == 2
+
+
+def test_study_created_differently_is_refused(tmp_path):
+    """A stored study is resumed only with the same identity; another objective is a clear error."""
+    url = storage_url(None, tmp_path)
+    with Evaluator() as ev:
+        Tuner("two_link", "ctc_pd", SHORT, plants=1, storage=url).optimize(1, ev)
+    with pytest.raises(StudyMismatchError, match="created with another objective"):
+        Tuner("two_link", "ctc_pd", SHORT, plants=1, storage=url, objective="iae").open_study()
+
+
+def test_bad_input_is_named():
+    """Unknown objectives and scenarios list the valid ones; bad storage URLs are clear errors."""
+    with pytest.raises(ParameterError, match="objective 'rsme' is unknown; valid objectives: rmse, iae"):
+        parse_objective("rsme")
+    assert parse_objective("rmse,chattering").multi and parse_objective("rmse=1,chattering=1e-6").n_values == 1
+    with pytest.raises(ParameterError, match="scenario 'realism' is unknown; built-in scenarios: paper, realistic"):
+        get_scenario("realism")
+    with pytest.raises(ParameterError, match="scenario 'paper' applies to two_link only"):
+        Tuner("ur5", "method1", "paper", storage="sqlite://")
+    from fnftsm.errors import StudyStorageError
+
+    with pytest.raises(StudyStorageError, match="cannot open study storage"):
+        Tuner("two_link", "ctc_pd", SHORT, storage="nosuchdialect://x").open_study()
+
+
+def test_scenario_file_toml(tmp_path):
+    """A TOML scenario file starts from a built-in one and overrides fields; unknown keys are named."""
+    s = load_scenario(_short_file(tmp_path))
+    assert (s.name, s.duration, s.payload, s.noise_q) == ("short", 0.25, 1.0, 1e-4)
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"base": "paper", "payload_kg": 1}))
+    with pytest.raises(ParameterError, match=r"unknown scenario field\(s\) payload_kg"):
+        load_scenario(bad)
+
+
+@pytest.mark.slow
+def test_resume_after_sigkill(tmp_path):
+    """A tune killed with SIGKILL after a few trials and rerun ends with exactly N finished trials.
+
+    The trials finished before the kill are unchanged (same parameters, same values).
+    """
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "fnftsm", "tune", "--robot", "two_link", "--method", "ctc_pd", "--trials", "12"]
+    cmd += ["--plants", "2", "--heldout", "1", "--scenario", str(_short_file(tmp_path, 1.5)), "--out", str(out)]
+    cmd += ["--no-progress"]
+    proc = subprocess.Popen(cmd, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    url, name = storage_url(None, out), "two_link-ctc_pd-short"
+    deadline = time.monotonic() + 240
+    before: list = []
+    while time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+        try:
+            before = _finished(url, name)
+        except Exception:  # the study does not exist yet
+            continue
+        if len(before) >= 3:
+            break
+    assert proc.poll() is None, "the study finished before it could be killed: " + proc.stderr.read().decode()
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    before = _finished(url, name)
+    assert 3 <= len(before) < 12
+    rerun = subprocess.run(cmd, env=_env(), capture_output=True, text=True, timeout=600)
+    assert rerun.returncode == 0, rerun.stderr
+    after = _finished(url, name)
+    assert len(after) == 12
+    old = {t.number: (t.params, t.values) for t in before}
+    assert {t.number: (t.params, t.values) for t in after if t.number in old} == old
+    with open(out / "trials.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert sum(r["state"] in {"complete", "infeasible"} for r in rows) == 12
+
+
+@pytest.mark.slow
+def test_cli_tune_simulate_compare_end_to_end(tmp_path):
+    """`tune`, `simulate --params best.json` and `compare` on two_link with a tiny budget write their files."""
+    scen = str(_short_file(tmp_path))
+    tune_out = tmp_path / "tune"
+    base = [sys.executable, "-m", "fnftsm"]
+    proc = subprocess.run(
+        [
+            *base,
+            *"tune --robot two_link --method method1 --trials 3 --plants 1 --heldout 2 --scenario".split(),
+            scen,
+            *"--objective rmse,chattering --out".split(),
+            str(tune_out),
+        ],
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    best = json.loads((tune_out / "best.json").read_text())
+    assert (best["robot"], best["method"], best["scenario"]) == ("two_link", "method1", "short")
+    assert {"p", "q", "a", "alpha"} <= set(best["params"]) and set(best["heldout"]) == {"default", "tuned"}
+    assert {"history.png", "pareto.png", "trials.csv"} <= {p.name for p in tune_out.iterdir()}
+    sim_out = tmp_path / "sim"
+    proc = subprocess.run(
+        [
+            *base,
+            *"simulate --robot two_link --method method1 --duration 0.3 --params".split(),
+            str(tune_out / "best.json"),
+            "--out",
+            str(sim_out),
+        ],
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode in (0, 3), proc.stderr
+    run = json.loads((sim_out / "metrics.json").read_text())
+    assert run["controller"] == "method1"
+    from fnftsm.result import Result
+
+    saved = Result.load(sim_out / "run.npz").metadata["controller_params"]
+    assert saved["a"] == [pytest.approx(best["params"]["a"])] * 2  # the tuned gain reached the controller
+    cmp_out = tmp_path / "cmp"
+    proc = subprocess.run(
+        [
+            *base,
+            *"compare --robots two_link --methods method1,ctc --trials 2 --plants 1 --heldout 2".split(),
+            *"--executor process --workers 2 --scenario".split(),
+            scen,
+            "--out",
+            str(cmp_out),
+        ],
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    table = json.loads((cmp_out / "compare.json").read_text())
+    assert (table["scenario"], table["trials"]) == ("short", 2)
+    assert [(r["method"], r["gains"]) for r in table["rows"]] == [
+        ("method1", "default"),
+        ("method1", "tuned"),
+        ("ctc_pd", "default"),
+        ("ctc_pd", "tuned"),
+    ]
+    assert all(set(SCORE_FIELDS) | {"robot", "method", "gains"} == set(r) for r in table["rows"])
+    assert "## two_link" in (cmp_out / "compare.md").read_text()
+    assert (cmp_out / "two_link_tracking_vs_chattering.png").stat().st_size > 1000
+    assert "<html" in (cmp_out / "two_link_median_runs.html").read_text().lower()
+
+
+def test_cli_refuses_zero_trials(tmp_path):
+    """`--trials 0` is refused by the parser with a message."""
+    proc = subprocess.run(
+        [sys.executable, *"-m fnftsm tune --robot two_link --method method1 --trials 0 --out".split(), str(tmp_path)],
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2 and "must be a positive integer" in proc.stderr
+
+
+@pytest.mark.slow
+def test_study_on_dask_cluster_by_address(tmp_path):
+    """A study runs its trials on a real Dask LocalCluster reached by its scheduler address."""
+    distributed = pytest.importorskip("distributed")
+    import logging
+
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR
+    ) as cluster:
+        tuner = Tuner("two_link", "ctc_pd", SHORT, plants=2, storage=storage_url(None, tmp_path))
+        with Evaluator(scheduler=cluster.scheduler_address) as ev:
+            assert ev.description == f"dask({cluster.scheduler_address})"
+            study = tuner.optimize(2, ev)
+    assert len(tuner.finished(study)) == 2
+    pids = {w.rsplit(":", 1)[1] for t in study.trials for w in t.user_attrs["workers"]}
+    assert pids and str(os.getpid()) not in pids  # the cases ran in the cluster's worker process
