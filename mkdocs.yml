@@ -40,6 +40,8 @@ nav:
   - Reproducing the paper: reproduction.md
   - Replays: replay.md
   - Studies: studies.md
+  - Tune a controller for your robot: tuning.md
+  - Compare fairly: compare.md
   - Command line: cli.md
   - API reference:
       - Dynamics: api/dynamics.md
@@ -48,5 +50,6 @@ nav:
       - Simulation, results, metrics: api/simulation.md
       - Replay: api/replay.md
       - Studies: api/studies.md
+      - Tuning, scenarios, registry: api/tuning.md
       - Errors: api/errors.md
   - Developer guide: develop.md

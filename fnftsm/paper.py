@@ -104,7 +104,7 @@ def paper_case(controller: str = "method1", *, initial_state: str = "q1_dq1_q2_d
         "duration": 10.0,
         "mode": mode,
         "dt": 1e-3 if mode == "sampled" else None,
-        "label": controller,
+        "label": resolve_name(controller),
     }
     base.update(overrides)
     base.setdefault("metric_t0", min(2.0, float(base["duration"])))

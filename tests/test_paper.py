@@ -203,3 +203,21 @@ def test_cli_errors_are_clean(tmp_path):
         timeout=120,
     )
     assert proc.returncode == 2 and "unknown robot 'nope'" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_one_builder_of_the_paper_case():
+    """`Case.paper`, the `paper` scenario and `run_paper_case` all use `paper_case` (one definition)."""
+    from dataclasses import replace
+
+    from fnftsm.paper import paper_case, run_paper_case
+    from fnftsm.scenarios import get_scenario
+    from fnftsm.studies import Case, run_case
+
+    sampled = paper_case("ctc", mode="sampled", duration=0.3)
+    assert sampled.controller == "ctc_pd" and (sampled.q0, sampled.v0) == ([0.0, 1.0], [3.0, 0.0])
+    assert Case.paper("ctc_pd", duration=0.3) == sampled
+    scen = get_scenario("paper").base_case("two_link", "ctc_pd", duration=0.3, metric_t0=0.3)
+    assert replace(scen, label=sampled.label) == sampled
+    direct = run_paper_case("method1", mode="sampled", duration=0.3)
+    record = run_case(Case.paper("method1", duration=0.3), keep_result=True)
+    np.testing.assert_array_equal(direct.q, record["result"].q)  # same case, same run, bit for bit
