@@ -211,6 +211,9 @@ def compare(
     Each pair's study, ``best.json``, ``trials.csv`` and figures go to ``out/<robot>/<method>/``; the
     studies share one storage (default ``out/study.db``), so rerunning the command resumes where it stopped.
 
+    Files: ``compare.json`` (rewritten after every pair, so an interrupted comparison keeps what finished),
+    ``compare.md``, ``<robot>_tracking_vs_chattering.png`` and ``<robot>_median_runs.html``.
+
     Returns:
         The ``compare.json`` content: ``{"scenario", "trials", "rows": [{"robot", "method", "gains", ...S}]}``.
     """
@@ -233,6 +236,8 @@ def compare(
         for robot in robots
         for method in methods
     ]  # every pair is checked before anything runs
+    for robot in dict.fromkeys(robots):
+        _nominal_for(robot)  # an unknown robot fails now, listing the valid names
     rows: list[dict[str, Any]] = []
     medians: dict[str, list[tuple[str, Case]]] = {}
     for tuner in tuners:
@@ -250,16 +255,10 @@ def compare(
         table = {"scenario": scen.name, "trials": int(trials), "rows": rows}
         atomic_write_json(out / "compare.json", table)  # after every pair: a partial comparison is kept
     atomic_write(out / "compare.md", compare_markdown(table))
-    figures, replay_files = [], []
     for robot in dict.fromkeys(r["robot"] for r in rows):
-        if _tradeoff_figure(
-            out / f"{robot}_tracking_vs_chattering.png", robot, [r for r in rows if r["robot"] == robot]
-        ):
-            figures.append(f"{robot}_tracking_vs_chattering.png")
+        _tradeoff_figure(out / f"{robot}_tracking_vs_chattering.png", robot, [r for r in rows if r["robot"] == robot])
         if replays and medians.get(robot):
-            replay_files.append(_replay(out / f"{robot}_median_runs.html", medians[robot]))
-    table = {**table, "figures": figures, "replays": replay_files}
-    atomic_write_json(out / "compare.json", table)
+            _replay(out / f"{robot}_median_runs.html", medians[robot])
     return table
 
 
