@@ -262,3 +262,25 @@ def test_study_on_dask_cluster_by_address(tmp_path):
     assert len(tuner.finished(study)) == 2
     pids = {w.rsplit(":", 1)[1] for t in study.trials for w in t.user_attrs["workers"]}
     assert pids and str(os.getpid()) not in pids  # the cases ran in the cluster's worker process
+
+
+def test_diverged_case_counts_as_penalty(tmp_path):
+    """A diverging case gives the objective's stated penalty and is recorded with its time and check.
+
+    Method 1 with the full-memory Grünwald–Letnikov operator and the stability override diverges
+    within milliseconds at 1 kHz without torque limits (docs/theory.md); the study goes on and every
+    trial is complete.
+    """
+    from fnftsm.tuning import OBJECTIVES
+
+    paper = replace(get_scenario("paper"), duration=1.0, metric_t0=0.5)
+    fixed = {"scheme": "gl", "allow_unstable": True}
+    space = get_controller("method1").space.narrowed(alpha=0.1, a=(50.0, 300.0))  # per-step factor a h^0.1 > 2
+    tuner = Tuner("two_link", "method1", paper, space=space, fixed=fixed, storage=storage_url(None, tmp_path))
+    with Evaluator() as ev:
+        study = tuner.optimize(2, ev)
+    for t in study.trials:
+        assert t.state.name == "COMPLETE" and t.values == [OBJECTIVES["rmse"].penalty]
+        assert len(t.user_attrs["diverged"]) == 1  # one case: the paper scenario has no random plant
+        for d in t.user_attrs["diverged"]:
+            assert 0.0 < d["time_s"] < paper.duration and d["reason"]
