@@ -85,15 +85,32 @@ def write_figures(out: Path, study: Any, spec: ObjectiveSpec) -> list[str]:
     names = spec.value_names
     fig, axes = plt.subplots(len(names), 1, figsize=(7, 2.8 * len(names)), squeeze=False)
     for i, (ax, name) in enumerate(zip(axes[:, 0], names, strict=True)):
+        ok = [all(c <= 0 for c in getattr(t, "constraints", {}).values()) for t in complete]
         xs = [t.number for t in complete]
         ys = [t.values[i] for t in complete]
-        ax.plot(xs, ys, "o", ms=4, alpha=0.7, label="trial")
+        ax.plot(
+            [x for x, k in zip(xs, ok, strict=True) if k],
+            [y for y, k in zip(ys, ok, strict=True) if k],
+            "o",
+            ms=4,
+            alpha=0.7,
+            label="trial",
+        )
+        if not all(ok):
+            ax.plot(
+                [x for x, k in zip(xs, ok, strict=True) if not k],
+                [y for y, k in zip(ys, ok, strict=True) if not k],
+                "x",
+                color="0.5",
+                ms=5,
+                label="breaks a constraint",
+            )
         best, run = [], math.inf
-        for y in ys:
-            run = min(run, y)
+        for y, k in zip(ys, ok, strict=True):
+            run = min(run, y) if k else run
             best.append(run)
         if xs:
-            ax.step(xs, best, where="post", color="C3", label="best so far")
+            ax.step(xs, best, where="post", color="C3", label="best so far (within the constraints)")
         if ys and min(ys) > 0:
             ax.set_yscale("log")
         ax.set_xlabel("trial")
