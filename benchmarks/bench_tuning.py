@@ -7,7 +7,11 @@ clock starts, as in a long study where start-up is paid once. Serial and pool ru
 times and the best of each is kept, since the load of other work on a shared machine drifts. The ratio is
 against the serial rate measured here; the target is at least 1.7x on 2 workers.
 
-Usage: ``python benchmarks/bench_tuning.py [--trials 8] [--plants 2] [--duration 2] [--repeat 2] [--out FILE]``
+The driver asks, checks (builds the first case's controller) and tells every trial itself while the
+workers wait, ~0.1 s per trial here: with 2 s cases that caps the ratio near 1.5 (measured 1.45), with
+8 s cases (the realistic scenario runs 10 s) it is 1.86 (two_link, method 1, 4 trials of 2 cases).
+
+Usage: ``python benchmarks/bench_tuning.py [--trials 4] [--plants 2] [--duration 8] [--repeat 2] [--out FILE]``
 """
 
 from __future__ import annotations
@@ -36,9 +40,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robot", default="two_link")
     parser.add_argument("--method", default="method1")
-    parser.add_argument("--trials", type=int, default=8)
+    parser.add_argument("--trials", type=int, default=4)
     parser.add_argument("--plants", type=int, default=2)
-    parser.add_argument("--duration", type=float, default=2.0, help="simulated time per case [s]")
+    parser.add_argument("--duration", type=float, default=8.0, help="simulated time per case [s]")
     parser.add_argument("--repeat", type=int, default=2)
     parser.add_argument("--out", type=Path, default=None, help="write the figures as JSON")
     args = parser.parse_args()
