@@ -8,8 +8,10 @@ times and the best of each is kept, since the load of other work on a shared mac
 against the serial rate measured here; the target is at least 1.7x on 2 workers.
 
 The driver asks, checks (builds the first case's controller) and tells every trial itself while the
-workers wait, ~0.1 s per trial here: with 2 s cases that caps the ratio near 1.5 (measured 1.45), with
-8 s cases (the realistic scenario runs 10 s) it is 1.86 (two_link, method 1, 4 trials of 2 cases).
+workers wait, ~0.1 s per trial here: with 2 s cases that caps the ratio near 1.5. With 8 s cases (the
+realistic scenario runs 10 s) five runs on the shared 2-core machine gave 0.94 to 1.86 (two_link,
+method 1, 4 trials of 2 cases): the other work on the machine decides how much of the second core the
+pool gets.
 
 Usage: ``python benchmarks/bench_tuning.py [--trials 4] [--plants 2] [--duration 8] [--repeat 2] [--out FILE]``
 """
