@@ -259,6 +259,8 @@ def test_study_on_dask_cluster_by_address(tmp_path):
         with Evaluator(scheduler=cluster.scheduler_address) as ev:
             assert ev.description == f"dask({cluster.scheduler_address})"
             study = tuner.optimize(2, ev)
+        with distributed.Client(cluster.scheduler_address) as client:  # the user's cluster outlives the study
+            assert len(client.scheduler_info()["workers"]) == 1
     assert len(tuner.finished(study)) == 2
     pids = {w.rsplit(":", 1)[1] for t in study.trials for w in t.user_attrs["workers"]}
     assert pids and str(os.getpid()) not in pids  # the cases ran in the cluster's worker process

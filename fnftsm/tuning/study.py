@@ -124,11 +124,13 @@ class Evaluator:
             self._backend = client
 
     def __exit__(self, *exc: object) -> None:
+        import concurrent.futures
+
         for obj in self._owned:
             try:
-                if hasattr(obj, "shutdown"):
+                if isinstance(obj, concurrent.futures.Executor):
                     obj.shutdown(wait=True, cancel_futures=True)
-                else:
+                else:  # a Dask client (close, never shutdown: that would stop a user's cluster) or cluster
                     obj.close()
             except Exception:  # closing is best effort: the work is already stored
                 pass
