@@ -41,6 +41,8 @@ nav:
   - Replays: replay.md
   - HTML report: report.md
   - Studies: studies.md
+  - Tune a controller for your robot: tuning.md
+  - Compare fairly: compare.md
   - Command line: cli.md
   - API reference:
       - Dynamics: api/dynamics.md
@@ -49,5 +51,6 @@ nav:
       - Simulation, results, metrics: api/simulation.md
       - Replay: api/replay.md
       - Studies: api/studies.md
+      - Tuning, scenarios, registry: api/tuning.md
       - Errors: api/errors.md
   - Developer guide: develop.md

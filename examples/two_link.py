@@ -1,10 +1,10 @@
 """Reproduce the paper's Table 1 and Figures 2-5 on the built-in two-joint arm, plus a realistic variant.
 
-The steps are library calls (see ``fnftsm.paper``): ``run_table1`` simulates the three methods on
-the paper's case, ``run_realistic`` the same at 1 kHz with torque limits and sensor noise,
-``report`` formats both tables beside the paper's values with every assumption, ``save_outputs``
-writes ``table1.json``, ``table1.md``, the figures and the runs; ``fnftsm.report.report_directory`` then
-writes ``report.html``, one page with all of it.
+The steps are library calls: ``fnftsm.paper.run_table1`` simulates the three methods on the paper's
+case, ``run_realistic`` the same at 1 kHz with torque limits and sensor noise, ``report`` formats both
+tables beside the paper's values with every assumption; ``fnftsm.paper_cli`` parses the options, prints
+and writes ``table1.json``, ``table1.md``, the figures and the runs (as ``python -m fnftsm table1``); with ``--out DIR``,
+``fnftsm.report.report_directory`` then writes ``DIR/report.html``, one page with all of it.
 """
 
 from __future__ import annotations
@@ -12,11 +12,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from fnftsm.paper import add_arguments, reproduce
+from fnftsm.paper_cli import add_table1_arguments, run_table1_command
 
 if __name__ == "__main__":
-    args = add_arguments(argparse.ArgumentParser(description=__doc__.splitlines()[0])).parse_args()
-    status = reproduce(args)
+    args = add_table1_arguments(argparse.ArgumentParser(description=__doc__.splitlines()[0])).parse_args()
+    status = run_table1_command(args)
     if args.out is not None:  # one page with the tables, figures and replay of what was just written
         from fnftsm.report import report_directory
 
