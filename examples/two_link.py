@@ -3,8 +3,8 @@
 The steps are library calls: ``fnftsm.paper.run_table1`` simulates the three methods on the paper's
 case, ``run_realistic`` the same at 1 kHz with torque limits and sensor noise, ``report`` formats both
 tables beside the paper's values with every assumption; ``fnftsm.paper_cli`` parses the options, prints
-and writes ``table1.json``, ``table1.md``, the figures and the runs (as ``python -m fnftsm table1``); with ``--out DIR``,
-``fnftsm.report.report_directory`` then writes ``DIR/report.html``, one page with all of it.
+and writes ``table1.json``, ``table1.md``, the figures and the runs (as ``python -m fnftsm table1``);
+with ``--out DIR``, ``fnftsm.report.report_directory`` then writes ``DIR/report.html``, one page with all of it.
 """
 
 from __future__ import annotations

@@ -44,6 +44,7 @@ __all__ = [
     "load_params",
     "register",
     "resolve_name",
+    "robot_defaults",
     "split_pq",
 ]
 
@@ -169,14 +170,26 @@ _FRACTIONAL = (
 # --- the registry -----------------------------------------------------------------------------------------
 
 
-def _no_robot_defaults(robot: RobotModel, method: str, dt: float | None) -> dict[str, Any]:
-    return {}
+def robot_defaults(robot: RobotModel, method: str, dt: float | None) -> dict[str, Any]:
+    """The robot-derived default gains of :func:`fnftsm.control.defaults.default_params` as factory keywords.
+
+    The baselines' factories here also carry the observer gain ``c``; it is time-scaled like the
+    loop (``c ~ sigma``, docs/robots.md "Default gains"), so ``sigma = 1`` (every example-robot-data
+    model at 1 kHz, the paper's arm) gives each factory's own defaults exactly.
+    """
+    from fnftsm.control import defaults as d
+
+    params = d.default_params(robot, method, dt)
+    if "c" not in params:
+        sigma = d.gain_scale(robot, dt, d.FASTEST_RATE.get(method, d.REFERENCE_BANDWIDTH)).sigma
+        params["c"] = 50.0 * sigma
+    return params
 
 
-#: Hook for robot-derived default gains, ``f(robot, method, dt) -> {factory keyword: value}``. It returns
-#: ``{}`` here (every factory's own defaults, the paper's gains); ``fnftsm.control.defaults.default_params``
-#: plugs in by assigning it: ``ROBOT_DEFAULTS = default_params``.
-ROBOT_DEFAULTS: Callable[[RobotModel, str, float | None], dict[str, Any]] = _no_robot_defaults
+#: Hook for default gains, ``f(robot, method, dt) -> {factory keyword: value}``: the robot-derived rule
+#: (:func:`robot_defaults`) by default; assign another function to change every build, the held-out
+#: "default" score and a tuning study's first trial at once.
+ROBOT_DEFAULTS: Callable[[RobotModel, str, float | None], dict[str, Any]] = robot_defaults
 
 
 @dataclass(frozen=True)

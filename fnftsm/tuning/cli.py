@@ -168,6 +168,17 @@ def _interrupted(out: Path) -> int:
     return 130
 
 
+def _write_report(out: Path) -> None:
+    """Write ``out/report.html`` (one page with the tables, figures and replays) or say why it was not written."""
+    from fnftsm.errors import FnftsmError
+    from fnftsm.report import report_directory
+
+    try:
+        print(f"wrote {report_directory(out)}")
+    except (FnftsmError, OSError) as exc:  # the study's own outputs are complete: report the page's problem only
+        print(f"warning: report.html not written: {exc}", file=sys.stderr)
+
+
 def run_tune(args: argparse.Namespace) -> int:
     """Run ``tune``: print the tuned gains and the held-out scores; write best.json, trials.csv, figures."""
     from fnftsm._io import check_writable
@@ -199,6 +210,7 @@ def run_tune(args: argparse.Namespace) -> int:
             f"{s['chattering_median']} N m/s, diverged {s['diverged']}/{s['n']}"
         )
     print(f"wrote {args.out / 'best.json'}, {args.out / 'trials.csv'} and figures")
+    _write_report(args.out)
     return 0
 
 
@@ -226,4 +238,5 @@ def run_compare(args: argparse.Namespace) -> int:
         return _interrupted(args.out)
     print(compare_markdown(table))
     print(f"wrote {args.out / 'compare.json'}, {args.out / 'compare.md'}, figures and replays")
+    _write_report(args.out)
     return 0
