@@ -78,8 +78,11 @@ class ComputedTorque(Controller):
         M0 = r.mass_matrix_unchecked(q)
         C0 = np.array(r.coriolis_matrix_unchecked(q, v))
         G0 = np.array(r.gravity_unchecked(q))
-        if self.friction_compensation:  # G0(q) + F0(v_ref), for the law and the observer
-            G0 = self.known_torque(G0, v_ref)
+        if self.friction_compensation:  # the nominal friction, for the law and the observer
+            if lim is False:  # continuous time: G0(q) + F0(v_ref)
+                G0 = self.known_torque(G0, v_ref)
+            else:  # sampled: the share the loop can feed back (Controller.known_terms)
+                M0, G0 = self.known_terms(M0, G0, v, ref, self._require_dt())
         u = self.kp * e + self.kd * de + self.ki * integral
         tau_hat = tau_hat_fn(M0, C0, G0, v)
         tau_cmd = M0 @ (a_ref + u) + C0 @ v + G0 - tau_hat

@@ -80,6 +80,7 @@ class Controller(ABC):
         self.friction_compensation = (
             robot.has_friction if friction_compensation is None else bool(friction_compensation)
         )
+        self._friction_parameters = robot.friction_parameters()
 
     def set_torque_limit(self, limit: ArrayLike | None) -> None:
         """Set the actuator limit [N m] the controller saturates to (None: no limit)."""
@@ -153,14 +154,50 @@ class Controller(ABC):
     def known_torque(self, G0: FloatArray, v_ref: FloatArray) -> FloatArray:
         """``G0 + F0(v_ref)``: gravity plus the nominal joint friction at the reference velocity [N m].
 
-        With friction compensation on, controllers use this in place of G0 in the torque law and
-        in the observer's model. The friction is evaluated at the *reference* velocity: fed back
-        from the measured velocity, F0 would be a velocity gain ``M0^-1 dF0/dv`` (the smoothed
-        Coulomb term makes it 1e5 1/s on URDFs that declare friction), which no sampled loop
-        at 1 kHz can stabilise; at v_ref it is a feedforward, and the plant's own friction
-        acting on ``v - v_ref`` is extra damping (docs/simulation.md, "Known friction").
+        The continuous-time laws use this in place of G0 (in the torque law and in the observer's
+        model). The sampled step uses :meth:`known_terms`, which also feeds back the share of the
+        friction that a sampled loop can (docs/simulation.md, "Known friction").
         """
         return G0 + self.robot.friction_unchecked(v_ref)
+
+    #: Share beta of the nominal friction fed back from the measured velocity in the sampled step.
+    friction_feedback = 0.8
+
+    def known_terms(
+        self, M0: FloatArray, G0: FloatArray, v: FloatArray, ref: Ref, dt: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """The nominal friction in the sampled law and observer: ``(M0 + beta dt diag(S), G0 + F_k)`` [kg m^2, N m].
+
+        ``F_k = F0(v_ref) + beta (F0(v) - F0(v_ref))`` and ``beta`` = :attr:`friction_feedback`.
+        With the torque held over a period, the plant's friction (integrated implicitly, as physics
+        does) settles at ``F(v + dt a)``, not at ``F(v)``. On a joint where ``dt J / M`` is large
+        (``J = dF0/dv``; a light joint with URDF Coulomb friction: 1e3 to 1e5 at 1 kHz) the torque
+        buys velocity rather than acceleration: with the friction at ``v_ref`` alone, the friction on
+        ``v - v_ref`` damps the error at the rate ``J / M``, the error pole drops to about
+        ``kp M / J`` and the law loses its authority. Adding ``beta dt S a`` to the commanded
+        acceleration's torque (the effective inertia ``M0 + beta dt S``) inverts that implicit step
+        to first order, so the joint does what the law commands; the observer's momentum uses the same
+        inertia, which is the one the sampled plant shows. ``S`` is the secant slope of F0 from ``v``
+        to ``v_ref + dt a_ref`` (the velocity the law steers to; the tangent J when they coincide):
+        the tangent would overstate the friction rise thirty-fold when a velocity error of 0.6 rad/s
+        is closed across the Coulomb step (``coulomb_velocity`` = 0.01 rad/s). ``beta < 1`` keeps the
+        loop stable when the true friction is smaller than the nominal one: on a friction-dominated
+        joint the velocity error is multiplied per period by about ``beta J_nominal / J_true``.
+        """
+        r = self.robot
+        beta = self.friction_feedback
+        v_ref = ref[1]
+        f_v, f_ref = r.friction_unchecked(v), r.friction_unchecked(v_ref)
+        known = G0 + f_ref + beta * (f_v - f_ref)
+        w = v_ref + dt * ref[2] - v
+        damping, coulomb, vc = self._friction_parameters
+        th = np.tanh(v / vc)
+        tangent = damping + coulomb / vc * (1.0 - th * th)
+        small = np.abs(w) <= 1e-6 * vc
+        secant = (r.friction_unchecked(v + w) - f_v) / np.where(small, 1.0, w)
+        M = M0.copy()
+        M[np.diag_indices_from(M)] += (beta * dt) * np.where(small, tangent, secant)
+        return M, known
 
     @abstractmethod
     def _reset(self, t0: float, q0: FloatArray, v0: FloatArray, ref0: Ref) -> None: ...
@@ -468,7 +505,7 @@ class SlidingModeController(Controller):
         robot = self.robot
         M0, C0, G0 = self._dynamics(q, v)
         if self.friction_compensation:
-            G0 = self.known_torque(G0, v_ref)
+            M0, G0 = self.known_terms(M0, G0, v, ref, self.dt)  # type: ignore[arg-type]
         if self._compiled is not None:  # the compiled path computes e = x_ref - x itself
             if robot.is_euclidean:
                 return self._compiled.step(q_ref, q, ref, v, M0, C0, G0, lim)
