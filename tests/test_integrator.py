@@ -140,15 +140,29 @@ def test_known_friction_feedforward_improves_tracking(z1):
     assert np.max(rmse_off) > 30 * np.max(rmse_on)
 
 
-def test_feedforward_is_the_nominal_friction_at_the_reference_velocity(z1):
-    """The compensated torque request differs from the uncompensated one by exactly F0(v_ref)."""
+def test_sampled_friction_compensation_is_the_documented_blend(z1):
+    """The compensated torque request differs from the uncompensated one by the blend of Controller.known_terms.
+
+    ``F0(v_ref) + beta (F0(v) - F0(v_ref)) + beta dt S (a_ref + u)``, S the secant slope of F0 from v to
+    ``v_ref + dt a_ref``, computed here from the friction parameters (docs/simulation.md, "Known friction").
+    """
     q, v = z1.neutral(), np.full(7, 0.05)
-    ref = (q + 0.01, np.linspace(-0.5, 0.5, 7), np.zeros(7))
+    ref = (q + 0.01, np.linspace(-0.5, 0.5, 7), np.linspace(1.0, -1.0, 7))
     a, b = ComputedTorque(z1, DT), ComputedTorque(z1, DT, friction_compensation=False)
     for c in (a, b):
         c.reset(0.0, q, v, ref)
     ta, tb = a.step(0.0, q, v, ref), b.step(0.0, q, v, ref)
-    np.testing.assert_allclose(ta - tb, z1.friction(ref[1]), rtol=1e-12, atol=1e-12)
+    beta = a.friction_feedback
+    damping, coulomb, vc = z1.friction_parameters()
+
+    def f0(w):
+        return damping * w + coulomb * np.tanh(w / vc)
+
+    target = ref[1] + DT * ref[2]
+    slope = (f0(target) - f0(v)) / (target - v)
+    a_cmd = ref[2] + 400.0 * 0.01 + 40.0 * (ref[1] - v)
+    expected = f0(ref[1]) + beta * (f0(v) - f0(ref[1])) + beta * DT * slope * a_cmd
+    np.testing.assert_allclose(ta - tb, expected, rtol=1e-10, atol=1e-12)
 
 
 def test_true_friction_can_differ_from_the_nominal(z1):
