@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -37,15 +36,8 @@ METRIC_T0 = 1.0  # RMSE window start [s]
 START, END = "<!-- robot-zoo:start -->", "<!-- robot-zoo:end -->"
 
 
-def stiffness_substeps(robot: fnftsm.RobotModel, dt: float) -> int:
-    """RK4 substeps that keep ``h * max eig(M^-1 D) <= 2`` at the neutral posture (explicit RK4's bound ~2.8)."""
-    M = robot.mass_matrix(robot.neutral())
-    lam = np.linalg.eigvals(np.linalg.solve(M, np.diag(robot.damping)))
-    return max(1, math.ceil(float(np.max(np.abs(lam))) * dt / 2.0))
-
-
-def run_robot(name: str, substeps: str | int = 1, max_substeps: int = 64) -> dict[str, Any]:
-    """Load ``name`` and run both controllers; a row of the table (runs needing more than ``max_substeps`` skipped)."""
+def run_robot(name: str, substeps: int = 1) -> dict[str, Any]:
+    """Load ``name`` and run both controllers with ``substeps`` plant steps per period; a row of the table."""
     row: dict[str, Any] = {"robot": name, "kind": robot_catalog().get(name, "urdf file")}
     try:
         robot = fnftsm.load_robot(name, geometry=False)
@@ -53,12 +45,8 @@ def run_robot(name: str, substeps: str | int = 1, max_substeps: int = 64) -> dic
         row["refused"] = f"{type(exc).__name__}: {exc}"
         return row
     row.update(nq=robot.nq, nv=robot.nv, locked=sorted(robot.spec["lock"]))
-    n_sub = stiffness_substeps(robot, DT) if substeps == "auto" else int(substeps)
+    n_sub = int(substeps)
     row["substeps"] = n_sub
-    if n_sub > max_substeps:
-        for method in ("method1", "ctc_pd"):
-            row[method] = f"not run (needs {n_sub} substeps)"
-        return row
     ref = SinusoidReference(np.zeros(robot.nv), AMPLITUDE, FREQUENCY)
     builders = {
         "method1": lambda: method1(robot, DT, **default_params(robot, "method1", DT)),
@@ -70,6 +58,7 @@ def run_robot(name: str, substeps: str | int = 1, max_substeps: int = 64) -> dic
         try:
             res = simulate(robot, build(), ref, duration=DURATION, substeps=n_sub)
             row[method] = float(np.max(metrics.rmse(res, t0=METRIC_T0)))
+            row["plant_step"] = res.metadata["integrator"]
         except SimulationDiverged as exc:
             row[method] = f"diverged at {exc.time:.3g} s"
     return row
@@ -82,7 +71,7 @@ def _cell(x: Any) -> str:
 def markdown(rows: list[dict[str, Any]]) -> str:
     """The docs table."""
     lines = [
-        "| robot | nq / nv | locked by default | RK4 substeps | method 1: worst RMSE after 1 s [rad] | CTC-PD [rad] |",
+        "| robot | nq / nv | locked by default | plant step | method 1: worst RMSE after 1 s [rad] | CTC-PD [rad] |",
         "|---|---|---|---|---|---|",
     ]
     refused = []
@@ -92,7 +81,7 @@ def markdown(rows: list[dict[str, Any]]) -> str:
             continue
         locked = f"{len(r['locked'])} joints" if len(r["locked"]) > 3 else (", ".join(r["locked"]) or "none")
         lines.append(
-            f"| `{r['robot']}` | {r['nq']} / {r['nv']} | {locked} | {r['substeps']} | "
+            f"| `{r['robot']}` | {r['nq']} / {r['nv']} | {locked} | {r.get('plant_step', '-')} | "
             f"{_cell(r['method1'])} | {_cell(r['ctc_pd'])} |"
         )
     why = {"floating": "floating base", "sdf": "SDF model"}
@@ -109,22 +98,16 @@ def markdown(rows: list[dict[str, Any]]) -> str:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--robots", nargs="*", default=None, help="names (default: every name `fnftsm robots` lists)")
-    p.add_argument(
-        "--substeps",
-        default="1",
-        help="RK4 plant steps per control period, or 'auto' (from the stiffness of the joint damping)",
-    )
-    p.add_argument("--max-substeps", type=int, default=64, help="skip robots that need more substeps (auto)")
+    p.add_argument("--substeps", type=int, default=1, help="plant steps per control period")
     p.add_argument("--docs", type=Path, default=None, help="rewrite the table between the markers of this file")
     p.add_argument("--json", type=Path, default=None, help="write the rows to this JSON file")
     p.add_argument("--rows", type=Path, default=None, help="render rows saved by --json instead of running")
     args = p.parse_args(argv)
-    substeps: str | int = args.substeps if args.substeps == "auto" else int(args.substeps)
     names = args.robots or list(robot_catalog())
     rows = json.loads(args.rows.read_text(encoding="utf-8")) if args.rows is not None else []
     t_start = time.perf_counter()
     for name in names if args.rows is None else []:
-        row = run_robot(name, substeps, args.max_substeps)
+        row = run_robot(name, args.substeps)
         rows.append(row)
         print(json.dumps(row), flush=True)
     print(f"{len(rows)} robots in {time.perf_counter() - t_start:.1f} s", file=sys.stderr)

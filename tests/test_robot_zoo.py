@@ -24,7 +24,7 @@ RMSE_TARGET = 1e-2  # [rad or m]
 #: compensation uses swings by four orders of magnitude across the 0.01 rad/s Coulomb step; the momentum
 #: observer (c = 50 1/s), whose model takes the friction at the mid-period, reads half of the friction rise
 #: over each period as a disturbance and feeds it back. Measured: 2.8e-2 rad (2.8e-2 to 3.6e-2 for
-#: amplitudes 0.2 to 0.15 rad); CTC-PD without the observer 5.4e-4 rad, method 1 1.5e-3 rad. At the
+#: amplitudes 0.2 to 0.15 rad); CTC-PD without the observer 3.6e-4 rad, method 1 1.5e-3 rad. At the
 #: reference's peak velocity the fingertips also need 15.14 N m of friction against a 15 N m effort limit.
 HAND_CTC_BOUND = 5e-2  # [rad]
 HANDS = ("allegro_left_hand", "allegro_right_hand")

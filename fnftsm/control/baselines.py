@@ -34,7 +34,8 @@ class ComputedTorque(Controller):
         torque_limit: effort limit [N m] or None.
         allow_unstable: run even if dt * kd >= 2 (expert override, with a warning).
         name: display name.
-        friction_compensation: add the nominal joint friction F0(v_ref) as a feedforward (None: when declared).
+        friction_compensation: compensate the nominal joint friction (None: when declared); see
+            :meth:`~fnftsm.control.Controller.known_terms`.
     """
 
     signal_names = ("tau_cmd", "tau_hat", "u")

@@ -363,12 +363,13 @@ class SlidingModeController(Controller):
             ``path`` and :meth:`describe` say which runs, and why. In continuous time ``False`` also
             makes the simulator evaluate states one by one through :meth:`cont_step` instead of in
             batches (:attr:`cont_fast`).
-        friction_compensation: add the nominal model's joint friction ``F0(v_ref)`` (viscous and
-            Coulomb, from the URDF, at the reference velocity) as a feedforward; None (default): on
-            when the model declares friction. See :meth:`Controller.known_torque`.
+        friction_compensation: compensate the nominal model's joint friction (viscous and Coulomb,
+            from the URDF); None (default): on when the model declares friction. See
+            :meth:`Controller.known_terms` (sampled) and :meth:`Controller.known_torque` (continuous).
 
-    With friction compensation the known terms enter as ``G0 <- G0(q) + F0(v_ref)`` in the torque
-    law and in the observer's model alike.
+    With friction compensation the known terms enter the torque law and the observer's model alike:
+    sampled, ``M0 <- M0 + beta dt S`` and ``G0 <- G0 + F0(v_ref) + beta (F0(v) - F0(v_ref))``;
+    continuous, ``G0 <- G0 + F0(v_ref)``.
     """
 
     def __init__(
