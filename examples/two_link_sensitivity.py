@@ -107,9 +107,10 @@ class Runner:
             return method2(self.arm, dt, c=s["c"], eps=s["eps"])
         band = surface_band = (s["w_b"], s["w_h"])
         if dt is not None:
-            # Sampled data: D^(1-alpha)'s upper corner is capped at the widest stable one (numerics §3;
-            # 22.8 rad/s at 1 kHz with a = 60), D^alpha's at 0.9 of the Nyquist frequency. With the default
-            # lower corner the library picks the band itself (it also shrinks it for the refined filter).
+            # Sampled data: D^(1-alpha)'s upper corner is capped at the widest stable one (docs/theory.md,
+            # sampled-data stability; 22.8 rad/s at 1 kHz with a = 60), D^alpha's at 0.9 of the Nyquist
+            # frequency. With the default lower corner the library picks the band itself (it also shrinks
+            # it for the refined filter).
             corner = stable_upper_corner(dt, 60.0, 0.1)
             band = None if s["w_b"] == DEFAULT["w_b"] else (s["w_b"], min(s["w_h"], corner))
             surface_band = (s["w_b"], min(s["w_h"], 0.9 * math.pi / dt))

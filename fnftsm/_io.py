@@ -216,7 +216,7 @@ class _Group:
         """
         tmp = self.path(name)
         try:
-            with open(tmp, "wb") as fh:
+            with open(tmp, "wb") as fh:  # the atomic group's staging file, renamed at the end
                 yield fh
         except OSError as exc:
             if isinstance(exc, OutputError):

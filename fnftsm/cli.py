@@ -432,13 +432,13 @@ def main(argv: list[str] | None = None) -> int:
 
             return run_replay(args)
         return cmd_robots()
-    except (FnftsmError, OSError) as exc:  # MissingDependencyError included: one line, no traceback
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt as exc:
+    except KeyboardInterrupt as exc:  # first: SimulationInterrupted is also an FnftsmError
         name = getattr(exc, "signal_name", None) or (str(exc) if str(exc) in _EXIT_SIGNAL else "SIGINT")
         print(f"interrupted by {name}; nothing more was written", file=sys.stderr)
         return _EXIT_SIGNAL.get(name, 130)
+    except (FnftsmError, OSError) as exc:  # MissingDependencyError included: one line, no traceback
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     finally:
         if previous is not signal.SIG_IGN and previous is not None:
             signal.signal(signal.SIGTERM, previous)

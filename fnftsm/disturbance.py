@@ -63,7 +63,7 @@ class SinusoidalDisturbance(Disturbance):
     """``tau_d = amplitude sin(2 pi frequency t + phase)`` per joint.
 
     The paper's ``tau_d = 3 sin(2 pi t)`` is a scalar; fnftsm applies it to each joint
-    (numerics §6): ``SinusoidalDisturbance(nv, 3.0, 1.0)``.
+    (docs/theory.md, "The paper's ambiguities and the choices made"): ``SinusoidalDisturbance(nv, 3.0, 1.0)``.
 
     Args:
         nv: number of joints.

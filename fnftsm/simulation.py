@@ -234,6 +234,7 @@ def simulate(
             ld = 1e-3 if log_dt is None else positive_scalar("log_dt", log_dt, "[s]")
             controller.torque_limit = lim  # continuous time saturates to the controller's own limit
             meta.update(log_dt_s=ld, integrator=method, rtol=rtol, atol=atol, **(metadata or {}))
+            _guards.STOP.install()  # SIGINT/SIGTERM end the integration at the current step (restored below)
             return _simulate_continuous(run, ld, method, rtol, atol)
         raise ParameterError(f"mode = {mode!r} must be 'sampled' or 'continuous'")
     finally:
@@ -522,6 +523,18 @@ def _simulate_continuous(run: _Run, log_dt: float, method: str, rtol: float, ato
         return max_speed - float(np.max(np.abs(y[nv : 2 * nv])))
 
     too_fast.terminal = True  # type: ignore[attr-defined]
+    # SIGINT/SIGTERM (the flag of _guards.STOP): a terminal event at the first solver step that sees it.
+    # It is continuous in t (t_seen - t) so that the solver's root search lands on that step's end.
+    stop_flag, t_seen = _guards.STOP, [math.inf]
+
+    def interrupted(t: float, y: FloatArray) -> float:
+        if stop_flag.signal is None:
+            return 1.0
+        if t_seen[0] == math.inf:
+            t_seen[0] = t
+        return t_seen[0] - t
+
+    interrupted.terminal = True  # type: ignore[attr-defined]
     n_log = round(duration / log_dt) + 1
     t_eval = np.minimum(t0 + log_dt * np.arange(n_log), t_end)
     failure: str | None = None
@@ -537,11 +550,12 @@ def _simulate_continuous(run: _Run, log_dt: float, method: str, rtol: float, ato
                 t_eval=te,
                 rtol=rtol,
                 atol=atol,
-                events=too_fast,
+                events=(too_fast, interrupted),
                 vectorized=batched,
             )
 
     wall = _time.perf_counter()
+    was_interrupted = False
     try:
         sol = integrate(t_end, t_eval)
     except _Stop as stop:
@@ -563,7 +577,9 @@ def _simulate_continuous(run: _Run, log_dt: float, method: str, rtol: float, ato
         times, states = [t_eval[:1]], [y0[:, None]]
     else:
         times, states = [np.asarray(sol.t, dtype=np.float64)], [np.asarray(sol.y, dtype=np.float64)]
-        if failure is None and sol.status == 1:
+        if failure is None and sol.status == 1 and sol.t_events[1].size:
+            was_interrupted = True
+        elif failure is None and sol.status == 1:
             failure = f"|v| exceeded max_speed = {max_speed:g}"
             t_fail, y_fail = float(sol.t_events[0][0]), np.asarray(sol.y_events[0][0], dtype=np.float64)
         elif failure is None and sol.status < 0:
@@ -602,6 +618,10 @@ def _simulate_continuous(run: _Run, log_dt: float, method: str, rtol: float, ato
         signals={k_: a_[cut] for k_, a_ in extra.items()},
         metadata=meta,
     )
+    if was_interrupted and failure is None:
+        t_stop = float(result.t[-1]) if m else t0
+        result.metadata.update(status="interrupted", interrupted_at_s=t_stop)
+        raise SimulationInterrupted(t_stop, stop_flag.signal or "SIGINT", result)
     if failure is not None:
         result.metadata.update(status="diverged", diverged_at_s=t_fail, divergence=failure)
         theta_f, vf_arr = y_fail[:nv], y_fail[nv : 2 * nv]

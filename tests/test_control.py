@@ -343,7 +343,7 @@ def test_refined_default_band_is_stable(two_link):
 
 def test_unknown_and_conflicting_scheme_options(two_link):
     """Unknown operator options and options that duplicate method parameters are errors."""
-    with pytest.raises(fnftsm.ParameterError, match="unknown option"):
+    with pytest.raises(fnftsm.ParameterError, match=r"unknown parameter\(s\) foo: not a parameter of .* k1, .*hold"):
         method1(two_link, 1e-3, foo=1)
     with pytest.raises(fnftsm.ParameterError, match="use oustaloup_order="):
         method1(two_link, 1e-3, N=7)

@@ -317,3 +317,32 @@ def test_import_is_light():
     code = f"import sys, fnftsm, fnftsm.cli; print(sorted(m for m in {heavy} if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
     assert out.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize("mode", ["sampled", "continuous"])
+def test_a_real_sigint_keeps_the_partial_run_in_both_modes(two_link, mode):
+    """A real SIGINT during a run ends it at the current step (sampled) or solver step (continuous).
+
+    The run raises SimulationInterrupted with the samples so far, marked "interrupted", and the
+    process's own SIGINT handler is back in place afterwards.
+    """
+    import os
+    import signal
+
+    sent = []
+
+    def dist(t, q, v):
+        if t >= 0.3 and not sent:
+            sent.append(t)
+            os.kill(os.getpid(), signal.SIGINT)
+        return np.zeros(2)
+
+    before = signal.getsignal(signal.SIGINT)
+    dt = 1e-3 if mode == "sampled" else None
+    with pytest.raises(fnftsm.errors.SimulationInterrupted) as info:
+        simulate(two_link, method1(two_link, dt), PaperReference(), duration=2.0, mode=mode, disturbance=dist)
+    res = info.value.result
+    assert signal.getsignal(signal.SIGINT) is before
+    assert info.value.signal_name == "SIGINT" and res.metadata["status"] == "interrupted"
+    assert 0.25 <= res.t[-1] <= 0.5 and res.t[-1] == pytest.approx(info.value.time)
+    assert np.all(np.isfinite(res.q)) and np.all(np.diff(res.t) > 0)

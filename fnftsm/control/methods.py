@@ -85,9 +85,13 @@ def _operators(
         )
     unknown = sorted(set(scheme_options) - set(SCHEMES[scheme][1]))
     if unknown:
+        import inspect
+
+        own = [n for n in inspect.signature(method1).parameters if n not in {"robot", "dt", "scheme_options"}]
+        valid_opts = ", ".join(o for o in SCHEMES[scheme][1] if o not in explicit) or "none"
         raise ParameterError(
-            f"unknown option(s) {', '.join(unknown)} for scheme {scheme!r}; valid: "
-            f"{', '.join(o for o in SCHEMES[scheme][1] if o not in explicit) or 'none'}"
+            f"unknown parameter(s) {', '.join(unknown)}: not a parameter of method1/method3 ({', '.join(own)}) "
+            f"nor an option of scheme {scheme!r} ({valid_opts}); check the spelling"
         )
     if dt is None and scheme_options:
         raise ParameterError(

@@ -267,8 +267,8 @@ class OustaloupOperator(FractionalOperator):
 
     ``gain`` is the weight of u_n: D = w_h^order for "zoh" and D + sum_k c_k q_k (smaller) for
     "foh". A sampled loop with proportional gain a is stable only if dt * a * gain < 2
-    (numerics notes, section 3). "rl" runs the filter from rest on the raw signal; "caputo"
-    feeds x - x_0. Cost O(n_states) per step, memory O(1).
+    (docs/theory.md, "Why method 1 needs a band-limited operator"). "rl" runs the filter from rest
+    on the raw signal; "caputo" feeds x - x_0. Cost O(n_states) per step, memory O(1).
 
     Args:
         order: derivative order, 0 < order < 1 [-].
