@@ -9,6 +9,7 @@ no JavaScript error, no network request, every figure drawn, every number traced
 from __future__ import annotations
 
 import csv
+import html
 import json
 import os
 import shutil
@@ -25,6 +26,8 @@ from fnftsm._io import atomic_write_json
 from fnftsm.errors import ParameterError, ReportInputError, ReportSizeWarning
 from fnftsm.report import report_directory, write_report
 from fnftsm.report.analysis import envelope, minmax_decimate, param_importances, pareto_mask, parse_trials
+from fnftsm.report.page import fmt
+from fnftsm.result import Result
 from tests.test_replay import PageProbe, browser  # noqa: F401  (the module's Chromium fixture)
 
 # ----------------------------------------------------------------------------- input directories
@@ -47,13 +50,16 @@ def sim_dir(work: Path) -> Path:
 
 @pytest.fixture(scope="module")
 def diverged_dir(work: Path) -> Path:
-    """A ``simulate`` run that diverges: computed-torque PD at dt = 0.05 s fails its stability check."""
+    """A ``simulate`` run that diverges: method 1 on full-memory Grünwald–Letnikov at 1 kHz fails its stability check.
+
+    (Its per-step velocity factor is about 30; forced with --allow-unstable it diverges within 50 ms.)
+    """
     from fnftsm.cli import main
 
     out = work / "diverged"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        argv = ["simulate", "--method", "ctc_pd", "--dt", "0.05", "--allow-unstable", "--duration", "1"]
+        argv = ["simulate", "--method", "method1", "--scheme", "gl", "--allow-unstable", "--duration", "1"]
         assert main([*argv, "--out", str(out)]) == 3
     return out
 
@@ -240,7 +246,9 @@ def test_diverged_run_is_shown_with_time_and_reason(browser: Any, diverged_dir: 
     out = write_report(diverged_dir, work / "diverged.html")
     text = out.read_text()
     assert '<span class="badge bad">diverged</span>' in text
-    assert "at t = 0.300 s: |v| = " in text and "exceeds max_speed" in text
+    meta = Result.load(diverged_dir / "run.npz").metadata
+    assert f"at t = {fmt(meta['diverged_at_s'])} s: " in text  # the page's own number format
+    assert html.escape(meta["divergence"]) in text
     probe = _open(browser, out)
     try:
         _check_page(probe, min_figures=4)
