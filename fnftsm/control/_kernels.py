@@ -407,3 +407,42 @@ def compiled_law_for(ctrl: Any) -> tuple[CompiledLaw | None, str]:
     if observer.kind == _O_MOMENTUM and observer.state_rows != _OBSERVER_STATE_ROWS:  # pragma: no cover
         raise RuntimeError("momentum observer state layout mismatch")
     return CompiledLaw(ctrl, surface, reaching, observer, operators), "every part has a compiled form"
+
+
+@numba.njit(cache=True)
+def known_friction_terms(
+    M0: NDArray[np.float64],
+    G0: NDArray[np.float64],
+    v: NDArray[np.float64],
+    v_ref: NDArray[np.float64],
+    a_ref: NDArray[np.float64],
+    dt: float,
+    beta: float,
+    damping: NDArray[np.float64],
+    coulomb: NDArray[np.float64],
+    vc: float,
+    M_out: NDArray[np.float64],
+    known_out: NDArray[np.float64],
+) -> None:  # pragma: no cover - compiled
+    """:meth:`fnftsm.control.Controller.known_terms` in one compiled call (writes M_out, known_out).
+
+    ``F0(x) = damping x + coulomb tanh(x / vc)``; ``known = G0 + F0(v_ref) + beta (F0(v) - F0(v_ref))``;
+    ``M = M0 + beta dt diag(S)`` with S the secant slope of F0 from v to ``v_ref + dt a_ref`` (the
+    tangent where the two velocities coincide to 1e-6 vc).
+    """
+    n = v.shape[0]
+    for i in range(n):
+        for j in range(n):
+            M_out[i, j] = M0[i, j]
+    for i in range(n):
+        f_v = damping[i] * v[i] + coulomb[i] * np.tanh(v[i] / vc)
+        f_ref = damping[i] * v_ref[i] + coulomb[i] * np.tanh(v_ref[i] / vc)
+        known_out[i] = G0[i] + f_ref + beta * (f_v - f_ref)
+        w = v_ref[i] + dt * a_ref[i] - v[i]
+        if abs(w) <= 1e-6 * vc:
+            th = np.tanh(v[i] / vc)
+            slope = damping[i] + coulomb[i] / vc * (1.0 - th * th)
+        else:
+            x = v[i] + w
+            slope = (damping[i] * x + coulomb[i] * np.tanh(x / vc) - f_v) / w
+        M_out[i, i] += beta * dt * slope

@@ -184,19 +184,14 @@ class Controller(ABC):
         loop stable when the true friction is smaller than the nominal one: on a friction-dominated
         joint the velocity error is multiplied per period by about ``beta J_nominal / J_true``.
         """
-        r = self.robot
-        beta = self.friction_feedback
-        v_ref = ref[1]
-        f_v, f_ref = r.friction_unchecked(v), r.friction_unchecked(v_ref)
-        known = G0 + f_ref + beta * (f_v - f_ref)
-        w = v_ref + dt * ref[2] - v
+        from fnftsm.control._kernels import known_friction_terms  # compiled: ~20 small numpy calls in one
+
         damping, coulomb, vc = self._friction_parameters
-        th = np.tanh(v / vc)
-        tangent = damping + coulomb / vc * (1.0 - th * th)
-        small = np.abs(w) <= 1e-6 * vc
-        secant = (r.friction_unchecked(v + w) - f_v) / np.where(small, 1.0, w)
-        M = M0.copy()
-        M[np.diag_indices_from(M)] += (beta * dt) * np.where(small, tangent, secant)
+        M = np.empty_like(M0)
+        known = np.empty_like(G0)
+        known_friction_terms(
+            M0, G0, v, ref[1], ref[2], dt, float(self.friction_feedback), damping, coulomb, vc, M, known
+        )
         return M, known
 
     @abstractmethod
