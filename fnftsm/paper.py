@@ -29,7 +29,6 @@ from fnftsm.disturbance import MeasurementNoise
 from fnftsm.dynamics import RobotModel, load_robot
 from fnftsm.errors import ParameterError
 from fnftsm.result import Result
-from fnftsm.simulation import simulate
 from fnftsm.studies.case import Case
 
 #: Table 1 of the paper (targets, not outputs): per method, [joint 1, joint 2].
@@ -156,17 +155,11 @@ def run_paper_case(
     plant, ctrl, reference, disturbance = build_case(case)
     if robot is not None:
         plant, ctrl = robot, get_controller(case.controller).build(robot, case.dt, **case.params)
-    return simulate(
+    return case.simulate(
         plant,
         ctrl,
         reference,
-        duration=case.duration,
-        q0=case.q0,
-        v0=case.v0,
-        mode=case.mode,
-        disturbance=disturbance,
-        torque_limit=case.torque_limit,
-        noise=case.noise,
+        disturbance,
         progress=progress,
         metadata={"label": case.controller, "paper_case": True, "initial_state_reading": initial_state},
     )

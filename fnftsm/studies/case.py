@@ -242,6 +242,26 @@ class Case:
 
         return paper_case(controller, **{"mode": "sampled", "dt": 1e-3, **overrides})
 
+    def simulate(self, plant: Any, controller: Controller, reference: Reference, disturbance: Any, **extra: Any) -> Any:
+        """Run :func:`fnftsm.simulation.simulate` with this case's settings.
+
+        Duration, initial state, mode, torque limit, noise and ``options`` come from the case; ``extra``
+        (e.g. ``progress``, ``metadata``) is added. The parts are the ones :func:`build_case` made from it.
+        """
+        return simulate(
+            plant,
+            controller,
+            reference,
+            duration=self.duration,
+            q0=self.q0,
+            v0=self.v0,
+            mode=self.mode,
+            disturbance=disturbance,
+            torque_limit=self.torque_limit,
+            noise=self.noise,
+            **{**self.options, **extra},
+        )
+
     def with_params(self, **params: Any) -> Case:
         """A copy with these controller parameters added or replaced."""
         return replace(self, params={**self.params, **params})

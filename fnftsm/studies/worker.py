@@ -23,7 +23,6 @@ from fnftsm.disturbance import Disturbance
 from fnftsm.dynamics import RobotModel, load_robot, perturb
 from fnftsm.errors import ParameterError, SimulationDiverged
 from fnftsm.reference import Reference
-from fnftsm.simulation import simulate
 from fnftsm.studies.case import DISTURBANCES, REFERENCES, Case, jsonable
 
 __all__ = ["build_case", "nominal_robot", "run_case"]
@@ -104,19 +103,8 @@ def run_case(case: Case, *, keep_result: bool = False) -> dict[str, Any]:
         plant, controller, reference, disturbance = build_case(case)
         divergence: dict[str, Any] | None = None
         try:
-            result = simulate(
-                plant,
-                controller,
-                reference,
-                duration=case.duration,
-                q0=case.q0,
-                v0=case.v0,
-                mode=case.mode,
-                disturbance=disturbance,
-                torque_limit=case.torque_limit,
-                noise=case.noise,
-                metadata={"label": case.label} if case.label else None,
-                **case.options,
+            result = case.simulate(
+                plant, controller, reference, disturbance, metadata={"label": case.label} if case.label else None
             )
         except SimulationDiverged as exc:
             divergence = {"time_s": exc.time, "check": exc.check}
