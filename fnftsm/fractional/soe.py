@@ -16,8 +16,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.special import gamma as gamma_fn
-from scipy.special import gammainccinv
 
 from fnftsm._validation import positive_scalar
 from fnftsm.errors import HorizonWarning, ParameterError
@@ -108,15 +106,17 @@ def _gauss_from_discrete(nodes: FloatArray, weights: FloatArray, k: int) -> tupl
 
 def _build(order: float, ratio: float, tol: float, shrink: float) -> tuple[FloatArray, FloatArray, float]:
     """SOE of tau^-order on [1, ratio] (time in units of dt); returns (sigma, omega, max_rel_err)."""
+    from scipy.special import gammainccinv  # imported here: scipy.special costs ~0.3-0.5 s per process start
+
     a = order
     # tau^-a = 1/Gamma(a) int exp(-tau e^x + a x) dx; the trapezoid rule in x converges like
     # exp(-pi^2 / step) (strip of analyticity |Im x| < pi/2).
     step = shrink * math.pi**2 / (math.log(1.0 / tol) + math.log(10.0) + 1.0)
     x_max = math.log(float(gammainccinv(a, tol / 10.0)))  # neglected terms < tol/10 at tau = 1
-    x_min = math.log(tol / 10.0 * ratio**-a * a * float(gamma_fn(a))) / a  # tail < tol/10 at tau = R
+    x_min = math.log(tol / 10.0 * ratio**-a * a * math.gamma(a)) / a  # tail < tol/10 at tau = R
     x = np.arange(x_max, x_min, -step)[::-1]
     sigma = np.exp(x)
-    omega = step * np.exp(a * x) / float(gamma_fn(a))
+    omega = step * np.exp(a * x) / math.gamma(a)
     keep = sigma >= _TAIL_CUT / ratio
     tau = np.geomspace(1.0, ratio, 64 + int(200 * math.log10(ratio)))
     exact = tau**-a
