@@ -77,9 +77,17 @@ def ctc_pd(
         allow_unstable: run even if dt * kd >= 2.
         name: display name.
     """
-    obs = make_observer(observer, robot.nv, c)
-    return ComputedTorque(
-        robot, dt, kp=kp, kd=kd, observer=obs, torque_limit=torque_limit, allow_unstable=allow_unstable, name=name
+    return ctc_pid(
+        robot,
+        dt,
+        kp=kp,
+        kd=kd,
+        ki=0.0,
+        c=c,
+        observer=observer,
+        torque_limit=torque_limit,
+        allow_unstable=allow_unstable,
+        name=name,
     )
 
 
