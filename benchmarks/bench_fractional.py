@@ -16,7 +16,6 @@ Usage: python benchmarks/bench_fractional.py [--out benchmarks/results/fractiona
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import statistics
 import sys
@@ -26,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from fnftsm._io import atomic_write_json
 from fnftsm.fractional import FractionalOperator, derivative
 
 CHANNELS = 7
@@ -186,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     results["machine"] = {"python": platform.python_version(), "numpy": np.__version__, "platform": platform.platform()}
     results["settings"] = {"channels": CHANNELS, "dt": DT, "order": ORDER, "window": WINDOW, "repeats": REPEATS}
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(results, indent=2, default=str) + "\n")
+    atomic_write_json(args.out, results, default=str, allow_nan=True)
     print(f"written {args.out}")
     return 0 if ok else 1
 

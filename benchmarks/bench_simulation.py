@@ -16,7 +16,6 @@ Usage: ``python benchmarks/bench_simulation.py [--duration 10] [--repeat 3] [--o
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 from pathlib import Path
@@ -25,9 +24,11 @@ import numpy as np
 import pinocchio as pin
 
 import fnftsm
+from fnftsm._io import atomic_write_json
 from fnftsm.control import method1, method2
 from fnftsm.disturbance import SinusoidalDisturbance
-from fnftsm.reference import PaperReference, SinusoidReference
+from fnftsm.paper import INITIAL_STATE_READINGS, paper_case
+from fnftsm.reference import SinusoidReference
 from fnftsm.simulation import simulate
 
 
@@ -80,7 +81,8 @@ def numpy_paper_loop(duration: float, h: float = 1e-3) -> int:
     fa, fb = OustaloupFilter(0.1, (1e-3, 1e3)), OustaloupFilter(0.9, (1e-3, w_h))
     ea, eb = np.exp(-fa.rates * h), np.exp(-fb.rates * h)
     xa, xb = np.zeros((2, fa.n_states)), np.zeros((2, fb.n_states))
-    q, dq = np.array([0.0, 1.0]), np.array([3.0, 0.0])
+    q0, v0 = INITIAL_STATE_READINGS["q1_dq1_q2_dq2"]  # the paper's initial state, as paper_case reads it
+    q, dq = np.array(q0), np.array(v0)
     integral, tau_hat, prev = np.zeros(2), np.zeros(2), None
     n = round(duration / h)
     for k in range(n):
@@ -127,11 +129,12 @@ def main() -> None:
     targets = {"two_link": 15.0, "ur5": 24.0, "panda": 28.0}  # issue 12, us per control step on an idle machine
     for name, lock in cases:
         robot = fnftsm.load_robot(name, lock=lock, geometry=False)
-        if name == "two_link":
-            ref, q0, v0 = PaperReference(), [0.0, 1.0], [3.0, 0.0]
+        if name == "two_link":  # the paper's case, from its one builder
+            paper = paper_case("method1", mode="sampled", dt=h)
+            ref, q0, v0, dist = paper.make_reference(2), paper.q0, paper.v0, paper.make_disturbance(2)
         else:
             ref, q0, v0 = SinusoidReference(np.zeros(robot.nv), 0.3, 0.25), None, None
-        dist = SinusoidalDisturbance(robot.nv, 3.0 if name == "two_link" else 0.0, 1.0)
+            dist = SinusoidalDisturbance(robot.nv, 0.0, 1.0)
 
         def run(robot=robot, ref=ref, q0=q0, v0=v0, dist=dist, fast=True, make=method1) -> None:
             ctrl = make(robot, h, fast=fast)
@@ -178,7 +181,7 @@ def main() -> None:
     speedup = rows[0]["speedup_vs_numpy"]
     print(f"plain numpy closed-form two-link loop: {numpy_us:.1f} us/step; fnftsm is {speedup:.2f}x faster")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"duration_s": args.duration, "dt_s": h, "rows": rows}, indent=2))
+    atomic_write_json(args.out, {"duration_s": args.duration, "dt_s": h, "rows": rows}, allow_nan=True)
     print(f"wrote {args.out}")
 
 

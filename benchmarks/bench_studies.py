@@ -23,13 +23,13 @@ Usage: ``python benchmarks/bench_studies.py [--n 16] [--duration 2] [--workers 2
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import os
 import time
 from pathlib import Path
 from typing import Any
 
+from fnftsm._io import atomic_write_json
 from fnftsm.dynamics import RandomPerturbation
 from fnftsm.studies import Case, execute, monte_carlo
 
@@ -164,7 +164,7 @@ def main() -> None:
     )
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(out, indent=2))
+        atomic_write_json(args.out, out, allow_nan=True)
         print(f"wrote {args.out}")
 
 

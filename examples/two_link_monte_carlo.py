@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+from fnftsm._io import atomic_write
 from fnftsm.dynamics import RandomPerturbation
 from fnftsm.studies import Case, monte_carlo
 
@@ -51,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(text)
     if args.out is not None:
-        (args.out / "mc.md").write_text(text + "\n")
+        atomic_write(args.out / "mc.md", text + "\n")
         print(f"\nwrote mc_method1.json, mc_method3.json and mc.md in {args.out}")
     print(f"done in {time.perf_counter() - t_start:.1f} s")
     return 0

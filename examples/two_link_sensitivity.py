@@ -10,14 +10,12 @@ import time
 from pathlib import Path
 from typing import Any
 
+from fnftsm._io import atomic_write_json
 from fnftsm.control import method1, method2, method3
 from fnftsm.control.methods import stable_upper_corner
-from fnftsm.disturbance import SinusoidalDisturbance
 from fnftsm.dynamics import load_robot
 from fnftsm.errors import SimulationDiverged, StabilityError
-from fnftsm.paper import INITIAL_STATE_READINGS, METHODS, PAPER_TABLE1, table_rows
-from fnftsm.reference import PaperReference
-from fnftsm.simulation import simulate
+from fnftsm.paper import METHODS, PAPER_TABLE1, paper_case, table_rows
 
 #: The library's default reading of every unknown (fnftsm.paper.run_table1's defaults).
 DEFAULT: dict[str, Any] = {
@@ -133,20 +131,18 @@ class Runner:
         key = setting_key(name, s)
         if key in self.cache:
             return self.cache[key]
-        q0, v0 = INITIAL_STATE_READINGS[s["initial_state"]]
+        # The paper's case (reference, disturbance 3 sin(2 pi t) N m, initial state, horizon) from its one builder
+        case = paper_case(
+            name,
+            initial_state=s["initial_state"],
+            duration=s["T"],
+            mode=s["mode"],
+            dt=DT if s["mode"] == "sampled" else None,
+        )
         wall = time.perf_counter()
         status = "complete"
         try:
-            result = simulate(
-                self.arm,
-                self.controller(name, s),
-                PaperReference(),
-                duration=s["T"],
-                q0=q0,
-                v0=v0,
-                mode=s["mode"],
-                disturbance=SinusoidalDisturbance(2, 3.0, 1.0),  # 3 sin(2 pi t) [N m] on each joint
-            )
+            result = case.simulate(self.arm, self.controller(name, s), case.make_reference(2), case.make_disturbance(2))
             rows = {k: [None if x is None else float(f"{x:.6g}") for x in v] for k, v in table_rows(result).items()}
         except SimulationDiverged as exc:
             status = f"diverged at {exc.time:.3g} s: {exc.check}"
@@ -423,7 +419,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "table1_sensitivity.json"
-    path.write_text(json.dumps(doc, indent=1) + "\n")
+    atomic_write_json(path, doc, indent=1, allow_nan=True)
     print(f"\n{runner.n_sim} simulations, {total:.0f} s; wrote {path}")
     return 0
 

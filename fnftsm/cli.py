@@ -198,8 +198,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _reference(args: argparse.Namespace, robot: Any) -> Any:
-    from fnftsm.reference import ConstantReference, PaperReference, SinusoidReference
+def _reference(args: argparse.Namespace, robot: Any) -> tuple[Any, Any]:
+    """The reference and, for the paper's reference, the paper's case (:func:`fnftsm.paper.paper_case`), else None."""
+    from fnftsm.reference import ConstantReference, SinusoidReference
 
     kind = args.reference
     if kind == "auto":
@@ -212,11 +213,14 @@ def _reference(args: argparse.Namespace, robot: Any) -> Any:
                 f"--reference paper needs a two-joint robot; {robot.name} has nv = {robot.nv}: use --reference "
                 "sinusoid or hold"
             )
-        return PaperReference(), kind
+        from fnftsm.paper import paper_case
+
+        paper = paper_case(args.method)  # the paper's reference, disturbance and initial state
+        return paper.make_reference(robot.nv), paper
     home = np.zeros(robot.nv)  # joint coordinates of the home posture [rad]
     if kind == "hold":
-        return ConstantReference(home), kind
-    return SinusoidReference(home, args.amplitude, args.frequency), kind
+        return ConstantReference(home), None
+    return SinusoidReference(home, args.amplitude, args.frequency), None
 
 
 def _controller(args: argparse.Namespace, robot: Any) -> Any:
@@ -252,7 +256,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         check_writable(Path(args.replay).parent)
     seed = check_seed("--seed", args.seed)
     robot = fnftsm.load_robot(args.robot, lock=args.lock)
-    ref, kind = _reference(args, robot)
+    ref, paper = _reference(args, robot)
     # the run's size before the controller is built (compiling it costs memory): a refused run stays small
     _guards.check_run(
         plant=robot, controller=None, disturbance=None, duration=args.duration, mode=args.mode, dt=args.dt,
@@ -260,13 +264,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     )  # fmt: skip
     ctrl = _controller(args, robot)
     plant = robot.perturbed(payload=fnftsm.Payload(robot.end_effector_frame(), args.payload)) if args.payload else robot
-    amp = args.disturbance if args.disturbance is not None else (3.0 if kind == "paper" else 0.0)
-    dist = SinusoidalDisturbance(robot.nv, amp, 1.0) if amp else None
+    if args.disturbance is not None:
+        dist = SinusoidalDisturbance(robot.nv, args.disturbance, 1.0) if args.disturbance else None
+    else:
+        dist = paper.make_disturbance(robot.nv) if paper is not None else None
     try:
         if args.q0 is not None:
             q0 = robot.configuration(args.q0)
-        elif kind == "paper":
-            q0 = robot.configuration([0.0, 1.0])
+        elif paper is not None:
+            q0 = robot.configuration(paper.q0)
         else:
             q0 = None
     except (ParameterError, ValueError) as exc:
@@ -274,7 +280,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             f"--q0 {' '.join(f'{x:g}' for x in args.q0 or [])}: {exc}; give one joint coordinate [rad] per "
             f"joint ({robot.nv} for {robot.name})"
         ) from exc
-    v0 = args.v0 if args.v0 is not None else ([3.0, 0.0] if kind == "paper" else None)
+    v0 = args.v0 if args.v0 is not None else (paper.v0 if paper is not None else None)
     noise = MeasurementNoise(args.noise_q, args.noise_v, seed) if (args.noise_q or args.noise_v) else None
     status = 0
     stopped: str | None = None

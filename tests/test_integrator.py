@@ -11,6 +11,7 @@ from fnftsm import simulate
 from fnftsm.control import ComputedTorque, method1
 from fnftsm.disturbance import SinusoidalDisturbance
 from fnftsm.dynamics.integrator import EXPLICIT_LIMIT, PlantIntegrator, _implicit_acceleration
+from fnftsm.errors import ParameterError
 from fnftsm.reference import PaperReference, SinusoidReference
 
 DT = 1e-3
@@ -177,3 +178,23 @@ def test_true_friction_can_differ_from_the_nominal(z1):
     assert res.metadata["integrator"] == "rk4_implicit_friction"
     assert np.all(np.isfinite(res.e))
     assert float(np.max(np.abs(res.e[500:, :5]))) < 1e-2
+
+
+def test_friction_feedback_is_a_factory_parameter_of_every_controller():
+    """Every registered controller takes ``friction_feedback`` (beta of known_terms); outside [0, 1] is refused."""
+    from fnftsm.control.registry import controller_names, get_controller
+
+    robot = fnftsm.load_robot("z1", geometry=False)
+    for name in controller_names():
+        ctrl = get_controller(name).build(robot, 1e-3, friction_feedback=0.5)
+        assert ctrl.friction_feedback == 0.5 and ctrl.describe()["params"]["friction_feedback"] == 0.5, name
+        with pytest.raises(ParameterError, match=r"friction_feedback = 1.5 must lie in \[0, 1\]"):
+            get_controller(name).build(robot, 1e-3, friction_feedback=1.5)
+    # beta enters the law: the same state gives another torque with another beta
+    a = get_controller("ctc_pd").build(robot, 1e-3, friction_feedback=0.0)
+    b = get_controller("ctc_pd").build(robot, 1e-3)
+    q, v = robot.neutral(), np.full(robot.nv, 0.3)
+    ref = (robot.neutral(), np.zeros(robot.nv), np.zeros(robot.nv))
+    for c in (a, b):
+        c.reset(0.0, q, v, ref)
+    assert not np.allclose(a.step(0.0, q, v, ref), b.step(0.0, q, v, ref))

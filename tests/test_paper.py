@@ -221,3 +221,33 @@ def test_one_builder_of_the_paper_case():
     direct = run_paper_case("method1", mode="sampled", duration=0.3)
     record = run_case(Case.paper("method1", duration=0.3), keep_result=True)
     np.testing.assert_array_equal(direct.q, record["result"].q)  # same case, same run, bit for bit
+
+
+def test_cli_paper_run_is_the_paper_case(tmp_path):
+    """`python -m fnftsm simulate` on two_link runs `paper_case` (reference, disturbance, initial state) bit for bit."""
+    from fnftsm.result import Result
+    from fnftsm.studies import Case, run_case
+
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fnftsm",
+            "simulate",
+            "--robot",
+            "two_link",
+            "--duration",
+            "0.3",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    cli = Result.load(tmp_path / "run.npz")
+    case = run_case(Case.paper("method1", duration=0.3, metric_t0=0.1), keep_result=True)["result"]
+    for name in ("q", "v", "tau", "q_ref", "tau_dist"):
+        np.testing.assert_array_equal(getattr(cli, name), getattr(case, name), err_msg=name)
+    assert np.abs(cli.tau_dist).max() > 0.5  # the paper's 3 sin(2 pi t) N m disturbance is on

@@ -9,7 +9,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fnftsm._validation import per_joint
 from fnftsm.control._continuous import batch_ready, matvec
-from fnftsm.control.controller import Controller, Ref, SlidingModeController
+from fnftsm.control.controller import FRICTION_FEEDBACK, Controller, Ref, SlidingModeController
 from fnftsm.control.observers import DisturbanceObserver, NullObserver
 from fnftsm.control.reaching import BoundaryLayer
 from fnftsm.control.surfaces import LinearSurface
@@ -36,6 +36,8 @@ class ComputedTorque(Controller):
         name: display name.
         friction_compensation: compensate the nominal joint friction (None: when declared); see
             :meth:`~fnftsm.control.Controller.known_terms`.
+        friction_feedback: share in [0, 1] of the nominal friction fed back from the measured velocity
+            (sampled step; default 0.8).
     """
 
     signal_names = ("tau_cmd", "tau_hat", "u")
@@ -53,8 +55,15 @@ class ComputedTorque(Controller):
         allow_unstable: bool = False,
         name: str | None = None,
         friction_compensation: bool | None = None,
+        friction_feedback: float = FRICTION_FEEDBACK,
     ) -> None:
-        super().__init__(robot, dt, torque_limit, friction_compensation=friction_compensation)
+        super().__init__(
+            robot,
+            dt,
+            torque_limit,
+            friction_compensation=friction_compensation,
+            friction_feedback=friction_feedback,
+        )
         nv = robot.nv
         self.kp = per_joint("kp", kp, nv, positive=True)
         self.kd = per_joint("kd", kd, nv, positive=True)
@@ -168,6 +177,7 @@ class ComputedTorque(Controller):
             "ki": self.ki.tolist(),
             "torque_limit": None if self.torque_limit is None else self.torque_limit.tolist(),
             "friction_compensation": self.friction_compensation,
+            "friction_feedback": self.friction_feedback,
             **self.observer.params(),
         }
 
@@ -185,12 +195,13 @@ def boundary_layer_smc(
     allow_unstable: bool = False,
     fast: bool = True,
     friction_compensation: bool | None = None,
+    friction_feedback: float = FRICTION_FEEDBACK,
 ) -> SlidingModeController:
     """Classic sliding mode control with a boundary layer (Slotine's sat(s / phi)).
 
     ``s = de + lam e``, ``u = lam de + k sat(s / phi) + eta s``: inside the layer the error
     dynamics are linear with poles at ``-lam`` and ``-(eta + k / phi)``. ``fast`` and
-    ``friction_compensation`` as for :class:`~fnftsm.control.SlidingModeController`.
+    ``friction_compensation`` and ``friction_feedback`` as for :class:`~fnftsm.control.SlidingModeController`.
     """
     nv = robot.nv
     return SlidingModeController(
@@ -204,4 +215,5 @@ def boundary_layer_smc(
         name="bl_smc",
         fast=fast,
         friction_compensation=friction_compensation,
+        friction_feedback=friction_feedback,
     )

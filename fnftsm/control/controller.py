@@ -39,6 +39,12 @@ Ref = tuple[FloatArray, FloatArray, FloatArray]
 STABILITY_LIMIT = 2.0
 
 
+#: Default share beta of the nominal friction fed back from the measured velocity in the sampled step
+#: (:meth:`Controller.known_terms`): with beta = 1 and a nominal friction 20 % above the true one,
+#: computed-torque PD diverged on the Unitree Z1 (docs/simulation.md, "Known friction").
+FRICTION_FEEDBACK = 0.8
+
+
 class Controller(ABC):
     """Abstract joint-effort controller on a nominal robot model.
 
@@ -47,6 +53,9 @@ class Controller(ABC):
         dt: control period [s], or None for a controller used only in continuous time.
         torque_limit: symmetric effort limit [N m] (scalar or per joint), or None. The
             controller saturates its own output, so that its observer sees the applied torque.
+        friction_compensation: compensate the nominal joint friction (None: when the model declares it).
+        friction_feedback: share beta in [0, 1] of the nominal friction fed back from the measured
+            velocity in the sampled step (:meth:`known_terms`; default :data:`FRICTION_FEEDBACK`).
     """
 
     name = "controller"
@@ -62,6 +71,7 @@ class Controller(ABC):
         torque_limit: ArrayLike | None = None,
         *,
         friction_compensation: bool | None = None,
+        friction_feedback: float = FRICTION_FEEDBACK,
     ) -> None:
         if not isinstance(robot, RobotModel):
             raise ParameterError(f"robot must be a fnftsm.RobotModel (from fnftsm.load_robot), got {type(robot)!r}")
@@ -81,6 +91,15 @@ class Controller(ABC):
             robot.has_friction if friction_compensation is None else bool(friction_compensation)
         )
         self._friction_parameters = robot.friction_parameters()
+        beta = float(friction_feedback)
+        if not 0.0 <= beta <= 1.0:
+            raise ParameterError(
+                f"friction_feedback = {friction_feedback!r} must lie in [0, 1]: the share of the nominal friction "
+                f"fed back from the measured velocity (0: friction at the reference velocity only; default "
+                f"{FRICTION_FEEDBACK}; above 1 the sampled loop over-compensates and can diverge)"
+            )
+        #: Share beta of the nominal friction fed back from the measured velocity in the sampled step.
+        self.friction_feedback = beta
 
     def set_torque_limit(self, limit: ArrayLike | None) -> None:
         """Set the actuator limit [N m] the controller saturates to (None: no limit)."""
@@ -159,9 +178,6 @@ class Controller(ABC):
         friction that a sampled loop can (docs/simulation.md, "Known friction").
         """
         return G0 + self.robot.friction_unchecked(v_ref)
-
-    #: Share beta of the nominal friction fed back from the measured velocity in the sampled step.
-    friction_feedback = 0.8
 
     def known_terms(
         self, M0: FloatArray, G0: FloatArray, v: FloatArray, ref: Ref, dt: float
@@ -361,6 +377,8 @@ class SlidingModeController(Controller):
         friction_compensation: compensate the nominal model's joint friction (viscous and Coulomb,
             from the URDF); None (default): on when the model declares friction. See
             :meth:`Controller.known_terms` (sampled) and :meth:`Controller.known_torque` (continuous).
+        friction_feedback: share beta in [0, 1] of the nominal friction fed back from the measured velocity
+            in the sampled step (default 0.8; :meth:`Controller.known_terms`).
 
     With friction compensation the known terms enter the torque law and the observer's model alike:
     sampled, ``M0 <- M0 + beta dt S`` and ``G0 <- G0 + F0(v_ref) + beta (F0(v) - F0(v_ref))``;
@@ -380,8 +398,15 @@ class SlidingModeController(Controller):
         name: str = "smc",
         fast: bool = True,
         friction_compensation: bool | None = None,
+        friction_feedback: float = FRICTION_FEEDBACK,
     ) -> None:
-        super().__init__(robot, dt, torque_limit, friction_compensation=friction_compensation)
+        super().__init__(
+            robot,
+            dt,
+            torque_limit,
+            friction_compensation=friction_compensation,
+            friction_feedback=friction_feedback,
+        )
         self.surface = surface
         self.reaching = reaching
         self.observer = observer if observer is not None else NullObserver(robot.nv)
@@ -606,6 +631,7 @@ class SlidingModeController(Controller):
             "dt": self.dt,
             "torque_limit": None if self.torque_limit is None else self.torque_limit.tolist(),
             "friction_compensation": self.friction_compensation,
+            "friction_feedback": self.friction_feedback,
             "path": self.path,
             **self.surface.params(),
             **self.reaching.params(),

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from fnftsm._validation import per_joint, positive_scalar
-from fnftsm.control.controller import SlidingModeController
+from fnftsm.control.controller import FRICTION_FEEDBACK, SlidingModeController
 from fnftsm.control.observers import DisturbanceObserver, InverseInertiaObserver, MomentumObserver, NullObserver
 from fnftsm.control.reaching import SuperTwisting
 from fnftsm.control.surfaces import FractionalNFTSMSurface, NFTSMSurface
@@ -187,6 +187,7 @@ def method1(
     name: str = "method1",
     fast: bool = True,
     friction_compensation: bool | None = None,
+    friction_feedback: float = FRICTION_FEEDBACK,
     **scheme_options: Any,
 ) -> SlidingModeController:
     """The paper's method 1, eq. (31): fractional NFTSM surface (12) + tanh super-twisting (16) + NDO (18).
@@ -220,6 +221,8 @@ def method1(
         fast: run the compiled step assembled from the parts (same numbers); False forces the composed parts.
         friction_compensation: compensate the nominal joint friction (URDF viscous + Coulomb) as a
             feedforward; None (default): when the URDF declares friction.
+        friction_feedback: share in [0, 1] of the nominal friction fed back from the measured velocity
+            (sampled step; default 0.8, :meth:`~fnftsm.control.Controller.known_terms`).
         **scheme_options: further options of :func:`fnftsm.fractional.derivative` (e.g. ``variant``).
     """
     nv = robot.nv
@@ -258,6 +261,7 @@ def method1(
         name=name,
         fast=fast,
         friction_compensation=friction_compensation,
+        friction_feedback=friction_feedback,
     )
     ctrl.operator_params = info  # type: ignore[attr-defined]
     return ctrl
@@ -290,6 +294,7 @@ def method2(
     name: str = "method2",
     fast: bool = True,
     friction_compensation: bool | None = None,
+    friction_feedback: float = FRICTION_FEEDBACK,
 ) -> SlidingModeController:
     """The paper's method 2, eq. (32): NFTSM surface (11) + tanh super-twisting (16) + NDO (18).
 
@@ -308,6 +313,7 @@ def method2(
         name: display name.
         fast: run the compiled step assembled from the parts (same numbers); False forces the composed parts.
         friction_compensation: compensate the nominal joint friction as a feedforward (None: when declared).
+        friction_feedback: share in [0, 1] of the nominal friction fed back from the measured velocity.
     """
     nv = robot.nv
     if dt is not None:
@@ -322,4 +328,5 @@ def method2(
         name=name,
         fast=fast,
         friction_compensation=friction_compensation,
+        friction_feedback=friction_feedback,
     )

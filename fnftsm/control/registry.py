@@ -23,7 +23,7 @@ from typing import Any
 from numpy.typing import ArrayLike
 
 from fnftsm.control.baselines import ComputedTorque, boundary_layer_smc
-from fnftsm.control.controller import Controller
+from fnftsm.control.controller import FRICTION_FEEDBACK, Controller
 from fnftsm.control.methods import make_observer, method1, method2, method3
 from fnftsm.control.spaces import Param, ParameterSpace, odd_pairs, split_pq
 from fnftsm.dynamics import RobotModel
@@ -63,6 +63,8 @@ def ctc_pd(
     torque_limit: ArrayLike | None = None,
     allow_unstable: bool = False,
     name: str = "ctc_pd",
+    friction_compensation: bool | None = None,
+    friction_feedback: float = FRICTION_FEEDBACK,
 ) -> ComputedTorque:
     """Computed-torque PD with the paper's disturbance observer (eq. 18, momentum form, gain ``c`` [1/s]).
 
@@ -76,6 +78,8 @@ def ctc_pd(
         torque_limit: effort limit [N m] or None.
         allow_unstable: run even if dt * kd >= 2.
         name: display name.
+        friction_compensation: compensate the nominal joint friction (None: when the model declares it).
+        friction_feedback: share in [0, 1] of the nominal friction fed back from the measured velocity.
     """
     return ctc_pid(
         robot,
@@ -88,6 +92,8 @@ def ctc_pd(
         torque_limit=torque_limit,
         allow_unstable=allow_unstable,
         name=name,
+        friction_compensation=friction_compensation,
+        friction_feedback=friction_feedback,
     )
 
 
@@ -103,6 +109,8 @@ def ctc_pid(
     torque_limit: ArrayLike | None = None,
     allow_unstable: bool = False,
     name: str = "ctc_pid",
+    friction_compensation: bool | None = None,
+    friction_feedback: float = FRICTION_FEEDBACK,
 ) -> ComputedTorque:
     """Computed-torque PID with the paper's disturbance observer; ``ki`` [1/s^3], the rest as :func:`ctc_pd`."""
     obs = make_observer(observer, robot.nv, c)
@@ -116,6 +124,8 @@ def ctc_pid(
         torque_limit=torque_limit,
         allow_unstable=allow_unstable,
         name=name,
+        friction_compensation=friction_compensation,
+        friction_feedback=friction_feedback,
     )
 
 
@@ -131,6 +141,8 @@ def bl_smc(
     observer: str = "momentum",
     torque_limit: ArrayLike | None = None,
     allow_unstable: bool = False,
+    friction_compensation: bool | None = None,
+    friction_feedback: float = FRICTION_FEEDBACK,
 ) -> Controller:
     """Boundary-layer SMC (:func:`fnftsm.control.boundary_layer_smc`) with the observer of eq. (18).
 
@@ -145,6 +157,8 @@ def bl_smc(
         observer: ``"momentum"``, ``"inverse_inertia"`` or ``"none"``.
         torque_limit: effort limit [N m] or None.
         allow_unstable: run a configuration that fails the sampled-data check.
+        friction_compensation: compensate the nominal joint friction (None: when the model declares it).
+        friction_feedback: share in [0, 1] of the nominal friction fed back from the measured velocity.
     """
     obs = make_observer(observer, robot.nv, c)
     return boundary_layer_smc(
@@ -157,6 +171,8 @@ def bl_smc(
         observer=obs,
         torque_limit=torque_limit,
         allow_unstable=allow_unstable,
+        friction_compensation=friction_compensation,
+        friction_feedback=friction_feedback,
     )
 
 

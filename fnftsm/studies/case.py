@@ -262,6 +262,26 @@ class Case:
             **{**self.options, **extra},
         )
 
+    def make_reference(self, nv: int) -> Reference:
+        """The reference this case describes, for a robot of ``nv`` joints.
+
+        Raises:
+            ParameterError: the reference does not have ``nv`` coordinates.
+        """
+        reference = REFERENCES[self.reference["type"]](**{k: v for k, v in self.reference.items() if k != "type"})
+        if reference.nv != nv:
+            raise ParameterError(
+                f"reference {self.reference} has nv={reference.nv} but robot {self.robot!r} has nv={nv}; "
+                "give one reference coordinate per joint"
+            )
+        return reference
+
+    def make_disturbance(self, nv: int) -> Disturbance | None:
+        """The disturbance this case describes on ``nv`` joints, or None."""
+        if self.disturbance is None:
+            return None
+        return DISTURBANCES[self.disturbance["type"]](nv, **{k: v for k, v in self.disturbance.items() if k != "type"})
+
     def with_params(self, **params: Any) -> Case:
         """A copy with these controller parameters added or replaced."""
         return replace(self, params={**self.params, **params})

@@ -21,9 +21,9 @@ from fnftsm.control.controller import Controller
 from fnftsm.control.registry import get_controller
 from fnftsm.disturbance import Disturbance
 from fnftsm.dynamics import RobotModel, load_robot, perturb
-from fnftsm.errors import ParameterError, SimulationDiverged
+from fnftsm.errors import SimulationDiverged
 from fnftsm.reference import Reference
-from fnftsm.studies.case import DISTURBANCES, REFERENCES, Case, jsonable
+from fnftsm.studies.case import Case, jsonable
 
 __all__ = ["build_case", "nominal_robot", "run_case"]
 
@@ -61,17 +61,8 @@ def build_case(case: Case) -> tuple[RobotModel, Controller, Reference, Disturban
     nominal = nominal_robot(case)
     plant = perturb(nominal, **case.perturbation) if case.perturbation else nominal.copy()
     controller = get_controller(case.controller).build(nominal, case.dt, **case.params)  # checks the names
-    ref_args = {k: v for k, v in case.reference.items() if k != "type"}
-    reference = REFERENCES[case.reference["type"]](**ref_args)
-    if reference.nv != nominal.nv:
-        raise ParameterError(
-            f"reference {case.reference} has nv={reference.nv} but robot {case.robot!r} has nv={nominal.nv}; "
-            "give one reference coordinate per joint"
-        )
-    disturbance = None
-    if case.disturbance is not None:
-        dist_args = {k: v for k, v in case.disturbance.items() if k != "type"}
-        disturbance = DISTURBANCES[case.disturbance["type"]](nominal.nv, **dist_args)
+    reference = case.make_reference(nominal.nv)
+    disturbance = case.make_disturbance(nominal.nv)
     return plant, controller, reference, disturbance
 
 
