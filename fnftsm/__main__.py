@@ -2,6 +2,6 @@
 
 import sys
 
-from fnftsm.cli import main
+from fnftsm.cli import entry
 
-sys.exit(main())
+sys.exit(entry())

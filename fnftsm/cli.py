@@ -448,3 +448,37 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if previous is not signal.SIG_IGN and previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def entry() -> int:
+    """The process entry point (``python -m fnftsm`` and the ``fnftsm`` script): :func:`main`, then a quick exit.
+
+    When the command has returned, everything it wrote is closed, fsynced and renamed
+    (:mod:`fnftsm._io`), its worker processes are stopped, and Python runs the exit handlers
+    (logging, weak-reference finalizers, multiprocessing, numba's and llvmlite's shutdown flags).
+    What is left of interpreter shutdown is freeing the objects of the loaded modules: with numba's
+    compiler loaded, ~0.4 s of CPU on a 0.01 s run (``python benchmarks/bench_startup.py``). An exit
+    handler registered here, before the command registers any, runs after all the others: it flushes
+    stdout and stderr and ends the process with the command's exit status. Call :func:`main` (never
+    this) to run a command inside a Python process.
+    """
+    import atexit
+    import os
+
+    status = 1  # an uncaught exception: Python prints the traceback, the status is 1
+
+    def quick_exit() -> None:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):  # a closed pipe: nothing more can be said
+                pass
+        os._exit(status)
+
+    atexit.register(quick_exit)
+    try:
+        status = main()
+    except SystemExit as exc:  # argparse: --help (0), bad arguments (2)
+        status = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        raise
+    return status
