@@ -215,3 +215,38 @@ def test_paper_methods_and_boundary_layer_run_compiled(two_link):
     # the inverse-inertia observer has no compiled form: composed, and describe() names it
     ctrl = method1(two_link, DT, observer="inverse_inertia")
     assert ctrl.path == "composed" and "InverseInertiaObserver" in ctrl.describe()["path_reason"]
+
+
+@pytest.mark.parametrize("robot_name", ["panda", "z1"])
+def test_compiled_known_friction_equals_composed(robot_name):
+    """With the URDF friction compensated, the compiled step (known terms in the kernel) equals the composed parts.
+
+    The Panda (viscous + Coulomb on every joint) and the Z1 (stiff friction on light joints) under method 1
+    and the boundary-layer SMC, 0.2 s at 1 kHz; turning the compensation off on the built controller
+    is seen by both paths alike. On the Panda (explicit RK4 plant step) to 1e-12; on the Z1 the plant's
+    stiff friction is solved by Newton's method in each RK4 stage, whose stopping test turns the paths'
+    1e-16 differences into up to ~5e-11 relative ones (different iteration counts: 1604 against 1611
+    for method 1), so 1e-9 there: a property of the plant step, not of the law.
+    """
+    import fnftsm
+    from fnftsm.control import boundary_layer_smc
+
+    robot = fnftsm.load_robot(robot_name, geometry=False)
+    assert robot.has_friction
+    ref = SinusoidReference(np.zeros(robot.nv), 0.2, 0.5)
+    for make in (method1, boundary_layer_smc):
+        for on in (True, False) if robot_name == "panda" else (True,):  # Z1 uncompensated: 1e-7 (Newton)
+            runs = []
+            for fast in (True, False):
+                ctrl = make(robot, DT, fast=fast)
+                assert ctrl.path == ("compiled" if fast else "composed"), ctrl.path_reason
+                ctrl.friction_compensation = on
+                runs.append(simulate(robot, ctrl, ref, duration=0.2))
+            a, b = runs
+            for name in ("q", "v", "tau", "tau_hat", "s"):
+                x, y = getattr(a, name), getattr(b, name)
+                scale = max(1.0, float(np.max(np.abs(y))))
+                tol = 1e-12 if robot_name == "panda" else 1e-9
+                np.testing.assert_allclose(x, y, rtol=tol, atol=tol * scale, err_msg=f"{make.__name__} {on} {name}")
+    with pytest.raises(AttributeError):
+        ctrl.friction_feedback = 0.5  # fixed at construction: a compiled step packs it

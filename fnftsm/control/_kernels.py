@@ -50,12 +50,14 @@ _TINY = 1e-290
 K_SURFACE, K_REACHING, K_OBSERVER, K_OPERATOR, K_LIMIT = 0, 1, 2, 3, 4
 K_P_REACHING, K_P_OBSERVER, K_S_REACHING, K_S_OBSERVER = 5, 6, 7, 8
 K_P_LIMIT, K_P_DT = 11, 12
-N_KINDS = 13
+K_FRICTION, K_P_FRICTION = 13, 14  # known friction on (1) / off (0); its rows: damping, coulomb, [vc], [beta]
+N_KINDS = 15
 #: Rows of the output: the applied torque, then the signals in SlidingModeController.signal_names order.
 OUT_TAU, OUT_TAU_CMD, OUT_TAU_HAT, OUT_S, OUT_U, OUT_DALPHA_E, OUT_BRACKET = 0, 1, 2, 3, 4, 5, 6
-# Scratch rows after them (no allocation per step): e, de, |e| power, R, phi, a_ref + u, and two products
-_E, _DE, _PW, _R, _PHI, _AU, _W1, _W2 = 7, 8, 9, 10, 11, 12, 13, 14
-N_OUT = 15
+# Scratch rows after them (no allocation per step): e, de, |e| power, R, phi, a_ref + u, two products and the
+# known torque G0 (+ the known friction)
+_E, _DE, _PW, _R, _PHI, _AU, _W1, _W2, _KN = 7, 8, 9, 10, 11, 12, 13, 14, 15
+N_OUT = 16
 
 
 @numba.njit(cache=True)
@@ -256,8 +258,15 @@ def control_step(
     xb: Any,
     nb: Any,
     out: Any,
+    Mk: Any,
 ) -> None:  # pragma: no cover
-    """One control period of SlidingModeController._step: e = x_ref - x, de = v_ref - v; writes ``out``."""
+    """One control period of SlidingModeController._step: e = x_ref - x, de = v_ref - v; writes ``out``.
+
+    ``M0`` and ``G0`` are the nominal model's; with the known friction on (``kinds[K_FRICTION]``)
+    :func:`known_friction_terms` makes the effective inertia (into ``Mk``) and the known torque, as
+    ``Controller.known_terms`` does on the composed path; otherwise ``Mk`` and the known torque are
+    copies of M0 and G0.
+    """
     nv = v.shape[0]
     e, de, pw, R, phi = out[_E], out[_DE], out[_PW], out[_R], out[_PHI]
     for j in range(nv):
@@ -266,6 +275,15 @@ def control_step(
     sk, rk, ok, opk = kinds[K_SURFACE], kinds[K_REACHING], kinds[K_OBSERVER], kinds[K_OPERATOR]
     pr, po, sr, so = kinds[K_P_REACHING], kinds[K_P_OBSERVER], kinds[K_S_REACHING], kinds[K_S_OBSERVER]
     dt = P[kinds[K_P_DT], 0]
+    gk = out[_KN]
+    if kinds[K_FRICTION] != 0:
+        pf = kinds[K_P_FRICTION]
+        known_friction_terms(M0, G0, v, v_ref, a_ref, dt, P[pf + 3, 0], P[pf], P[pf + 1], P[pf + 2, 0], Mk, gk)
+    else:
+        for i in range(nv):
+            gk[i] = G0[i]
+            for j in range(nv):
+                Mk[i, j] = M0[i, j]
     s = out[OUT_S]
     surface_value(sk, P, e, de, pw, s, out[OUT_DALPHA_E], opk, ca, ba, xa, na[0])
     reaching_value(rk, P, pr, S, sr, s, R, phi)
@@ -276,16 +294,16 @@ def control_step(
         nb[0] += 1
     th = out[OUT_TAU_HAT]
     m, cv = out[_W1], out[_W2]
-    observer_estimate(ok, P, po, S, so, M0, C0, G0, v, th, m, cv)
+    observer_estimate(ok, P, po, S, so, Mk, C0, gk, v, th, m, cv)
     au = out[_AU]
     for j in range(nv):
         au[j] = a_ref[j] + u[j]
-    _matvec(M0, au, m)
+    _matvec(Mk, au, m)
     _matvec(C0, v, cv)
     use_lim = kinds[K_LIMIT] != 0
     lim = P[kinds[K_P_LIMIT]]
     for j in range(nv):
-        tc = m[j] + ((cv[j] + G0[j]) - th[j])
+        tc = m[j] + ((cv[j] + gk[j]) - th[j])
         out[OUT_TAU_CMD, j] = tc
         out[OUT_TAU, j] = min(max(tc, -lim[j]), lim[j]) if use_lim else tc
     observer_applied(ok, S, so, out[OUT_TAU])
@@ -308,7 +326,10 @@ class CompiledLaw:
     ) -> None:
         nv = ctrl.nv
         self.ctrl = ctrl
+        damping, coulomb, vc = ctrl._friction_parameters
+        friction = kinds_.rows(nv, damping, coulomb, vc, ctrl.friction_feedback)
         blocks = [surface.params, reaching.params, observer.params, np.zeros((1, nv)), np.full((1, nv), ctrl.dt)]
+        blocks.append(friction)
         offsets = np.cumsum([0] + [b.shape[0] for b in blocks])
         self.P = np.ascontiguousarray(np.vstack(blocks))
         sr, so = 0, reaching.state_rows
@@ -317,7 +338,10 @@ class CompiledLaw:
         k[K_SURFACE], k[K_REACHING], k[K_OBSERVER] = surface.kind, reaching.kind, observer.kind
         k[K_P_REACHING], k[K_P_OBSERVER], k[K_P_LIMIT], k[K_P_DT] = offsets[1], offsets[2], offsets[3], offsets[4]
         k[K_S_REACHING], k[K_S_OBSERVER] = sr, so
+        k[K_P_FRICTION] = offsets[5]
         self.kinds = k
+        self._friction: Any = None  # the friction switch last written into kinds
+        self.Mk = np.zeros((nv, nv))  # the effective inertia of the step
         self._lim: Any = False  # the limit last written into P (None is a valid limit)
         if operators is None:
             dummy = (np.zeros((3, 1)), np.zeros((1, nv)), np.zeros(nv), np.zeros(1, dtype=np.int64))
@@ -358,6 +382,10 @@ class CompiledLaw:
             if lim is not None:
                 self.P[self.kinds[K_P_LIMIT]] = lim
             self.kinds[K_LIMIT] = 0 if lim is None else 1
+        friction = self.ctrl.friction_compensation
+        if friction is not self._friction:
+            self._friction = friction
+            self.kinds[K_FRICTION] = 1 if friction else 0
         ca, ba, xa, na, cb, bb, xb, nb = self.ops
         control_step(
             self.kinds,
@@ -380,6 +408,7 @@ class CompiledLaw:
             xb,
             nb,
             self.out,
+            self.Mk,
         )
         return self.tau
 

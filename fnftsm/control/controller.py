@@ -98,8 +98,7 @@ class Controller(ABC):
                 f"fed back from the measured velocity (0: friction at the reference velocity only; default "
                 f"{FRICTION_FEEDBACK}; above 1 the sampled loop over-compensates and can diverge)"
             )
-        #: Share beta of the nominal friction fed back from the measured velocity in the sampled step.
-        self.friction_feedback = beta
+        self._friction_feedback = beta
 
     def set_torque_limit(self, limit: ArrayLike | None) -> None:
         """Set the actuator limit [N m] the controller saturates to (None: no limit)."""
@@ -169,6 +168,14 @@ class Controller(ABC):
         for i, key in enumerate(self.signal_names):
             buf[i] = sig[key]
         return buf
+
+    @property
+    def friction_feedback(self) -> float:
+        """Share beta of the nominal friction fed back from the measured velocity in the sampled step.
+
+        A factory parameter, fixed for the controller's life (a compiled step packs it at construction).
+        """
+        return self._friction_feedback
 
     def known_torque(self, G0: FloatArray, v_ref: FloatArray) -> FloatArray:
         """``G0 + F0(v_ref)``: gravity plus the nominal joint friction at the reference velocity [N m].
@@ -525,13 +532,13 @@ class SlidingModeController(Controller):
         q_ref, v_ref, a_ref = ref
         robot = self.robot
         M0, C0, G0 = self._dynamics(q, v)
-        if self.friction_compensation:
-            M0, G0 = self.known_terms(M0, G0, v, ref, self.dt)  # type: ignore[arg-type]
-        if self._compiled is not None:  # the compiled path computes e = x_ref - x itself
+        if self._compiled is not None:  # computes e = x_ref - x and the known terms (known_terms) itself
             if robot.is_euclidean:
                 return self._compiled.step(q_ref, q, ref, v, M0, C0, G0, lim)
             e = robot.difference_unchecked(q, q_ref)
             return self._compiled.step(e, np.zeros_like(e), ref, v, M0, C0, G0, lim)
+        if self.friction_compensation:
+            M0, G0 = self.known_terms(M0, G0, v, ref, self.dt)  # type: ignore[arg-type]
         e = q_ref - q if robot.is_euclidean else robot.difference_unchecked(q, q_ref)
         de = v_ref - v
         surface = self.surface
