@@ -110,7 +110,7 @@ def paper_case(controller: str = "method1", *, initial_state: str = "q1_dq1_q2_d
     return Case(**base)
 
 
-def run_paper_case(
+def table1_case(
     name: str,
     *,
     mode: str = "continuous",
@@ -123,17 +123,13 @@ def run_paper_case(
     initial_state: str = "q1_dq1_q2_dq2",
     torque_limit: Any = None,
     noise: MeasurementNoise | None = None,
-    robot: RobotModel | None = None,
-    progress: bool = False,
     controller_options: dict[str, Any] | None = None,
-) -> Result:
-    """Simulate one method on the paper's case (:func:`paper_case`) and return the result.
+) -> Case:
+    """The paper's case (:func:`paper_case`) for one method with the open choices of Table 1.
 
     ``controller_options`` go to the method's factory (e.g. ``{"eps": 0.1}``, ``{"paper_literal": True}``,
     ``{"refined": True}``); for method 2 only its own parameters apply.
     """
-    from fnftsm.studies.worker import build_case
-
     params = paper_params(
         name,
         c=c,
@@ -142,7 +138,7 @@ def run_paper_case(
         semantics=semantics,
         controller_options=controller_options,
     )
-    case = paper_case(
+    return paper_case(
         name,
         initial_state=initial_state,
         params=params,
@@ -152,17 +148,76 @@ def run_paper_case(
         torque_limit=torque_limit,
         noise=noise,
     )
+
+
+def _paper_metadata(case: Case, initial_state: str) -> dict[str, Any]:
+    return {"label": case.controller, "paper_case": True, "initial_state_reading": initial_state}
+
+
+def run_paper_case(
+    name: str,
+    *,
+    robot: RobotModel | None = None,
+    progress: bool = False,
+    initial_state: str = "q1_dq1_q2_dq2",
+    **choices: Any,
+) -> Result:
+    """Simulate one method on the paper's case and return the result.
+
+    Args:
+        name: the method (any registered controller name).
+        robot: the model to run on (plant and nominal alike), or None (the built-in arm).
+        progress: show progress.
+        initial_state: reading of the paper's "[q1 q2 q3 q4] = [0 3 1 0]".
+        **choices: the other open choices of :func:`table1_case` (``mode``, ``duration``, ``dt``, ``c``,
+            ``band``, ``oustaloup_order``, ``semantics``, ``torque_limit``, ``noise``, ``controller_options``).
+    """
+    return _simulate_paper(table1_case(name, initial_state=initial_state, **choices), robot, progress, initial_state)
+
+
+def run_paper_cases(
+    cases: dict[str, Case],
+    initial_state: str,
+    *,
+    executor: Any = "serial",
+    max_workers: int | None = None,
+    progress: bool = False,
+) -> dict[str, Result]:
+    """Simulate several paper cases (of :func:`table1_case`), in this process or in parallel.
+
+    ``executor`` and ``max_workers`` as for :func:`fnftsm.studies.run_batch` (``"serial"``,
+    ``"process"``, ``"dask"``, ...). Every executor gives the same numbers: each case is built and
+    simulated from its description alone, as :func:`run_paper_case` does. A diverged run raises
+    :class:`~fnftsm.errors.SimulationDiverged` carrying the partial result, as in serial.
+    """
+    if executor == "serial":
+        return {key: _simulate_paper(case, None, progress, initial_state) for key, case in cases.items()}
+    from fnftsm.errors import SimulationDiverged
+    from fnftsm.studies import run_batch
+
+    # the longest runs first, so that the short ones fill the other workers
+    order = sorted(cases, key=lambda k: (cases[k].mode != "continuous", cases[k].controller == "method2"))
+    study = run_batch([cases[k] for k in order], executor=executor, max_workers=max_workers, keep_results=True)
+    results: dict[str, Result] = {}
+    for key, record in zip(order, study.records, strict=True):
+        result = record["result"]
+        result.metadata.update(_paper_metadata(cases[key], initial_state))
+        if record["status"] != "complete":
+            div = record["divergence"]
+            raise SimulationDiverged(div["time_s"], div["check"], result.q[-1].tolist(), result.v[-1].tolist(), result)
+        results[key] = result
+    return {key: results[key] for key in cases}
+
+
+def _simulate_paper(case: Case, robot: RobotModel | None, progress: bool, initial_state: str) -> Result:
+    """Build and simulate one paper case (on ``robot``, plant and nominal alike, when given)."""
+    from fnftsm.studies.worker import build_case
+
     plant, ctrl, reference, disturbance = build_case(case)
     if robot is not None:
         plant, ctrl = robot, get_controller(case.controller).build(robot, case.dt, **case.params)
-    return case.simulate(
-        plant,
-        ctrl,
-        reference,
-        disturbance,
-        progress=progress,
-        metadata={"label": case.controller, "paper_case": True, "initial_state_reading": initial_state},
-    )
+    meta = _paper_metadata(case, initial_state)
+    return case.simulate(plant, ctrl, reference, disturbance, progress=progress, metadata=meta)
 
 
 _METHOD2_OPTIONS = {"lam", "gamma", "k1", "k2", "k3", "eps", "observer", "torque_limit"}
@@ -205,11 +260,16 @@ CASE_DEFAULTS: dict[str, Any] = {
 }
 
 
-def run_table1(*, progress: bool = False, **options: Any) -> tuple[dict[str, Any], dict[str, Result]]:
+def run_table1(
+    *, progress: bool = False, executor: Any = "serial", max_workers: int | None = None, **options: Any
+) -> tuple[dict[str, Any], dict[str, Result]]:
     """Run the three methods and build Table 1 (``table1.json`` layout) plus the results.
 
     Args:
         progress: show progress of each run.
+        executor: where the three runs go: ``"serial"`` (this process, default), ``"process"`` (a pool
+            of ``max_workers`` processes), ... as for :func:`run_paper_cases`; the numbers are the same.
+        max_workers: workers of the ``"process"`` or ``"dask"`` executor (None: one per core, at most 3).
         **options: the open choices of :func:`run_paper_case` (``mode``, ``duration``, ``dt``, ``c``,
             ``band``, ``oustaloup_order``, ``semantics``, ``initial_state``, ``torque_limit``,
             ``noise``); defaults in :data:`CASE_DEFAULTS`.
@@ -224,8 +284,9 @@ def run_table1(*, progress: bool = False, **options: Any) -> tuple[dict[str, Any
     mode, duration, dt, c = opts["mode"], opts["duration"], opts["dt"], opts["c"]
     band, oustaloup_order, semantics = opts["band"], opts["oustaloup_order"], opts["semantics"]
     initial_state, torque_limit, noise = opts["initial_state"], opts["torque_limit"], opts["noise"]
-    arm = load_robot("two_link")
-    results = {name: run_paper_case(name, robot=arm, progress=progress, **opts) for name in METHODS}
+    choices = {k: v for k, v in opts.items() if k != "initial_state"}
+    cases = {name: table1_case(name, initial_state=initial_state, **choices) for name in METHODS}
+    results = run_paper_cases(cases, initial_state, executor=executor, max_workers=max_workers, progress=progress)
     m1 = results["method1"].metadata["controller_params"]
     q0, v0 = INITIAL_STATE_READINGS[initial_state]
     table: dict[str, Any] = {

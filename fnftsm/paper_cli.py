@@ -7,11 +7,13 @@ parses arguments, prints the report and writes ``table1.json``, ``table1.md``, F
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import Any
 
 from fnftsm._io import atomic_path, atomic_write, atomic_write_json, check_writable
+from fnftsm.errors import ParameterError
 from fnftsm.paper import INITIAL_STATE_READINGS, format_table1, ranking_holds, report, run_realistic, run_table1
 from fnftsm.result import Result
 
@@ -79,6 +81,13 @@ def add_table1_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
         default="q1_dq1_q2_dq2",
         help="reading of the paper's [q1 q2 q3 q4] = [0 3 1 0]",
     )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="processes the three runs of each table go to (default: one per core, at most 3; 1: this "
+        "process only); the numbers do not depend on it",
+    )
     parser.add_argument("--quick", action="store_true", help="a 3 s run for CI (the ranking is still checked)")
     parser.add_argument("--no-realistic", action="store_true", help="skip the realistic-conditions table")
     parser.add_argument("--replay", type=Path, default=None, help="write a Meshcat HTML replay of the three methods")
@@ -103,7 +112,11 @@ def run_table1_command(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_writable(args.out)
     duration = 3.0 if args.quick else args.duration
-    choices = {"c": args.c, "semantics": args.semantics, "initial_state": args.initial_state}
+    workers = args.workers if args.workers is not None else min(3, os.cpu_count() or 1)
+    if workers < 1:
+        raise ParameterError(f"--workers {workers} must be at least 1 (1: run in this process)")
+    where = {"executor": "serial"} if workers == 1 else {"executor": "process", "max_workers": workers}
+    choices = {"c": args.c, "semantics": args.semantics, "initial_state": args.initial_state, **where}
     table, results = run_table1(mode=args.mode, duration=duration, dt=args.dt, progress=args.progress, **choices)
     realistic = None if args.no_realistic else run_realistic(duration, progress=args.progress, **choices)[0]
     print(report(table, realistic))

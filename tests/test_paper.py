@@ -251,3 +251,14 @@ def test_cli_paper_run_is_the_paper_case(tmp_path):
     for name in ("q", "v", "tau", "q_ref", "tau_dist"):
         np.testing.assert_array_equal(getattr(cli, name), getattr(case, name), err_msg=name)
     assert np.abs(cli.tau_dist).max() > 0.5  # the paper's 3 sin(2 pi t) N m disturbance is on
+
+
+def test_table1_in_worker_processes_equals_this_process():
+    """`run_table1(executor="process")` gives Table 1 and the runs of the serial run bit for bit (3 s, sampled)."""
+    serial, runs = run_table1(mode="sampled", duration=2.5)
+    pooled, pruns = run_table1(mode="sampled", duration=2.5, executor="process", max_workers=2)
+    assert pooled["methods"] == serial["methods"] and pooled["assumptions"] == serial["assumptions"]
+    for name, r in runs.items():
+        np.testing.assert_array_equal(pruns[name].q, r.q)
+        np.testing.assert_array_equal(pruns[name].tau, r.tau)
+        assert pruns[name].metadata["paper_case"] and pruns[name].metadata["label"] == name
