@@ -356,7 +356,14 @@ def _simulate_sampled(
     euclid = plant.is_euclidean
     # Reference (and time-only disturbances, on the stage grid) evaluated once, vectorized, before the loop.
     coords, VR, AR = reference.evaluate_many(T)
-    QR = coords if euclid else np.array([plant.configuration(c) for c in coords])
+    for what, X in (("q_ref", coords), ("v_ref", VR), ("a_ref", AR)):
+        bad = ~np.isfinite(X).all(axis=1)
+        if bad.any():
+            raise ParameterError(
+                f"the reference {type(reference).__name__} gives a non-finite {what} at t = {T[bad.argmax()]:.6g} s; "
+                "a Reference must return finite coordinates [rad or m], velocities and accelerations"
+            )
+    QR = coords if euclid else plant.configurations_unchecked(np.ascontiguousarray(coords, dtype=float))
     rng = np.random.default_rng(noise.seed) if noise is not None else None
     q_std = noise.q_std if noise is not None else 0.0
     v_std = noise.v_std if noise is not None else 0.0

@@ -346,3 +346,28 @@ def test_a_real_sigint_keeps_the_partial_run_in_both_modes(two_link, mode):
     assert info.value.signal_name == "SIGINT" and res.metadata["status"] == "interrupted"
     assert 0.25 <= res.t[-1] <= 0.5 and res.t[-1] == pytest.approx(info.value.time)
     assert np.all(np.isfinite(res.q)) and np.all(np.diff(res.t) > 0)
+
+
+def test_reference_configurations_on_continuous_joints(kinova):
+    """The sampled loop maps the reference's coordinates to configurations as `RobotModel.configuration` does."""
+    ref = SinusoidReference(np.zeros(kinova.nv), 0.4, 0.5)
+    res = simulate(kinova, method1(kinova, 1e-3), ref, duration=0.05)
+    expected = np.array([kinova.configuration(ref.evaluate(float(t))[0]) for t in res.t])
+    np.testing.assert_array_equal(res.q_ref, expected)  # the same Pinocchio call, bit for bit
+    assert kinova.nq > kinova.nv
+
+
+class _NaNReference(SinusoidReference):
+    def evaluate_many(self, t):
+        q, v, a = super().evaluate_many(t)
+        q[np.asarray(t) > 0.0105] = np.nan
+        return q, v, a
+
+
+def test_non_finite_reference_is_refused(two_link):
+    """A reference giving NaN is refused before the run, naming the first bad time."""
+    from fnftsm.errors import ParameterError
+
+    ref = _NaNReference(np.zeros(2), 0.3, 0.5)
+    with pytest.raises(ParameterError, match=r"non-finite q_ref at t = 0\.011 s"):
+        simulate(two_link, method1(two_link, 1e-3), ref, duration=0.05)

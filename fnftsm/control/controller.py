@@ -426,6 +426,7 @@ class SlidingModeController(Controller):
         self.check_stability()
         # The compiled step, assembled from the parts' compiled forms (None: a part has none).
         self._compiled: Any = None
+        self._zero = np.zeros(robot.nv)  # read-only: the "x" of the compiled step on non-euclidean robots
         self.path_reason = "fast=False"
         if fast:
             from fnftsm.control._kernels import compiled_law_for
@@ -535,8 +536,8 @@ class SlidingModeController(Controller):
         if self._compiled is not None:  # computes e = x_ref - x and the known terms (known_terms) itself
             if robot.is_euclidean:
                 return self._compiled.step(q_ref, q, ref, v, M0, C0, G0, lim)
-            e = robot.difference_unchecked(q, q_ref)
-            return self._compiled.step(e, np.zeros_like(e), ref, v, M0, C0, G0, lim)
+            e = robot.difference_unchecked(q, q_ref)  # the kernel forms e - 0
+            return self._compiled.step(e, self._zero, ref, v, M0, C0, G0, lim)
         if self.friction_compensation:
             M0, G0 = self.known_terms(M0, G0, v, ref, self.dt)  # type: ignore[arg-type]
         e = q_ref - q if robot.is_euclidean else robot.difference_unchecked(q, q_ref)

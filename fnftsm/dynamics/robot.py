@@ -460,6 +460,16 @@ class RobotModel:
             return q + dv
         return pin.integrate(self._model, q, dv)
 
+    def configurations_unchecked(self, coordinates: FloatArray) -> FloatArray:
+        """:meth:`configuration` of each row of ``coordinates`` (shape (n, nv)), shape (n, nq); no input checks."""
+        if self._euclidean:
+            return np.array(coordinates, dtype=float)
+        model, neutral = self._model, self._neutral
+        out = np.empty((coordinates.shape[0], self.nq))
+        for i, theta in enumerate(coordinates):
+            out[i] = pin.integrate(model, neutral, theta)
+        return out
+
     def difference_unchecked(self, q0: FloatArray, q1: FloatArray) -> FloatArray:
         """``q1 ⊖ q0`` without input checks (hot path)."""
         if self._euclidean:
