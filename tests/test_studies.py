@@ -270,3 +270,24 @@ def test_journal_resumes_without_recomputing_and_refuses_another_study(tiny: Cas
     (tmp_path / "junk.jsonl").write_text("not json\n")
     with pytest.raises(StudyFileError, match="not a study journal"):
         StudyResult.from_journal(tmp_path / "junk.jsonl")
+
+
+def test_process_pool_workers_inherit_the_loaded_kernels():
+    """Before a fork pool starts, the parent loads the compiled step, so that no worker loads it again.
+
+    Checked in a fresh interpreter: after `warm_compiled_code` the kernels have their compiled
+    signature in the parent (a forked worker inherits it); a continuous-only batch loads nothing.
+    """
+    code = (
+        "import sys\n"
+        "from fnftsm.studies import Case\n"
+        "from fnftsm.studies.executor import warm_compiled_code\n"
+        "warm_compiled_code([(0, Case.paper('method1', duration=0.5, mode='continuous', dt=None, metric_t0=0.1))])\n"
+        "print('numba' in sys.modules)\n"
+        "warm_compiled_code([(0, Case.paper('method1', duration=0.5, metric_t0=0.1))])\n"
+        "from fnftsm.control import _kernels\n"
+        "print(len(_kernels.control_step.signatures) > 0)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["False", "True"]

@@ -111,6 +111,30 @@ def _connect(address: str) -> Any:
         ) from exc
 
 
+def warm_compiled_code(tasks: Sequence[tuple[int, Case]]) -> None:
+    """Load the compiled sampled-data code in this process before a pool forks its workers.
+
+    A forked worker inherits what its parent has loaded: numba's initialised compiler and the
+    cached kernels, which every new process otherwise loads again (0.2 s on a fast machine, ~1 s on
+    a slow one; ``python benchmarks/bench_startup.py``). One control period of the first
+    sampled-data case is simulated here; nothing is done when no case is sampled or when workers
+    start another way than by fork (they import everything afresh anyway). A case that fails here
+    fails in its worker too, where it is recorded: the error is not raised here.
+    """
+    import multiprocessing
+    from dataclasses import replace
+
+    if multiprocessing.get_start_method(allow_none=False) != "fork":
+        return
+    case = next((c for _, c in tasks if c.mode == "sampled" and c.dt is not None), None)
+    if case is None:
+        return
+    try:
+        run_case(replace(case, duration=float(case.dt), metric_t0=0.0, noise=None))  # type: ignore[arg-type]
+    except Exception:
+        pass
+
+
 def _serial(tasks: Sequence[tuple[int, Case]], keep: bool) -> Iterator[dict[str, Any]]:
     for i, case in tasks:
         yield _run_indexed(i, case, keep)
@@ -198,6 +222,7 @@ def _outcomes(executor: Any, workers: int | None, tasks: Sequence[tuple[int, Cas
     if executor == "serial":
         yield from _serial(tasks, keep)
     elif executor == "process":
+        warm_compiled_code(tasks)
         # workers die with this process on any signal, SIGKILL included (no orphan keeps computing)
         pool = concurrent.futures.ProcessPoolExecutor(
             max_workers=workers, initializer=die_with_parent, initargs=(os.getpid(),)
