@@ -34,8 +34,18 @@ def _torque_limit(text: str) -> Any:
     return vals[0] if len(vals) == 1 else vals
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The CLI's argument parser."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The CLI's argument parser.
+
+    Args:
+        command: build only this command's options (the others keep their name and help, and are
+            built when asked for); None: every command's. The options of ``table1``, ``tune``,
+            ``compare``, ``replay`` and ``report`` live in their own modules, imported only here.
+    """
+
+    def wanted(name: str) -> bool:
+        return command is None or command == name
+
     parser = argparse.ArgumentParser(
         prog="python -m fnftsm",
         description="fnftsm: fractional-order sliding mode control of robot manipulators on Pinocchio.",
@@ -149,45 +159,46 @@ def build_parser() -> argparse.ArgumentParser:
         help="reproduce the paper's Table 1 (as examples/two_link.py)",
         description="Run the paper's three methods and print Table 1 beside the paper's values.",
     )
-    from fnftsm.paper_cli import add_table1_arguments
+    if wanted("table1"):
+        from fnftsm.paper_cli import add_table1_arguments
 
-    add_table1_arguments(tab)
+        add_table1_arguments(tab)
 
-    from fnftsm.tuning.cli import add_compare_arguments, add_tune_arguments
-
-    add_tune_arguments(
-        sub.add_parser(
-            "tune",
-            help="tune one controller's gains on a robot with Optuna; writes best.json, trials.csv, figures",
-            description="Tune a controller's gains on a scenario (robust over sampled plants), then evaluate "
-            "the default and tuned gains on held-out seeds.",
-        )
+    tune = sub.add_parser(
+        "tune",
+        help="tune one controller's gains on a robot with Optuna; writes best.json, trials.csv, figures",
+        description="Tune a controller's gains on a scenario (robust over sampled plants), then evaluate "
+        "the default and tuned gains on held-out seeds.",
     )
-    add_compare_arguments(
-        sub.add_parser(
-            "compare",
-            help="tune every (robot, method) with the same budget and compare held out; writes compare.json/.md",
-            description="Tune every controller on every robot with the same budget and compare default and "
-            "tuned gains on held-out seeds.",
-        )
+    compare = sub.add_parser(
+        "compare",
+        help="tune every (robot, method) with the same budget and compare held out; writes compare.json/.md",
+        description="Tune every controller on every robot with the same budget and compare default and "
+        "tuned gains on held-out seeds.",
     )
+    if wanted("tune") or wanted("compare"):
+        from fnftsm.tuning.cli import add_compare_arguments, add_tune_arguments
+
+        add_tune_arguments(tune)
+        add_compare_arguments(compare)
 
     rep = sub.add_parser(
         "replay",
         help="record saved runs (.npz) into a standalone Meshcat HTML replay",
         description="Record one or more saved runs into a replay that plays offline.",
     )
-    from fnftsm.replay.cli import add_replay_arguments
+    if wanted("replay"):
+        from fnftsm.replay.cli import add_replay_arguments
 
-    add_replay_arguments(rep)
+        add_replay_arguments(rep)
 
-    from fnftsm.report.cli import add_report_arguments
-
-    add_report_arguments(
-        sub.add_parser(
-            "report", help="write one standalone HTML report of output directories (tables, figures, replay)"
-        )
+    rpt = sub.add_parser(
+        "report", help="write one standalone HTML report of output directories (tables, figures, replay)"
     )
+    if wanted("report"):
+        from fnftsm.report.cli import add_report_arguments
+
+        add_report_arguments(rpt)
 
     sub.add_parser(
         "robots",
@@ -363,6 +374,8 @@ def cmd_robots() -> int:
     return 0
 
 
+#: The commands (build_parser builds only the one asked for).
+_COMMANDS = ("simulate", "table1", "tune", "compare", "replay", "report", "robots")
 #: Files of an interrupted run (beside run.npz and metrics.json, which keep the last complete or diverged run).
 _INTERRUPTED_NAMES = ("run.interrupted.npz", "metrics.interrupted.json")
 #: Exit status after a signal: 128 + its number, as a shell reports it.
@@ -413,7 +426,9 @@ def main(argv: list[str] | None = None) -> int:
 
     from fnftsm.errors import FnftsmError
 
-    args = build_parser().parse_args(argv)
+    words = sys.argv[1:] if argv is None else list(argv)
+    command = next((w for w in words if not w.startswith("-")), None)  # the first word that is no option
+    args = build_parser(command if command in _COMMANDS else None).parse_args(argv)
     _one_line_warnings()
     previous = signal.getsignal(signal.SIGTERM)
     if previous is not signal.SIG_IGN:

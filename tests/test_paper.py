@@ -262,3 +262,20 @@ def test_table1_in_worker_processes_equals_this_process():
         np.testing.assert_array_equal(pruns[name].q, r.q)
         np.testing.assert_array_equal(pruns[name].tau, r.tau)
         assert pruns[name].metadata["paper_case"] and pruns[name].metadata["label"] == name
+
+
+def test_cli_builds_only_the_command_asked_for():
+    """`simulate` parses without importing the modules of the other commands; each command still has its options."""
+    code = (
+        "import sys\n"
+        "from fnftsm.cli import build_parser\n"
+        "args = build_parser('simulate').parse_args(['simulate', '--duration', '0.5', '--out', 'x'])\n"
+        "print(args.duration, sorted(m for m in sys.modules if m.startswith(('fnftsm.tuning', 'fnftsm.report', "
+        "'fnftsm.replay', 'fnftsm.paper_cli'))))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split(maxsplit=1) == ["0.5", "[]\n"]
+    for command, option in (("tune", "--trials"), ("report", "--title"), ("replay", "--fps"), ("table1", "--workers")):
+        proc = subprocess.run([sys.executable, "-m", "fnftsm", command, "--help"], capture_output=True, text=True)
+        assert proc.returncode == 0 and option in proc.stdout, (command, proc.stderr)
