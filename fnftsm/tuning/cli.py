@@ -183,8 +183,9 @@ def run_tune(args: argparse.Namespace) -> int:
     """Run ``tune``: print the tuned gains and the held-out scores; write best.json, trials.csv, figures."""
     from fnftsm._io import check_writable
     from fnftsm.control.registry import get_controller
+    from fnftsm.tuning.evaluator import Evaluator
     from fnftsm.tuning.run import tune
-    from fnftsm.tuning.study import Evaluator, Tuner, storage_url
+    from fnftsm.tuning.study import Tuner, storage_url
 
     check_writable(args.out)
     space = narrowed_space(get_controller(args.method).space, args.space)
@@ -216,8 +217,8 @@ def run_tune(args: argparse.Namespace) -> int:
 
 def run_compare(args: argparse.Namespace) -> int:
     """Run ``compare``: tune every (robot, method), write compare.json, compare.md, figures and replays."""
+    from fnftsm.tuning.evaluator import Evaluator
     from fnftsm.tuning.run import compare, compare_markdown
-    from fnftsm.tuning.study import Evaluator
 
     try:
         with Evaluator(args.executor, args.workers, args.scheduler) as ev:

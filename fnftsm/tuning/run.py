@@ -18,8 +18,9 @@ from fnftsm._io import atomic_path, atomic_write, atomic_write_json, check_writa
 from fnftsm.errors import ParameterError
 from fnftsm.scenarios import Scenario, get_scenario
 from fnftsm.studies.case import Case, jsonable
+from fnftsm.tuning.evaluator import Evaluator
 from fnftsm.tuning.outputs import trial_state, write_figures, write_trials_csv
-from fnftsm.tuning.study import SCORE_FIELDS, Evaluator, Tuner, case_summary, storage_url
+from fnftsm.tuning.study import SCORE_FIELDS, Tuner, case_summary, storage_url
 
 __all__ = ["compare", "tune"]
 

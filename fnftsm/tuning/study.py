@@ -16,11 +16,12 @@ not count. A study ends with exactly the requested number of *finished* trials (
 
 from __future__ import annotations
 
+import contextlib
 import inspect
 import math
 import os
 import socket
-import warnings
+from collections import deque
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,10 +33,10 @@ from fnftsm.control.registry import ControllerSpec, ParameterSpace, get_controll
 from fnftsm.errors import FnftsmError, ParameterError, StudyMismatchError, StudyStorageError, require
 from fnftsm.scenarios import Scenario, get_scenario, scenario_seeds
 from fnftsm.studies.case import Case, jsonable
-from fnftsm.studies.executor import EXECUTORS, execute
+from fnftsm.tuning.evaluator import LOST_WORKER, Batch, Evaluator
 from fnftsm.tuning.objectives import AGGREGATES, ObjectiveSpec, aggregate, case_values, parse_objective
 
-__all__ = ["Evaluator", "Tuner", "heldout_score", "storage_url"]
+__all__ = ["Tuner", "heldout_score", "storage_url"]
 
 #: Fields of a held-out score (``best.json``'s ``heldout.default`` / ``heldout.tuned``, compare rows).
 SCORE_FIELDS = (
@@ -66,110 +67,6 @@ def storage_url(storage: str | os.PathLike[str] | None, out: str | os.PathLike[s
     if "://" in text:
         return text
     return f"sqlite:///{Path(text).resolve()}"
-
-
-class Evaluator:
-    """Runs batches of cases on one executor kept open across trials (a pool or cluster is started once).
-
-    Args:
-        executor: ``"serial"``, ``"process"`` or ``"dask"`` (a ``LocalCluster``, or the cluster at
-            ``scheduler``).
-        workers: worker processes for ``"process"`` and a local ``"dask"`` (default 2).
-        scheduler: address of a running Dask scheduler (``tcp://host:8786``); implies ``"dask"``.
-    """
-
-    def __init__(self, executor: str = "serial", workers: int | None = None, scheduler: str | None = None) -> None:
-        if scheduler is not None:
-            executor = "dask"
-        if executor not in EXECUTORS:
-            raise ParameterError(f"executor = {executor!r} is unknown; valid executors: {', '.join(EXECUTORS)}")
-        if workers is not None and (int(workers) != workers or workers < 1):
-            raise ParameterError(f"workers = {workers!r} must be a positive integer")
-        if executor == "serial" and workers not in (None, 1):
-            raise ParameterError(f"workers = {workers!r} needs --executor process or dask")
-        self.kind = executor
-        self.workers = 1 if executor == "serial" else int(workers or 2)
-        self.scheduler = scheduler
-        self._backend: Any = "serial"
-        self._owned: list[Any] = []
-
-    def __enter__(self) -> Evaluator:
-        self._start()
-        return self
-
-    def _start(self) -> None:
-        if self.kind == "process":
-            import concurrent.futures
-
-            self._backend = concurrent.futures.ProcessPoolExecutor(max_workers=self.workers)
-            self._owned.append(self._backend)
-        elif self.kind == "dask":
-            distributed = require("distributed", "dask", "the Dask executor")
-            if self.scheduler is not None:
-                client = distributed.Client(self.scheduler, timeout=30)
-                self.workers = max(1, len(client.scheduler_info().get("workers", {})))
-            else:
-                import logging
-
-                cluster = distributed.LocalCluster(
-                    n_workers=self.workers,
-                    threads_per_worker=1,
-                    processes=True,
-                    dashboard_address=None,
-                    silence_logs=logging.ERROR,
-                )
-                self._owned.append(cluster)
-                client = distributed.Client(cluster)
-            self._owned.insert(0, client)
-            self._backend = client
-
-    def __exit__(self, *exc: object) -> None:
-        import concurrent.futures
-
-        for obj in self._owned:
-            try:
-                if isinstance(obj, concurrent.futures.Executor):
-                    obj.shutdown(wait=True, cancel_futures=True)
-                else:  # a Dask client (close, never shutdown: that would stop a user's cluster) or cluster
-                    obj.close()
-            except Exception:  # closing is best effort: the work is already stored
-                pass
-        self._owned.clear()
-        self._backend = "serial"
-
-    @property
-    def description(self) -> str:
-        """What runs the cases."""
-        if self.kind == "dask" and self.scheduler:
-            return f"dask({self.scheduler})"
-        return self.kind if self.kind == "serial" else f"{self.kind}({self.workers} workers)"
-
-    def run(self, cases: Sequence[Case], keep_results: bool = False) -> list[dict[str, Any]]:
-        """The cases' records, in order (a case that raises gives a record with status ``"error"``)."""
-        if not cases:
-            return []
-        try:
-            records, _ = execute(list(cases), executor=self._backend, keep_results=keep_results, on_error="record")
-        except Exception as exc:
-            if type(exc).__name__ not in _LOST_WORKER:
-                raise
-            records = [{"status": "error", "error": {"type": type(exc).__name__, "message": str(exc)}}] * len(cases)
-        lost = [i for i, r in enumerate(records) if r.get("status") == "error" and r["error"]["type"] in _LOST_WORKER]
-        if lost and self.kind == "process":
-            # A worker died (killed, out of memory): the pool is broken. Start a new one and run those cases once
-            # more; a case that kills its worker twice is recorded as failed.
-            self.__exit__()
-            self._start()
-            again, _ = execute(
-                [cases[i] for i in lost], executor=self._backend, keep_results=keep_results, on_error="record"
-            )
-            for i, rec in zip(lost, again, strict=True):
-                records[i] = {**rec, "index": i}
-        return records
-
-
-#: Exceptions that mean a worker was lost rather than that the case failed.
-_LOST_WORKER = {"BrokenProcessPool", "KilledWorker", "CancelledError"}
 
 
 def _worst(values: Any) -> float | None:
@@ -362,14 +259,6 @@ class Tuner:
         assert isinstance(self.scenario, Scenario)
         return self.scenario.cases(self.robot, self.method, {**self.fixed, **params}, list(seeds))
 
-    def check_feasible(self, cases: Sequence[Case]) -> None:
-        """Build the first case's controller on this process (ms); raises what the controller refuses."""
-        from fnftsm.studies.worker import build_case
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            build_case(cases[0])
-
     def finished(self, study: Any) -> list[Any]:
         """The trials that count: complete ones and infeasible ones (recorded with their reason)."""
         optuna = _optuna()
@@ -396,7 +285,7 @@ class Tuner:
         errors = [r for r in records if r.get("status") == "error"]
         if errors:
             err = errors[0]["error"]
-            lost = err["type"] in _LOST_WORKER  # a lost worker says nothing about the sample: not counted
+            lost = err["type"] in LOST_WORKER  # a lost worker says nothing about the sample: not counted
             if not lost:
                 trial.set_user_attr("infeasible", f"{err['type']}: {err['message']}")
             study.tell(trial, state=optuna.trial.TrialState.FAIL)
@@ -412,7 +301,18 @@ class Tuner:
             for i, r in enumerate(records)
             if r.get("status") == "diverged"
         ]
-        trial.set_user_attr("workers", sorted({f"{r['worker']['host']}:{r['worker']['pid']}" for r in records}))
+        # per case: the worker, the wall-clock interval it ran in [s since the epoch] and its CPU time [s]
+        runs = [
+            {
+                "worker": f"{r['worker']['host']}:{r['worker']['pid']}",
+                "start_unix_s": r["ran_unix_s"][0],
+                "end_unix_s": r["ran_unix_s"][1],
+                "cpu_s": r["cpu_time_s"],
+            }
+            for r in records
+        ]
+        trial.set_user_attr("case_runs", runs)
+        trial.set_user_attr("workers", sorted({run["worker"] for run in runs}))
         trial.set_user_attr("objectives", agg)
         trial.set_user_attr("cases", per_case)
         trial.set_user_attr("diverged", diverged)
@@ -444,7 +344,11 @@ class Tuner:
     ) -> Any:
         """Run trials until the study holds exactly ``trials`` finished ones; return the study.
 
-        Trials run ``evaluator.workers`` at a time (one batch of their cases on the executor).
+        Up to ``evaluator.window`` trials are in flight (one serially, one more than the workers otherwise),
+        each trial's K cases submitted as K tasks, so a worker that finishes a case finds the next one
+        queued. Trials are told in the order they were asked, and trial ``n`` is asked once trial
+        ``n - window`` is told: what Optuna knows when it draws a trial does not depend on which worker
+        finished first, so the same seed and window give the same trials.
         """
         optuna = _optuna()
         if int(trials) != trials or trials < 1:
@@ -466,43 +370,42 @@ class Tuner:
                 study.enqueue_trial(point, user_attrs={"default_gains": True})
         bar = _bar(int(trials), done, progress, f"{self.robot} {self.method}")
         owner = {"host": socket.gethostname(), "pid": os.getpid()}
+        flight: deque[tuple[Any, Batch]] = deque()  # asked, not yet told; in number order
         try:
             while done < trials:
-                batch = min(evaluator.workers, int(trials) - done)
-                pending: list[tuple[Any, list[Case]]] = []
-                for _ in range(batch):
+                while len(flight) < evaluator.window and done + len(flight) < trials:
                     trial = study.ask()
                     trial.set_user_attr("owner", owner)
-                    values = self.space.suggest(trial)
-                    params = jsonable(self.space.kwargs(values))
+                    params = jsonable(self.space.kwargs(self.space.suggest(trial)))
                     trial.set_user_attr("params", {**self.fixed, **params})
                     try:
                         cases = self.cases(params, self.seeds)
-                        self.check_feasible(cases)
-                    except FnftsmError as exc:
+                    except FnftsmError as exc:  # refused before any case runs: infeasible at once
                         trial.set_user_attr("infeasible", f"{type(exc).__name__}: {exc}")
                         study.tell(trial, state=optuna.trial.TrialState.FAIL)
                         done += 1
                         bar.update(1)
                         continue
-                    pending.append((trial, cases))
-                flat = [c for _, cs in pending for c in cs]
-                try:
-                    records = evaluator.run(flat)
-                except BaseException:
-                    for trial, _ in pending:
-                        trial.set_user_attr("interrupted", True)
-                        study.tell(trial, state=optuna.trial.TrialState.FAIL, skip_if_finished=True)
-                    raise
-                k = 0
-                for trial, cases in pending:
-                    counted = self._tell(study, trial, records[k : k + len(cases)])
-                    k += len(cases)
-                    if counted:
-                        done += 1
-                        bar.update(1)
+                    # what the controller refuses (the sampled-data check) raises in the worker building it
+                    flight.append((trial, evaluator.submit(cases)))
+                if not flight:
+                    continue
+                trial, batch = flight[0]
+                records = evaluator.gather(batch)
+                counted = self._tell(study, trial, records)
+                flight.popleft()
+                if counted:
+                    done += 1
+                    bar.update(1)
                 if on_trial is not None:
                     on_trial(done, int(trials))
+        except BaseException:
+            for trial, batch in flight:
+                evaluator.cancel(batch)
+                with contextlib.suppress(Exception):  # already told (interrupted right after its tell)
+                    trial.set_user_attr("interrupted", True)
+                study.tell(trial, state=optuna.trial.TrialState.FAIL, skip_if_finished=True)
+            raise
         finally:
             bar.close()
         return study
