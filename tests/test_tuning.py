@@ -286,3 +286,66 @@ def test_diverged_case_counts_as_penalty(tmp_path):
         assert len(t.user_attrs["diverged"]) == 1  # one case: the paper scenario has no random plant
         for d in t.user_attrs["diverged"]:
             assert 0.0 < d["time_s"] < paper.duration and d["reason"]
+
+
+def _running_at_once(intervals: list[tuple[float, float]]) -> int:
+    """The largest number of the intervals that contain a common moment."""
+    events = sorted([(a, 1) for a, _ in intervals] + [(b, -1) for _, b in intervals], key=lambda e: (e[0], e[1]))
+    now = most = 0
+    for _, step in events:
+        now += step
+        most = max(most, now)
+    return most
+
+
+@pytest.mark.slow
+def test_process_pool_keeps_trials_in_flight(tmp_path):
+    """On a pool of 2 workers the trials overlap, across what would be batch boundaries, and stay reproducible.
+
+    The Optuna storage shows window = 3 trials running at once (asked before the oldest is told). The
+    workers' recorded case intervals show cases of two trials running at the same moment on two
+    processes, among them trials i and j with i // 2 != j // 2, which a driver running 2 trials at a
+    time and waiting for both would never overlap. A second study of the same seed on the same window
+    draws the same trials, although its cases finish in another order (the first 5 trials are the
+    default gains and random start-up draws; the later ones are TPE's, fitted to what was told).
+    """
+    scenario = replace(SHORT, duration=1.0, metric_t0=0.5)
+    runs = []
+    with Evaluator("process", workers=2) as ev:
+        assert ev.window == 3
+        for i in range(2):
+            tuner = Tuner(
+                "two_link", "ctc_pd", scenario, plants=1, seed=5, storage=storage_url(None, tmp_path / str(i))
+            )
+            study = tuner.optimize(9, ev)
+            trials = sorted(study.trials, key=lambda t: t.number)
+            assert len(tuner.finished(study)) == 9 and all(t.state.name == "COMPLETE" for t in trials)
+            runs.append([(t.params, t.values) for t in trials])
+            told = [(t.datetime_start.timestamp(), t.datetime_complete.timestamp()) for t in trials]
+            assert _running_at_once(told) == ev.window
+            cases = [(t.number, run) for t in trials for run in t.user_attrs["case_runs"]]
+            overlapping = {
+                (i, j)
+                for i, a in cases
+                for j, b in cases
+                if i < j
+                and a["worker"] != b["worker"]
+                and a["start_unix_s"] < b["end_unix_s"]
+                and b["start_unix_s"] < a["end_unix_s"]
+            }
+            assert any(i // 2 != j // 2 for i, j in overlapping), overlapping
+    assert runs[0] == runs[1]
+
+
+@pytest.mark.slow
+def test_lost_worker_is_replaced(tmp_path):
+    """A pool worker killed with SIGKILL while cases are in flight: a new pool runs them, every record complete."""
+    scenario = replace(SHORT, duration=1.0, metric_t0=0.5)
+    cases = scenario.cases("two_link", "ctc_pd", {}, [(1, 2), (3, 4), (5, 6), (7, 8)])
+    with Evaluator("process", workers=2) as ev:
+        old = {r["worker"]["pid"] for r in ev.run(cases[:2])}
+        batch = ev.submit(cases)
+        os.kill(next(iter(old)), signal.SIGKILL)
+        records = ev.gather(batch)
+    assert [r["status"] for r in records] == ["complete"] * 4
+    assert {r["worker"]["pid"] for r in records} - old  # some ran on the new pool's workers
