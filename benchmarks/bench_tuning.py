@@ -4,38 +4,50 @@ Study: ``--method`` on ``--robot`` under the realistic scenario shortened to ``-
 cases per trial. Each executor runs ``--trials`` trials of a fresh study (in-memory SQLite storage, same
 seed); the pool is started and warmed (each worker imports fnftsm and compiles the kernel once) before the
 clock starts, as in a long study where start-up is paid once. Serial and pool runs take turns ``--repeat``
-times and the best of each is kept, since the load of other work on a shared machine drifts. The ratio is
-against the serial rate measured here; the target is at least 1.7x on 2 workers.
+times; each pool run is divided by the serial run next to it, and the min / median / max of those ratios
+are printed with the ratio of the best runs, since the load of other work on a shared machine drifts. The
+target is at least 1.7x on 2 workers.
 
-The driver asks, checks (builds the first case's controller) and tells every trial itself while the
-workers wait, ~0.1 s per trial here: with 2 s cases that caps the ratio near 1.5. With 8 s cases (the
-realistic scenario runs 10 s) five runs on the shared 2-core machine gave 0.94 to 1.86 (two_link,
-method 1, 4 trials of 2 cases): the other work on the machine decides how much of the second core the
-pool gets.
+What the driver does (:meth:`fnftsm.tuning.Tuner.optimize`): it keeps workers + 1 trials in flight, each
+trial's K cases submitted as K tasks, so a worker that finishes a case finds the next one queued; the
+controller's feasibility is checked by the worker that builds it, and Optuna is asked and told while the
+workers compute. The driver's own work (ask, tell, storage) is ~0.05 s per trial against ~0.7 s per 8 s
+case. ``cpu_share`` is the mean over cases of the worker's CPU time over the case's wall time: below 1 the
+case shared its core with other work, which lowers the ratio whatever the driver does.
 
-Usage: ``python benchmarks/bench_tuning.py [--trials 4] [--plants 2] [--duration 8] [--repeat 2] [--out FILE]``
+Measured on the shared 2-core machine (two_link, method 1, 4 trials of 2 cases of 8 s,
+``python benchmarks/bench_tuning.py --repeat 3``), before, with batches of 2 trials checked and told by the
+driver while the workers waited: 0.94 to 1.86 over five runs, 1.47 last. After: see the closing note of
+the change (the figures depend on the other work on the machine; ``cpu_share`` says how much).
+
+Usage: ``python benchmarks/bench_tuning.py [--trials 4] [--plants 2] [--duration 8] [--repeat 3] [--out FILE]``
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from fnftsm._io import atomic_write_json
 from fnftsm.scenarios import get_scenario
 from fnftsm.tuning import Evaluator, Tuner
 
 
-def rate(ev: Evaluator, args: argparse.Namespace, tag: str) -> float:
-    """Trials per second of one fresh study on this evaluator."""
+def rate(ev: Evaluator, args: argparse.Namespace, tag: str) -> tuple[float, float]:
+    """Trials per second of one fresh study on this evaluator, and the cases' mean CPU share of their core."""
     scenario = replace(get_scenario("realistic"), name="bench", duration=args.duration, metric_t0=args.duration / 2)
     tuner = Tuner(args.robot, args.method, scenario, plants=args.plants, seed=3, storage="sqlite://", study_name=tag)
     start = time.perf_counter()
-    tuner.optimize(args.trials, ev)
-    return args.trials / (time.perf_counter() - start)
+    study = tuner.optimize(args.trials, ev)
+    elapsed = time.perf_counter() - start
+    runs = [r for t in study.trials for r in t.user_attrs.get("case_runs", [])]
+    share = statistics.fmean(r["cpu_s"] / (r["end_unix_s"] - r["start_unix_s"]) for r in runs)
+    return args.trials / elapsed, share
 
 
 def main() -> None:
@@ -45,25 +57,33 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=4)
     parser.add_argument("--plants", type=int, default=2)
     parser.add_argument("--duration", type=float, default=8.0, help="simulated time per case [s]")
-    parser.add_argument("--repeat", type=int, default=2)
+    parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--out", type=Path, default=None, help="write the figures as JSON")
     args = parser.parse_args()
-    serial, pool = [], []
+    serial: list[tuple[float, float]] = []
+    pool: list[tuple[float, float]] = []
     with Evaluator("serial") as ser, Evaluator("process", workers=2) as proc:
         rate(ser, args, "warm-serial")  # compile the kernel in this process
         rate(proc, args, "warm-pool")  # start the workers and compile the kernel in each
         for i in range(args.repeat):
             serial.append(rate(ser, args, f"serial-{i}"))
             pool.append(rate(proc, args, f"pool-{i}"))
-    figures = {
+    ratios = [p[0] / s[0] for s, p in zip(serial, pool, strict=True)]
+    figures: dict[str, Any] = {
         "robot": args.robot,
         "method": args.method,
         "trials": args.trials,
         "plants": args.plants,
         "duration_s": args.duration,
-        "serial_trials_per_s": max(serial),
-        "process2_trials_per_s": max(pool),
-        "ratio": max(pool) / max(serial),
+        "serial_trials_per_s": [round(s[0], 4) for s in serial],
+        "process2_trials_per_s": [round(p[0], 4) for p in pool],
+        "serial_cpu_share": [round(s[1], 3) for s in serial],
+        "process2_cpu_share": [round(p[1], 3) for p in pool],
+        "ratios": [round(r, 3) for r in ratios],
+        "ratio_min": min(ratios),
+        "ratio_median": statistics.median(ratios),
+        "ratio_max": max(ratios),
+        "ratio_best_runs": max(p[0] for p in pool) / max(s[0] for s in serial),
         "target_ratio": 1.7,
     }
     print(json.dumps(figures, indent=2))

@@ -113,6 +113,7 @@ class Evaluator:
                 )
                 self._owned.append(cluster)
                 client = distributed.Client(cluster)
+                client.run(die_with_parent, os.getpid())  # the workers are this process's grandchildren: tie them
             self._owned.insert(0, client)
             self._backend = client
 

@@ -12,6 +12,9 @@ aggregation, K, seed): running the same command again resumes it, and a study cr
 error. A finished trial is committed as soon as it is told, so Ctrl-C or ``kill -9`` loses only the trials
 in flight; trials left ``RUNNING`` by a dead process of this host are marked failed (``interrupted``) and do
 not count. A study ends with exactly the requested number of *finished* trials (complete or infeasible).
+
+The driver, :meth:`Tuner.optimize`, keeps :attr:`Evaluator.window` trials in flight on the executor
+(:mod:`fnftsm.tuning.evaluator`) and tells them in the order they were asked.
 """
 
 from __future__ import annotations
