@@ -38,8 +38,12 @@ from fnftsm.scenarios import get_scenario
 from fnftsm.tuning import Evaluator, Tuner
 
 
-def rate(ev: Evaluator, args: argparse.Namespace, tag: str) -> tuple[float, float]:
-    """Trials per second of one fresh study on this evaluator, and the cases' mean CPU share of their core."""
+def rate(ev: Evaluator, args: argparse.Namespace, tag: str) -> tuple[float, float, float]:
+    """Trials per second of one fresh study on this evaluator, the cases' mean CPU share and the workers' busy share.
+
+    The busy share is the cases' summed wall time over ``workers x`` the study's wall time: 1 when no worker
+    ever waits for the driver.
+    """
     scenario = replace(get_scenario("realistic"), name="bench", duration=args.duration, metric_t0=args.duration / 2)
     tuner = Tuner(args.robot, args.method, scenario, plants=args.plants, seed=3, storage="sqlite://", study_name=tag)
     start = time.perf_counter()
@@ -47,7 +51,8 @@ def rate(ev: Evaluator, args: argparse.Namespace, tag: str) -> tuple[float, floa
     elapsed = time.perf_counter() - start
     runs = [r for t in study.trials for r in t.user_attrs.get("case_runs", [])]
     share = statistics.fmean(r["cpu_s"] / (r["end_unix_s"] - r["start_unix_s"]) for r in runs)
-    return args.trials / elapsed, share
+    busy = sum(r["end_unix_s"] - r["start_unix_s"] for r in runs) / (ev.workers * elapsed)
+    return args.trials / elapsed, share, busy
 
 
 def main() -> None:
@@ -60,8 +65,8 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--out", type=Path, default=None, help="write the figures as JSON")
     args = parser.parse_args()
-    serial: list[tuple[float, float]] = []
-    pool: list[tuple[float, float]] = []
+    serial: list[tuple[float, float, float]] = []
+    pool: list[tuple[float, float, float]] = []
     with Evaluator("serial") as ser, Evaluator("process", workers=2) as proc:
         rate(ser, args, "warm-serial")  # compile the kernel in this process
         rate(proc, args, "warm-pool")  # start the workers and compile the kernel in each
@@ -79,6 +84,8 @@ def main() -> None:
         "process2_trials_per_s": [round(p[0], 4) for p in pool],
         "serial_cpu_share": [round(s[1], 3) for s in serial],
         "process2_cpu_share": [round(p[1], 3) for p in pool],
+        "serial_busy": [round(s[2], 3) for s in serial],
+        "process2_busy": [round(p[2], 3) for p in pool],
         "ratios": [round(r, 3) for r in ratios],
         "ratio_min": min(ratios),
         "ratio_median": statistics.median(ratios),
