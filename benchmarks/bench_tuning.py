@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import time
 from dataclasses import replace
@@ -37,22 +38,53 @@ from fnftsm._io import atomic_write_json
 from fnftsm.scenarios import get_scenario
 from fnftsm.tuning import Evaluator, Tuner
 
+#: Other work below this many cores during both runs of a pair makes the pair "quiet".
+QUIET_CORES = 0.15
 
-def rate(ev: Evaluator, args: argparse.Namespace, tag: str) -> tuple[float, float, float]:
+
+def busy_cpu_s() -> float:
+    """CPU time spent by every process of the machine since boot [s] (Linux ``/proc/stat``; 0 elsewhere)."""
+    try:
+        with open("/proc/stat") as fh:
+            fields = [int(v) for v in fh.readline().split()[1:]]
+    except OSError:
+        return 0.0
+    user, nice, system, _idle, _iowait, irq, softirq, steal = (fields + [0] * 8)[:8]
+    return (user + nice + system + irq + softirq + steal) / os.sysconf("SC_CLK_TCK")
+
+
+def settle(limit_s: float, quiet_cores: float = 0.1) -> None:
+    """Wait, at most ``limit_s`` [s], for a second in which other work took less than ``quiet_cores`` cores."""
+    deadline = time.monotonic() + limit_s
+    while time.monotonic() < deadline:
+        machine, own = busy_cpu_s(), time.process_time()
+        time.sleep(1.0)
+        if busy_cpu_s() - machine - (time.process_time() - own) < quiet_cores:
+            return
+
+
+def rate(ev: Evaluator, args: argparse.Namespace, tag: str) -> tuple[float, float, float, float]:
     """Trials per second of one fresh study on this evaluator, the cases' mean CPU share and the workers' busy share.
 
     The busy share is the cases' summed wall time over ``workers x`` the study's wall time: 1 when no worker
-    ever waits for the driver.
+    ever waits for the driver. Last, the cores other work on the machine took meanwhile (the machine's CPU
+    time less this process's and its cases', over the wall time).
     """
     scenario = replace(get_scenario("realistic"), name="bench", duration=args.duration, metric_t0=args.duration / 2)
     tuner = Tuner(args.robot, args.method, scenario, plants=args.plants, seed=3, storage="sqlite://", study_name=tag)
+    machine, own = busy_cpu_s(), time.process_time()
     start = time.perf_counter()
     study = tuner.optimize(args.trials, ev)
     elapsed = time.perf_counter() - start
+    machine, own = busy_cpu_s() - machine, time.process_time() - own
     runs = [r for t in study.trials for r in t.user_attrs.get("case_runs", [])]
     share = statistics.fmean(r["cpu_s"] / (r["end_unix_s"] - r["start_unix_s"]) for r in runs)
     busy = sum(r["end_unix_s"] - r["start_unix_s"] for r in runs) / (ev.workers * elapsed)
-    return args.trials / elapsed, share, busy
+    if ev.kind == "serial":  # the cases ran in this process: their CPU time is in its process time
+        own = max(own, sum(r["cpu_s"] for r in runs))
+    else:
+        own += sum(r["cpu_s"] for r in runs)
+    return args.trials / elapsed, share, busy, max(0.0, machine - own) / elapsed
 
 
 def main() -> None:
@@ -63,17 +95,21 @@ def main() -> None:
     parser.add_argument("--plants", type=int, default=2)
     parser.add_argument("--duration", type=float, default=8.0, help="simulated time per case [s]")
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--settle", type=float, default=20.0, help="longest wait for a quiet second per run [s]")
     parser.add_argument("--out", type=Path, default=None, help="write the figures as JSON")
     args = parser.parse_args()
-    serial: list[tuple[float, float, float]] = []
-    pool: list[tuple[float, float, float]] = []
+    serial: list[tuple[float, float, float, float]] = []
+    pool: list[tuple[float, float, float, float]] = []
     with Evaluator("serial") as ser, Evaluator("process", workers=2) as proc:
         rate(ser, args, "warm-serial")  # compile the kernel in this process
         rate(proc, args, "warm-pool")  # start the workers and compile the kernel in each
         for i in range(args.repeat):
+            settle(args.settle)
             serial.append(rate(ser, args, f"serial-{i}"))
+            settle(args.settle)
             pool.append(rate(proc, args, f"pool-{i}"))
     ratios = [p[0] / s[0] for s, p in zip(serial, pool, strict=True)]
+    quiet = [r for r, s, p in zip(ratios, serial, pool, strict=True) if max(s[3], p[3]) < QUIET_CORES]
     figures: dict[str, Any] = {
         "robot": args.robot,
         "method": args.method,
@@ -86,11 +122,14 @@ def main() -> None:
         "process2_cpu_share": [round(p[1], 3) for p in pool],
         "serial_busy": [round(s[2], 3) for s in serial],
         "process2_busy": [round(p[2], 3) for p in pool],
+        "serial_other_cores": [round(s[3], 2) for s in serial],
+        "process2_other_cores": [round(p[3], 2) for p in pool],
         "ratios": [round(r, 3) for r in ratios],
         "ratio_min": min(ratios),
         "ratio_median": statistics.median(ratios),
         "ratio_max": max(ratios),
         "ratio_best_runs": max(p[0] for p in pool) / max(s[0] for s in serial),
+        "ratios_quiet": [round(r, 3) for r in quiet],
         "target_ratio": 1.7,
     }
     print(json.dumps(figures, indent=2))
