@@ -349,3 +349,22 @@ def test_lost_worker_is_replaced(tmp_path):
         records = ev.gather(batch)
     assert [r["status"] for r in records] == ["complete"] * 4
     assert {r["worker"]["pid"] for r in records} - old  # some ran on the new pool's workers
+
+
+def test_interrupted_default_trial_is_run_again(tmp_path):
+    """A study whose default-gains trial was interrupted runs them again, so 'chattering<=default' resolves."""
+    from fnftsm.dynamics import load_robot
+    from fnftsm.tuning.study import default_point
+
+    url = storage_url(None, tmp_path)
+    tuner = Tuner("two_link", "ctc_pd", SHORT, plants=1, storage=url, constraints=("chattering<=default",))
+    study = tuner.open_study()
+    point = default_point(tuner.spec, tuner.space, tuner.spec.defaults(load_robot("two_link"), SHORT.dt))
+    study.enqueue_trial(point, user_attrs={"default_gains": True})
+    trial = study.ask()  # the default gains; then the driver is interrupted before telling them
+    trial.set_user_attr("interrupted", True)
+    study.tell(trial, state=optuna.trial.TrialState.FAIL)
+    with Evaluator() as ev:
+        study = tuner.optimize(3, ev)
+    defaults = [t for t in study.trials if t.user_attrs.get("default_gains") and t.state.name == "COMPLETE"]
+    assert len(defaults) == 1 and defaults[0].params == point and len(tuner.finished(study)) == 3

@@ -272,6 +272,13 @@ class Tuner:
             if t.state == ts.COMPLETE or (t.state == ts.FAIL and "infeasible" in t.user_attrs)
         ]
 
+    @staticmethod
+    def _default_pending_or_done(trial: Any) -> bool:
+        """The trial of the default gains, finished (complete or infeasible), queued or running."""
+        if not trial.user_attrs.get("default_gains"):
+            return False
+        return trial.state.name in {"COMPLETE", "WAITING", "RUNNING"} or "infeasible" in trial.user_attrs
+
     def _fail_stale(self, study: Any) -> None:
         """Mark RUNNING trials of dead processes on this host as failed (``interrupted``; they do not count)."""
         optuna = _optuna()
@@ -367,7 +374,8 @@ class Tuner:
             seed=int(ss.generate_state(1)[0] % 2**31), n_startup_trials=startup, multivariate=True
         )
         assert self.space is not None
-        if not study.trials:
+        if not any(self._default_pending_or_done(t) for t in study.get_trials(deepcopy=False)):
+            # first run, or the default gains' trial was interrupted: they are trial 0's or the next trial's
             point = default_point(self.spec, self.space, self.spec.defaults(_nominal(self.robot), self.scenario.dt))  # type: ignore[union-attr]
             if point is not None:
                 study.enqueue_trial(point, user_attrs={"default_gains": True})
