@@ -339,16 +339,21 @@ def test_process_pool_keeps_trials_in_flight(tmp_path):
 
 @pytest.mark.slow
 def test_lost_worker_is_replaced(tmp_path):
-    """A pool worker killed with SIGKILL while cases are in flight: a new pool runs them, every record complete."""
+    """A pool worker killed with SIGKILL, while cases run or between batches: a new pool runs them, all complete."""
     scenario = replace(SHORT, duration=1.0, metric_t0=0.5)
     cases = scenario.cases("two_link", "ctc_pd", {}, [(1, 2), (3, 4), (5, 6), (7, 8)])
     with Evaluator("process", workers=2) as ev:
         old = {r["worker"]["pid"] for r in ev.run(cases[:2])}
         batch = ev.submit(cases)
-        os.kill(next(iter(old)), signal.SIGKILL)
+        os.kill(next(iter(old)), signal.SIGKILL)  # while the cases run
         records = ev.gather(batch)
-    assert [r["status"] for r in records] == ["complete"] * 4
-    assert {r["worker"]["pid"] for r in records} - old  # some ran on the new pool's workers
+        assert [r["status"] for r in records] == ["complete"] * 4
+        new = {r["worker"]["pid"] for r in records} - old
+        assert new  # some ran on the new pool's workers
+        os.kill(next(iter(new)), signal.SIGKILL)  # between batches: the next submit finds the pool broken
+        time.sleep(1.0)
+        records = ev.run(cases[:2])
+        assert [r["status"] for r in records] == ["complete"] * 2 and not {r["worker"]["pid"] for r in records} & new
 
 
 def test_interrupted_default_trial_is_run_again(tmp_path):

@@ -160,7 +160,11 @@ class Evaluator:
         if self._backend is None:
             raise ParameterError(f"the {self.kind} evaluator is not started: use it as `with Evaluator(...) as ev:`")
         if self.kind == "process":
-            task.future = self._backend.submit(run_timed, task.index, task.case, task.keep)
+            try:
+                task.future = self._backend.submit(run_timed, task.index, task.case, task.keep)
+            except concurrent.futures.process.BrokenProcessPool:  # a worker died since the last submit
+                self._new_pool()
+                task.future = self._backend.submit(run_timed, task.index, task.case, task.keep)
         else:  # pure=False: two equal cases are two runs (their records differ in wall time and worker)
             task.future = self._backend.submit(run_timed, task.index, task.case, task.keep, pure=False)
         task.generation = self._generation
@@ -197,18 +201,22 @@ class Evaluator:
                 return _error_record(task.index, task.case, exc, traceback.format_exc())
 
     def _restart(self, task: _Task) -> None:
-        """A worker died and broke the pool: start a new one and run every case in flight on it once more."""
+        """The task's worker was lost: a new pool if its pool is the current one, and the task once more on it."""
         if task.generation == self._generation:
-            self._close()
-            self._generation += 1
-            self._start()
-            for other in list(self._live):
-                if other.generation < self._generation and not _succeeded(other.future):
-                    other.tries += 1
-                    self._launch(other)
-        if task.generation < self._generation:  # not in flight any more (gathered after a restart): run it again
+            self._new_pool()  # runs the task again with the others in flight
+        if task.generation < self._generation:  # gathered after the pool that ran it was replaced
             task.tries += 1
             self._launch(task)
+
+    def _new_pool(self) -> None:
+        """A worker died and broke the pool: start a new one and run every unfinished case in flight on it again."""
+        self._close()
+        self._generation += 1
+        self._start()
+        for other in list(self._live):
+            if other.generation < self._generation and not _succeeded(other.future):
+                other.tries += 1
+                self._launch(other)
 
 
 def _succeeded(future: Any) -> bool:
