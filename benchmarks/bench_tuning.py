@@ -30,12 +30,14 @@ import json
 import os
 import statistics
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from fnftsm._io import atomic_write_json
 from fnftsm.scenarios import get_scenario
+from fnftsm.studies import Case
 from fnftsm.tuning import Evaluator, Tuner
 
 #: Other work below this many cores during both runs of a pair makes the pair "quiet".
@@ -63,28 +65,60 @@ def settle(limit_s: float, quiet_cores: float = 0.1) -> None:
             return
 
 
-def rate(ev: Evaluator, args: argparse.Namespace, tag: str) -> tuple[float, float, float, float]:
-    """Trials per second of one fresh study on this evaluator, the cases' mean CPU share and the workers' busy share.
+class Run(NamedTuple):
+    """One timed run: its rate [1/s], the cases' mean CPU share, the workers' busy share, other work [cores]."""
 
-    The busy share is the cases' summed wall time over ``workers x`` the study's wall time: 1 when no worker
-    ever waits for the driver. Last, the cores other work on the machine took meanwhile (the machine's CPU
-    time less this process's and its cases', over the wall time).
+    rate: float
+    cpu_share: float
+    busy: float
+    other_cores: float
+
+
+def timed(ev: Evaluator, count: int, work: Callable[[], list[dict[str, Any]]]) -> Run:
+    """Time ``work`` (it returns the records of the cases it ran) and rate ``count`` units of it per second.
+
+    The CPU share is the cases' mean CPU time over wall time; the busy share the cases' summed wall time over
+    ``workers x`` the wall time (1 when no worker ever waits); the other cores, the machine's CPU time less
+    this process's and its cases', over the wall time.
     """
-    scenario = replace(get_scenario("realistic"), name="bench", duration=args.duration, metric_t0=args.duration / 2)
-    tuner = Tuner(args.robot, args.method, scenario, plants=args.plants, seed=3, storage="sqlite://", study_name=tag)
     machine, own = busy_cpu_s(), time.process_time()
     start = time.perf_counter()
-    study = tuner.optimize(args.trials, ev)
+    runs = work()
     elapsed = time.perf_counter() - start
     machine, own = busy_cpu_s() - machine, time.process_time() - own
-    runs = [r for t in study.trials for r in t.user_attrs.get("case_runs", [])]
     share = statistics.fmean(r["cpu_s"] / (r["end_unix_s"] - r["start_unix_s"]) for r in runs)
     busy = sum(r["end_unix_s"] - r["start_unix_s"] for r in runs) / (ev.workers * elapsed)
-    if ev.kind == "serial":  # the cases ran in this process: their CPU time is in its process time
-        own = max(own, sum(r["cpu_s"] for r in runs))
-    else:
-        own += sum(r["cpu_s"] for r in runs)
-    return args.trials / elapsed, share, busy, max(0.0, machine - own) / elapsed
+    cases_cpu = sum(r["cpu_s"] for r in runs)
+    own = max(own, cases_cpu) if ev.kind == "serial" else own + cases_cpu  # serially the cases ran in this process
+    return Run(count / elapsed, share, busy, max(0.0, machine - own) / elapsed)
+
+
+def study_run(ev: Evaluator, args: argparse.Namespace, tag: str) -> tuple[Run, list[Case]]:
+    """A fresh study of ``args.trials`` trials on this evaluator, and the cases its trials ran."""
+    scenario = replace(get_scenario("realistic"), name="bench", duration=args.duration, metric_t0=args.duration / 2)
+    tuner = Tuner(args.robot, args.method, scenario, plants=args.plants, seed=3, storage="sqlite://", study_name=tag)
+    studies: list[Any] = []
+
+    def work() -> list[dict[str, Any]]:
+        studies.append(tuner.optimize(args.trials, ev))
+        return [r for t in studies[0].trials for r in t.user_attrs.get("case_runs", [])]
+
+    run = timed(ev, args.trials, work)
+    cases = [c for t in studies[0].trials for c in tuner.cases(t.user_attrs["params"], tuner.seeds)]
+    return run, cases
+
+
+def cases_run(ev: Evaluator, cases: list[Case]) -> Run:
+    """The same cases without a study (no Optuna): what the executor alone gives on this machine now."""
+
+    def work() -> list[dict[str, Any]]:
+        records = ev.run(cases)
+        return [
+            {"cpu_s": r["cpu_time_s"], "start_unix_s": r["ran_unix_s"][0], "end_unix_s": r["ran_unix_s"][1]}
+            for r in records
+        ]
+
+    return timed(ev, len(cases), work)
 
 
 def main() -> None:
@@ -98,40 +132,47 @@ def main() -> None:
     parser.add_argument("--settle", type=float, default=20.0, help="longest wait for a quiet second per run [s]")
     parser.add_argument("--out", type=Path, default=None, help="write the figures as JSON")
     args = parser.parse_args()
-    serial: list[tuple[float, float, float, float]] = []
-    pool: list[tuple[float, float, float, float]] = []
+    runs: dict[str, list[Run]] = {"serial": [], "process2": [], "serial_cases": [], "process2_cases": []}
     with Evaluator("serial") as ser, Evaluator("process", workers=2) as proc:
-        rate(ser, args, "warm-serial")  # compile the kernel in this process
-        rate(proc, args, "warm-pool")  # start the workers and compile the kernel in each
+        study_run(ser, args, "warm-serial")  # compile the kernel in this process
+        study_run(proc, args, "warm-pool")  # start the workers and compile the kernel in each
         for i in range(args.repeat):
             settle(args.settle)
-            serial.append(rate(ser, args, f"serial-{i}"))
+            run, cases = study_run(ser, args, f"serial-{i}")
+            runs["serial"].append(run)
             settle(args.settle)
-            pool.append(rate(proc, args, f"pool-{i}"))
-    ratios = [p[0] / s[0] for s, p in zip(serial, pool, strict=True)]
-    quiet = [r for r, s, p in zip(ratios, serial, pool, strict=True) if max(s[3], p[3]) < QUIET_CORES]
+            runs["process2"].append(study_run(proc, args, f"pool-{i}")[0])
+            settle(args.settle)
+            runs["serial_cases"].append(cases_run(ser, cases))
+            settle(args.settle)
+            runs["process2_cases"].append(cases_run(proc, cases))
+    ratios = [p.rate / s.rate for s, p in zip(runs["serial"], runs["process2"], strict=True)]
+    ceiling = [p.rate / s.rate for s, p in zip(runs["serial_cases"], runs["process2_cases"], strict=True)]
+    pairs = zip(ratios, runs["serial"], runs["process2"], strict=True)
+    quiet = [r for r, s, p in pairs if max(s.other_cores, p.other_cores) < QUIET_CORES]
     figures: dict[str, Any] = {
         "robot": args.robot,
         "method": args.method,
         "trials": args.trials,
         "plants": args.plants,
         "duration_s": args.duration,
-        "serial_trials_per_s": [round(s[0], 4) for s in serial],
-        "process2_trials_per_s": [round(p[0], 4) for p in pool],
-        "serial_cpu_share": [round(s[1], 3) for s in serial],
-        "process2_cpu_share": [round(p[1], 3) for p in pool],
-        "serial_busy": [round(s[2], 3) for s in serial],
-        "process2_busy": [round(p[2], 3) for p in pool],
-        "serial_other_cores": [round(s[3], 2) for s in serial],
-        "process2_other_cores": [round(p[3], 2) for p in pool],
-        "ratios": [round(r, 3) for r in ratios],
-        "ratio_min": min(ratios),
-        "ratio_median": statistics.median(ratios),
-        "ratio_max": max(ratios),
-        "ratio_best_runs": max(p[0] for p in pool) / max(s[0] for s in serial),
-        "ratios_quiet": [round(r, 3) for r in quiet],
-        "target_ratio": 1.7,
     }
+    for name, values in runs.items():
+        for field in Run._fields:
+            figures[f"{name}_{field}"] = [round(getattr(v, field), 3) for v in values]
+    figures.update(
+        {
+            "ratios": [round(r, 3) for r in ratios],
+            "ratio_min": min(ratios),
+            "ratio_median": statistics.median(ratios),
+            "ratio_max": max(ratios),
+            "ratio_best_runs": max(p.rate for p in runs["process2"]) / max(s.rate for s in runs["serial"]),
+            "ratios_quiet": [round(r, 3) for r in quiet],
+            "cases_only_ratios": [round(r, 3) for r in ceiling],
+            "driver_efficiency_median": statistics.median(r / c for r, c in zip(ratios, ceiling, strict=True)),
+            "target_ratio": 1.7,
+        }
+    )
     print(json.dumps(figures, indent=2))
     if args.out is not None:
         atomic_write_json(args.out, figures)
