@@ -10,17 +10,30 @@ target is at least 1.7x on 2 workers.
 
 What the driver does (:meth:`fnftsm.tuning.Tuner.optimize`): it keeps workers + 1 trials in flight, each
 trial's K cases submitted as K tasks, so a worker that finishes a case finds the next one queued; the
-controller's feasibility is checked by the worker that builds it, and Optuna is asked and told while the
-workers compute. The driver's own work (ask, tell, storage) is ~0.05 s per trial against ~0.7 s per 8 s
-case. ``cpu_share`` is the mean over cases of the worker's CPU time over the case's wall time: below 1 the
-case shared its core with other work, which lowers the ratio whatever the driver does.
+controller's feasibility is checked by the worker that builds it, and Optuna is asked and told (in ask
+order) while the workers compute. Its own work is ~0.14 s to open the study and ~0.07 s of ask, suggest,
+user attributes and tell per trial, against ~0.5-0.7 s per 8 s case. Besides the rates, each run reports
+``cpu_share`` (the cases' CPU time over their wall time: below 1 a case shared its core, with the driver
+or other work), ``busy`` (the cases' summed wall time over workers x the run's wall time: 1 when no
+worker ever waits), ``other_cores`` (the cores other work on the machine took meanwhile; a pair is
+"quiet" below 0.15) and, as a ceiling, the same cases run without a study (``*_cases_*``,
+``cases_only_ratios``): what the executor alone gives on this machine at that moment.
 
-Measured on the shared 2-core machine (two_link, method 1, 4 trials of 2 cases of 8 s,
-``python benchmarks/bench_tuning.py --repeat 3``), before, with batches of 2 trials checked and told by the
-driver while the workers waited: 0.94 to 1.86 over five runs, 1.47 last. After: see the closing note of
-the change (the figures depend on the other work on the machine; ``cpu_share`` says how much).
+Measured on the shared 2-core KVM machine, all pairs quiet (other work < 0.03 cores), two_link, method 1,
+4 trials of K = 2 cases of 8 s, ``python benchmarks/bench_tuning.py --repeat 5``, three runs (15 pairs):
+process(2) / serial min 1.25, median 1.64, max 1.89 (run medians 1.50, 1.76, 1.64); the same cases
+without a study gave 1.37 / 1.62 / 2.57 in the same runs, so the study now runs at the executor's own
+rate (driver efficiency, ratio over the cases-only ratio, median 0.91 to 1.02 per run). The two vCPUs do
+not give 2x: the same pure-Python loop takes 0.6 to 1.3 s of CPU on either from one minute to the next,
+and in a traced pool run two 8 s cases at once took 0.6-0.9 s of CPU each against 0.5-0.6 s alone. The
+batch driver it replaced (asked, checked and told W = 2 trials at a time while the workers waited),
+measured in the same session and conditions: min 1.15, median 1.42, max 1.69 (10 pairs). The target,
+1.7x, is reached by 5 of the 15 pairs, not by the median; the executor alone reaches it in 6 of 15.
+With another job taking a core, both drivers fall to about 1.0 (0.84 to 1.15): the pool's two workers
+share the one core left.
 
-Usage: ``python benchmarks/bench_tuning.py [--trials 4] [--plants 2] [--duration 8] [--repeat 3] [--out FILE]``
+Usage: ``python benchmarks/bench_tuning.py [--trials 4] [--plants 2] [--duration 8] [--repeat 3] [--settle 20]
+[--out FILE]``
 """
 
 from __future__ import annotations
