@@ -108,37 +108,55 @@ def _score(rmse: float, chat: float, diverged: int = 0) -> dict[str, Any]:
 
 @pytest.fixture(scope="module")
 def tune_dir(work: Path) -> Path:
-    """A ``tune`` directory in the layout of the tuning issue: best.json and an Optuna trials.csv with a failure."""
+    """A ``tune`` directory as ``tune`` writes it: best.json and trials.csv by the tuning writer, one trial infeasible.
+
+    The trials are real Optuna trials (added to an in-memory study) with made-up values: the value
+    depends on ``a`` only, so the importances must rank ``a`` first.
+    """
+    import optuna
+    from optuna.distributions import CategoricalDistribution, FloatDistribution
+    from optuna.trial import TrialState, create_trial
+
+    from fnftsm.tuning.objectives import parse_objective
+    from fnftsm.tuning.outputs import write_trials_csv
+
     out = work / "tune"
+    out.mkdir(parents=True, exist_ok=True)
+    space = {"a": FloatDistribution(10.0, 100.0), "alpha": FloatDistribution(0.05, 0.9)}
+    space["pq"] = CategoricalDistribution(["3/5", "5/7"])
+    study = optuna.create_study(storage=None)
+    rng = np.random.default_rng(3)
+    for k in range(12):
+        a, alpha = float(rng.uniform(10, 100)), float(rng.uniform(0.05, 0.9))
+        failed = k == 4
+        study.add_trial(
+            create_trial(
+                state=TrialState.FAIL if failed else TrialState.COMPLETE,
+                value=None if failed else 1e-3 / a + 1e-5 * rng.uniform(),
+                params={"a": a, "alpha": alpha, "pq": ["3/5", "5/7"][k % 2]},
+                distributions=space,
+                user_attrs={"infeasible": "sampled-data stability check: dt * gain >= 2"} if failed else {},
+            )
+        )
+    spec = parse_objective("rmse")
+    write_trials_csv(out / "trials.csv", study.trials, spec, list(space))
+    best_trial = study.best_trial
     best = {
         "robot": "two_link",
         "method": "method1",
         "scenario": "realistic",
-        "params": {"a": 83.5, "b": 4.25, "alpha": 0.35, "pq": "3/5"},
-        "tuning": {"objective": "rmse", "aggregate": "mean", "seed": 11, "n_trials": 12, "direction": "minimize"},
+        "params": {"a": 83.5, "b": 4.25, "alpha": 0.35, "p": 3, "q": 5},
+        "tuning": {
+            "objective": "rmse",
+            "aggregate": "mean",
+            "seed": 11,
+            "trials": 12,
+            "values": {"rmse": best_trial.value},
+            "space_params": dict(best_trial.params),
+        },
         "heldout": {"default": _score(2.0e-3, 900.0), "tuned": _score(1.5e-4, 650.0, diverged=1)},
     }
     atomic_write_json(out / "best.json", best)
-    rng = np.random.default_rng(3)
-    rows = []
-    for k in range(12):
-        a, alpha = float(rng.uniform(10, 100)), float(rng.uniform(0.05, 0.9))
-        failed = k == 4
-        rows.append(
-            {
-                "number": k,
-                "value": "" if failed else 1e-3 / a + 1e-5 * rng.uniform(),
-                "params_a": a,
-                "params_alpha": alpha,
-                "params_pq": ["3/5", "5/7"][k % 2],
-                "user_attrs_infeasible_reason": "sampled-data stability check: dt * gain >= 2" if failed else "",
-                "state": "FAIL" if failed else "COMPLETE",
-            }
-        )
-    with open(out / "trials.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
     return out
 
 
@@ -323,7 +341,7 @@ def test_tune_and_compare_pages(
         assert any("history" in k for k in keys) and any("importances" in k for k in keys)
         assert any("compare" in k for k in keys)
         bad = probe.page.evaluate("Array.from(document.querySelectorAll('td.bad')).map(td => td.textContent)")
-        assert "1" in bad and "2" in bad and "FAIL" in bad  # diverged held-out cases and the failed trial
+        assert "1" in bad and "2" in bad and "INFEASIBLE" in bad  # diverged held-out cases and the infeasible trial
         assert _replay_plays(probe)["nodes"] == ["median_run"]
     finally:
         probe.close()
@@ -476,7 +494,7 @@ def test_pareto_front() -> None:
 def test_importances_rank_the_parameter_that_matters(tune_dir: Path) -> None:
     """The objective depends on a only (value = 1e-3 / a + noise): a ranks first, with |rho| near 1."""
     with open(tune_dir / "trials.csv", newline="") as fh:
-        trials = parse_trials(list(csv.DictReader(fh)))
+        trials = parse_trials(list(csv.DictReader(fh)), ["rmse"], ["a", "alpha", "pq"])
     assert int((~trials.complete).sum()) == 1 and trials.reason[4].startswith("sampled-data")
     imp = param_importances(trials)
     assert imp[0][0] == "a" and imp[0][1] > 0.9 and {m for _, _, m in imp} == {"|rho|", "eta"}

@@ -182,7 +182,10 @@ def test_cli_tune_simulate_compare_end_to_end(tmp_path):
     best = json.loads((tune_out / "best.json").read_text())
     assert (best["robot"], best["method"], best["scenario"]) == ("two_link", "method1", "short")
     assert {"p", "q", "a", "alpha"} <= set(best["params"]) and set(best["heldout"]) == {"default", "tuned"}
-    assert {"history.png", "pareto.png", "trials.csv"} <= {p.name for p in tune_out.iterdir()}
+    assert {"history.png", "pareto.png", "trials.csv", "report.html"} <= {p.name for p in tune_out.iterdir()}
+    assert "report.html not written" not in proc.stderr  # the report reads the trials.csv that tune writes
+    page = (tune_out / "report.html").read_text()
+    assert "rmse" in page and "chattering" in page and "Trials" in page
     sim_out = tmp_path / "sim"
     proc = subprocess.run(
         [
@@ -232,6 +235,7 @@ def test_cli_tune_simulate_compare_end_to_end(tmp_path):
     assert "## two_link" in (cmp_out / "compare.md").read_text()
     assert (cmp_out / "two_link_tracking_vs_chattering.png").stat().st_size > 1000
     assert "<html" in (cmp_out / "two_link_median_runs.html").read_text().lower()
+    assert (cmp_out / "report.html").exists() and "report.html not written" not in proc.stderr
 
 
 def test_cli_refuses_zero_trials(tmp_path):

@@ -6,6 +6,7 @@ Nothing here plots; :mod:`fnftsm.report.figures` draws what these functions retu
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,7 +25,6 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 #: Columns of a trials CSV that may say why a trial failed or was infeasible (the first present is shown).
-_REASON_HINTS = ("reason", "infeasib", "error", "fail", "diverg")
 
 
 def minmax_decimate(t: FloatArray, y: FloatArray, max_points: int) -> tuple[FloatArray, FloatArray]:
@@ -90,15 +90,15 @@ def _number(text: str | None) -> float:
 
 @dataclass
 class Trials:
-    """The trials of a tuning study, read from its CSV (Optuna's ``trials_dataframe`` layout).
+    """The trials of a tuning study, read from its ``trials.csv`` (:func:`parse_trials`).
 
     Attributes:
         number: trial numbers, shape (n,).
-        state: trial states (``COMPLETE``, ``FAIL``, ``PRUNED``...; ``COMPLETE`` when the CSV has none).
-        objectives: objective names (``value``, or the suffixes of ``values_*`` columns).
+        state: trial states, upper case (``COMPLETE``, ``INFEASIBLE``, ``INTERRUPTED``, ``RUNNING``).
+        objectives: the names of the values (best.json's ``tuning.values``).
         values: objective values, shape (n, n_objectives); NaN where a trial has none.
-        params: parameter columns by name (the ``params_`` prefix removed), as text.
-        reason: per trial, why it failed or was infeasible ("" when it did not or the CSV does not say).
+        params: parameter columns by name, as text.
+        reason: per trial, why it was infeasible or where a case diverged ("" when neither).
     """
 
     number: NDArray[np.int64]
@@ -115,27 +115,33 @@ class Trials:
         return ok & np.all(np.isfinite(self.values), axis=1)
 
 
-def parse_trials(rows: list[dict[str, str]]) -> Trials:
-    """Read trial rows (``csv.DictReader`` of ``trials.csv``) into :class:`Trials`."""
-    columns = list(rows[0]) if rows else []
-    value_cols = [c for c in columns if c.startswith("values_")] or [c for c in columns if c == "value"]
-    objectives = [c[len("values_") :] if c.startswith("values_") else c for c in value_cols]
-    param_cols = [c for c in columns if c.startswith("params_")]
-    reason_cols = [
-        c for c in columns if c.startswith(("user_attrs_", "system_attrs_")) and any(h in c for h in _REASON_HINTS)
-    ]
+def parse_trials(rows: list[dict[str, str]], objectives: Sequence[str], params: Sequence[str]) -> Trials:
+    """Read the rows of a ``trials.csv`` (``csv.DictReader``) into :class:`Trials`.
+
+    The layout is :func:`fnftsm.tuning.outputs.write_trials_csv`'s: ``number``, ``state``
+    (``complete``, ``infeasible``, ``interrupted``, ``running``), one column per value, one per
+    parameter, then ``diverged_cases``, ``divergence``, ``reason`` (why a sample was infeasible) and
+    ``duration_s``.
+
+    Args:
+        rows: the CSV rows.
+        objectives: the value columns (``best.json``'s ``tuning.values``).
+        params: the parameter columns (``best.json``'s ``tuning.space_params``).
+    """
     number = np.array(
         [int(_number(r.get("number")) if r.get("number") else i) for i, r in enumerate(rows)], dtype=np.int64
     )
-    values = np.array([[_number(r.get(c)) for c in value_cols] for r in rows], dtype=float).reshape(len(rows), -1)
-    state = [(r.get("state") or "COMPLETE").upper() for r in rows]
+    values = np.array([[_number(r.get(c)) for c in objectives] for r in rows], dtype=float).reshape(
+        len(rows), len(objectives)
+    )
+    state = [(r.get("state") or "complete").upper() for r in rows]
     reason = []
     for r in rows:
-        texts = [str(r.get(c) or "") for c in reason_cols]
-        texts = [x for x in texts if x and x.lower() not in {"nan", "none", "false", "0"}]
+        texts = [str(r.get(c) or "") for c in ("reason", "divergence")]
+        texts = [x for x in texts if x and x.lower() not in {"nan", "none"}]
         reason.append(texts[0] if texts else "")
-    params = {c[len("params_") :]: [r.get(c) or "" for r in rows] for c in param_cols}
-    return Trials(number, state, objectives, values, params, reason)
+    par = {c: [r.get(c) or "" for r in rows] for c in params}
+    return Trials(number, state, list(objectives), values, par, reason)
 
 
 def _numeric(texts: list[str]) -> FloatArray | None:

@@ -100,6 +100,10 @@ class TuneSource:
     trials_file: Path | None
     replays: list[Path] = field(default_factory=list)
     kind: str = "tune"
+    #: the value columns of trials.csv (best.json's ``tuning.values``) and its parameter columns
+    #: (``tuning.space_params``)
+    objectives: list[str] = field(default_factory=list)
+    param_names: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -166,6 +170,12 @@ def is_replay_file(path: Path) -> bool:
     return _REPLAY_MARKER in head and _REPORT_MARKER not in head
 
 
+#: The first columns of ``trials.csv`` (:func:`fnftsm.tuning.outputs.write_trials_csv`); then the values,
+#: the parameters and :data:`TRIALS_TAIL`.
+TRIALS_HEAD = ("number", "state")
+TRIALS_TAIL = ("diverged_cases", "divergence", "reason", "duration_s")
+
+
 def _read_trials(path: Path) -> list[dict[str, str]]:
     try:
         with open(path, newline="", encoding="utf-8") as fh:
@@ -175,10 +185,12 @@ def _read_trials(path: Path) -> list[dict[str, str]]:
     if not rows:
         return []
     columns = set(rows[0])
-    if "number" not in columns or not ({"value"} & columns or any(c.startswith("values_") for c in columns)):
+    missing = [c for c in TRIALS_HEAD if c not in columns]
+    if missing:
         raise ReportInputError(
             path,
-            f"has no 'number' and 'value' (or 'values_0', ...) columns (found {', '.join(sorted(columns))})",
+            f"has no {', '.join(repr(c) for c in missing)} column (found {', '.join(sorted(columns))}); it is not the "
+            "trials.csv of python -m fnftsm tune",
             _FIX["tune"],
         )
     if any(None in row or any(v is None for v in row.values()) for row in rows):
@@ -240,7 +252,24 @@ def _tune(directory: Path) -> TuneSource:
     best = _need(read_json(bf, "tune"), ("robot", "method", "params", "heldout"), bf, "tune")
     tf = directory / "trials.csv"
     trials = _read_trials(tf) if tf.exists() else None
-    return TuneSource(directory, best, trials, tf if trials is not None else None)
+    raw = best.get("tuning")
+    tuning: dict[str, Any] = raw if isinstance(raw, dict) else {}
+    objectives = [str(k) for k in (tuning.get("values") or {})]
+    param_names = [str(k) for k in (tuning.get("space_params") or {})]
+    if trials:
+        if not objectives:
+            raise ReportInputError(bf, "has no 'tuning.values' (the names of the trials' values)", _FIX["tune"])
+        missing = [c for c in objectives + param_names if c not in trials[0]]
+        if missing:
+            raise ReportInputError(
+                tf,
+                f"has no column {', '.join(repr(c) for c in missing)} that {bf.name} names (tuning.values, "
+                "tuning.space_params): the two files are from different studies",
+                _FIX["tune"],
+            )
+    return TuneSource(
+        directory, best, trials, tf if trials is not None else None, objectives=objectives, param_names=param_names
+    )
 
 
 def _compare(directory: Path) -> CompareSource:

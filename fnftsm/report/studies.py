@@ -224,7 +224,7 @@ def _score_table(scores: dict[str, Any], source: str, key: list[Any]) -> str:
     )
 
 
-_STATES = {"COMPLETE": "complete", "FAIL": "failed", "PRUNED": "pruned", "RUNNING": "running", "WAITING": "waiting"}
+_STATES = {"COMPLETE": "complete", "INFEASIBLE": "infeasible", "INTERRUPTED": "interrupted", "RUNNING": "running"}
 
 
 def _param_cell(value: str) -> Cell:
@@ -274,7 +274,7 @@ def _tune_section(ctx: _Context, src: TuneSource) -> Section:
     if isinstance(direction, str):
         minimize = direction.lower().startswith("min")
     if src.trials is not None and src.trials_file is not None:
-        trials = parse_trials(src.trials)
+        trials = parse_trials(src.trials, src.objectives, src.param_names)
         states: dict[str, int] = {}
         for s in trials.state:
             states[s] = states.get(s, 0) + 1
