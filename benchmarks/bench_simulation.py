@@ -10,6 +10,11 @@ implicit-friction plant step). Baselines measured here, in this process:
 - ``numpy``: a plain numpy implementation of the same loop on the paper's closed-form M, C, G (two-link
   only): what a user would write by hand (about 100 us per step on an idle machine).
 
+Each robot's runs and its floor are measured in interleaved rounds (``--repeat``; CPU time of this
+process): the times printed are the best round's, the ratio to the floor the median of the rounds'
+ratios (a step and its floor measured side by side share the machine's speed of that minute, which
+drifts by up to 2x here).
+
 Usage: ``python benchmarks/bench_simulation.py [--duration 10] [--repeat 3] [--out benchmarks/results/simulation.json]``
 """
 
@@ -42,7 +47,7 @@ def best_of(fn, repeat: int) -> float:
     return best
 
 
-def floor_cost(robot: fnftsm.RobotModel, steps: int) -> float:
+def floor_cost(robot: fnftsm.RobotModel, steps: int, repeat: int = 3) -> float:
     """Seconds per step of the bare Pinocchio calls of one control + RK4 step."""
     m, d = robot.model, robot.model.createData()
     q = pin.neutral(m)
@@ -57,7 +62,7 @@ def floor_cost(robot: fnftsm.RobotModel, steps: int) -> float:
             for _ in range(4):
                 pin.aba(m, d, q, v, tau)
 
-    return best_of(run, 3) / steps
+    return best_of(run, repeat) / steps
 
 
 def numpy_paper_loop(duration: float, h: float = 1e-3) -> int:
@@ -142,10 +147,18 @@ def main() -> None:
 
         steps = round(args.duration / h) + 1
         run()  # compile the numba step once (cached on disk afterwards)
-        per_step = best_of(run, args.repeat) / steps
-        composed = best_of(lambda run=run: run(fast=False), args.repeat) / steps
-        m2 = best_of(lambda run=run: run(make=method2), args.repeat) / steps
-        floor = floor_cost(robot, 2000)
+        # Interleaved rounds, the best of each kept: this machine's speed drifts by 2x from one minute to
+        # the next, so the step and its floor are measured side by side in every round, not one after the other.
+        # The ratio to the floor is the median of the rounds' ratios (each round's pair shares its minute).
+        per_step = composed = m2 = floor = math.inf
+        ratios = []
+        for _ in range(args.repeat):
+            step_i = best_of(run, 1) / steps
+            floor_i = floor_cost(robot, 2000, repeat=1)
+            ratios.append(step_i / floor_i)
+            per_step, floor = min(per_step, step_i), min(floor, floor_i)
+            composed = min(composed, best_of(lambda run=run: run(fast=False), 1) / steps)
+            m2 = min(m2, best_of(lambda run=run: run(make=method2), 1) / steps)
         meta = simulate(robot, method1(robot, h), ref, duration=0.01, q0=q0, v0=v0).metadata
         row = {
             "robot": name,
@@ -156,7 +169,8 @@ def main() -> None:
             "method2_us_per_step": m2 * 1e6,
             "integrator": meta["integrator"],
             "floor_us_per_step": floor * 1e6,
-            "ratio_to_floor": per_step / floor,
+            "ratio_to_floor": float(np.median(ratios)),
+            "ratio_to_floor_per_round": ratios,
         }
         rows.append(row)
     t = best_of(lambda: numpy_paper_loop(args.duration), 1)

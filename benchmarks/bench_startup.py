@@ -56,7 +56,7 @@ import numpy; lap("import numpy")
 import pinocchio; lap("import pinocchio")
 import fnftsm; lap("import fnftsm")
 from fnftsm import cli
-parser = cli.build_parser(); lap("import fnftsm.cli + build the parser")
+parser = cli.build_parser("simulate"); lap("import fnftsm.cli + build the simulate parser")
 args = parser.parse_args(["simulate", "--duration", "0.01", "--out", sys.argv[1]])
 robot = fnftsm.load_robot("two_link"); lap("load_robot('two_link')")
 import numba; lap("import numba")

@@ -277,16 +277,34 @@ def run_table1(
     Returns:
         ``(table, results)``: ``table`` has ``assumptions``, ``paper`` and ``methods``.
     """
+    opts = _table1_options(options)
+    cases = table1_cases(**opts)
+    results = run_paper_cases(
+        cases, opts["initial_state"], executor=executor, max_workers=max_workers, progress=progress
+    )
+    return table1_from_results(results, **opts), results
+
+
+def _table1_options(options: dict[str, Any]) -> dict[str, Any]:
     unknown = sorted(set(options) - set(CASE_DEFAULTS))
     if unknown:
         raise ParameterError(f"unknown option(s) {', '.join(unknown)}; valid: {', '.join(CASE_DEFAULTS)}")
-    opts = {**CASE_DEFAULTS, **options}
+    return {**CASE_DEFAULTS, **options}
+
+
+def table1_cases(**options: Any) -> dict[str, Case]:
+    """The three methods' cases of Table 1 under ``options`` (:data:`CASE_DEFAULTS` for the others)."""
+    opts = _table1_options(options)
+    choices = {k: v for k, v in opts.items() if k != "initial_state"}
+    return {name: table1_case(name, initial_state=opts["initial_state"], **choices) for name in METHODS}
+
+
+def table1_from_results(results: dict[str, Result], **options: Any) -> dict[str, Any]:
+    """Table 1 (``table1.json`` layout: ``assumptions``, ``paper``, ``methods``, ``diagnostics``) from the runs."""
+    opts = _table1_options(options)
     mode, duration, dt, c = opts["mode"], opts["duration"], opts["dt"], opts["c"]
     band, oustaloup_order, semantics = opts["band"], opts["oustaloup_order"], opts["semantics"]
     initial_state, torque_limit, noise = opts["initial_state"], opts["torque_limit"], opts["noise"]
-    choices = {k: v for k, v in opts.items() if k != "initial_state"}
-    cases = {name: table1_case(name, initial_state=initial_state, **choices) for name in METHODS}
-    results = run_paper_cases(cases, initial_state, executor=executor, max_workers=max_workers, progress=progress)
     m1 = results["method1"].metadata["controller_params"]
     q0, v0 = INITIAL_STATE_READINGS[initial_state]
     table: dict[str, Any] = {
@@ -331,7 +349,7 @@ def run_table1(
             for name, r in results.items()
         },
     }
-    return table, results
+    return table
 
 
 def _fmt(x: float | None, sci: bool) -> str:
@@ -381,14 +399,60 @@ REALISTIC_NOISE = MeasurementNoise(q_std=1e-4, v_std=1e-2, seed=1)
 estimate (~1e-2 rad/s)."""
 
 
-def run_realistic(duration: float = 10.0, **kwargs: Any) -> tuple[dict[str, Any], dict[str, Result]]:
+def realistic_options(duration: float = 10.0, **kwargs: Any) -> dict[str, Any]:
+    """The options of :func:`run_table1` for the realistic table (1 kHz, URDF limits, noise unless given)."""
+    kwargs.setdefault("noise", REALISTIC_NOISE)
+    return {"mode": "sampled", "duration": duration, "dt": 1e-3, "torque_limit": "urdf", **kwargs}
+
+
+def run_realistic(
+    duration: float = 10.0,
+    *,
+    progress: bool = False,
+    executor: Any = "serial",
+    max_workers: int | None = None,
+    **kwargs: Any,
+) -> tuple[dict[str, Any], dict[str, Result]]:
     """The paper case under realistic conditions: 1 kHz sampled data, the URDF's effort limits, noise.
 
     The URDF's limits (800 / 400 N m) are 1.5 and 1.8 times the peak torque inverse dynamics needs
     along the reference (541 / 222 N m).
     """
-    kwargs.setdefault("noise", REALISTIC_NOISE)
-    return run_table1(mode="sampled", duration=duration, dt=1e-3, torque_limit="urdf", **kwargs)
+    opts = realistic_options(duration, **kwargs)
+    return run_table1(progress=progress, executor=executor, max_workers=max_workers, **opts)
+
+
+def run_tables(
+    *,
+    realistic: bool = True,
+    progress: bool = False,
+    executor: Any = "serial",
+    max_workers: int | None = None,
+    **options: Any,
+) -> tuple[dict[str, Any], dict[str, Result], dict[str, Any] | None]:
+    """Table 1 under ``options`` and (``realistic``) the realistic table of the same choices, in one batch.
+
+    The six runs go to one executor together (the longest first), so that on a pool the short
+    sampled-data runs fill the workers while the continuous-time ones finish; each table is the one
+    :func:`run_table1` and :func:`run_realistic` give.
+
+    Returns:
+        ``(table, results, realistic_table)``; ``realistic_table`` is None without ``realistic``.
+    """
+    opts = _table1_options(options)
+    real_opts = realistic_options(
+        opts["duration"], c=opts["c"], semantics=opts["semantics"], initial_state=opts["initial_state"]
+    )
+    cases = {f"table1/{k}": c for k, c in table1_cases(**opts).items()}
+    if realistic:
+        cases.update({f"realistic/{k}": c for k, c in table1_cases(**real_opts).items()})
+    runs = run_paper_cases(cases, opts["initial_state"], executor=executor, max_workers=max_workers, progress=progress)
+    results = {k.split("/", 1)[1]: r for k, r in runs.items() if k.startswith("table1/")}
+    table = table1_from_results(results, **opts)
+    if not realistic:
+        return table, results, None
+    real = {k.split("/", 1)[1]: r for k, r in runs.items() if k.startswith("realistic/")}
+    return table, results, table1_from_results(real, **real_opts)
 
 
 def report(table: dict[str, Any], realistic: dict[str, Any] | None = None) -> str:

@@ -1,6 +1,6 @@
 """``python -m fnftsm table1`` and ``examples/two_link.py``: options, printing and files of the paper reproduction.
 
-The computation is :mod:`fnftsm.paper` (``run_table1``, ``run_realistic``, ``report``); this module only
+The computation is :mod:`fnftsm.paper` (``run_tables``, ``report``); this module only
 parses arguments, prints the report and writes ``table1.json``, ``table1.md``, Figures 2-5 and the runs.
 """
 
@@ -14,7 +14,7 @@ from typing import Any
 
 from fnftsm._io import atomic_path, atomic_write, atomic_write_json, check_writable
 from fnftsm.errors import ParameterError
-from fnftsm.paper import INITIAL_STATE_READINGS, format_table1, ranking_holds, report, run_realistic, run_table1
+from fnftsm.paper import INITIAL_STATE_READINGS, format_table1, ranking_holds, report, run_tables
 from fnftsm.result import Result
 
 __all__ = ["add_table1_arguments", "run_table1_command", "save_table1_outputs"]
@@ -117,8 +117,14 @@ def run_table1_command(args: argparse.Namespace) -> int:
         raise ParameterError(f"--workers {workers} must be at least 1 (1: run in this process)")
     where = {"executor": "serial"} if workers == 1 else {"executor": "process", "max_workers": workers}
     choices = {"c": args.c, "semantics": args.semantics, "initial_state": args.initial_state, **where}
-    table, results = run_table1(mode=args.mode, duration=duration, dt=args.dt, progress=args.progress, **choices)
-    realistic = None if args.no_realistic else run_realistic(duration, progress=args.progress, **choices)[0]
+    table, results, realistic = run_tables(
+        realistic=not args.no_realistic,
+        mode=args.mode,
+        duration=duration,
+        dt=args.dt,
+        progress=args.progress,
+        **choices,
+    )
     print(report(table, realistic))
     if args.out is not None:
         print(f"\nwrote {', '.join(save_table1_outputs(args.out, table, results, realistic))} in {args.out}")

@@ -254,14 +254,22 @@ def test_cli_paper_run_is_the_paper_case(tmp_path):
 
 
 def test_table1_in_worker_processes_equals_this_process():
-    """`run_table1(executor="process")` gives Table 1 and the runs of the serial run bit for bit (3 s, sampled)."""
+    """Both tables in one batch of worker processes (`run_tables`) equal `run_table1` and `run_realistic` run serially.
+
+    2.5 s runs: Table 1 in sampled mode and the realistic table (limits, noise), bit for bit.
+    """
+    from fnftsm.paper import run_realistic, run_tables
+
     serial, runs = run_table1(mode="sampled", duration=2.5)
-    pooled, pruns = run_table1(mode="sampled", duration=2.5, executor="process", max_workers=2)
+    real, real_runs = run_realistic(2.5)
+    pooled, pruns, preal = run_tables(mode="sampled", duration=2.5, executor="process", max_workers=2)
     assert pooled["methods"] == serial["methods"] and pooled["assumptions"] == serial["assumptions"]
+    assert preal is not None and preal["methods"] == real["methods"] and preal["assumptions"] == real["assumptions"]
     for name, r in runs.items():
         np.testing.assert_array_equal(pruns[name].q, r.q)
         np.testing.assert_array_equal(pruns[name].tau, r.tau)
         assert pruns[name].metadata["paper_case"] and pruns[name].metadata["label"] == name
+    assert real_runs["method1"].metadata["status"] == "complete"
 
 
 def test_cli_builds_only_the_command_asked_for():
