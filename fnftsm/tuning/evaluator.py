@@ -25,7 +25,7 @@ from typing import Any
 from fnftsm._guards import die_with_parent
 from fnftsm.errors import ParameterError, require
 from fnftsm.studies.case import Case
-from fnftsm.studies.executor import EXECUTORS, _error_record, _run_indexed
+from fnftsm.studies.executor import EXECUTORS, _error_record, _run_indexed, warm_compiled_code
 
 __all__ = ["Batch", "Evaluator"]
 
@@ -84,6 +84,7 @@ class Evaluator:
         self._owned: list[Any] = []
         self._generation = 0
         self._live: set[_Task] = set()
+        self._warm = False  # the compiled step loaded in this process before the pool forks its workers
 
     def __enter__(self) -> Evaluator:
         self._start()
@@ -150,6 +151,9 @@ class Evaluator:
     def submit(self, cases: Sequence[Case], keep_results: bool = False) -> Batch:
         """Start the cases (one task each) and return at once; serially they run when gathered."""
         batch = Batch([_Task(i, case, keep_results) for i, case in enumerate(cases)])
+        if self.kind == "process" and not self._warm:  # workers fork at the first submit: they inherit it
+            warm_compiled_code([(t.index, t.case) for t in batch.tasks])
+            self._warm = True
         for task in batch.tasks:
             self._launch(task)
         return batch
