@@ -313,7 +313,10 @@ def test_process_pool_keeps_trials_in_flight(tmp_path):
     draws the same trials, although its cases finish in another order (the first 5 trials are the
     default gains and random start-up draws; the later ones are TPE's, fitted to what was told).
     """
-    scenario = replace(SHORT, duration=1.0, metric_t0=0.5)
+    # Cases long enough (about 0.2 s of work each) that the workers, not the driver's Optuna writes
+    # (about 0.1 s of CPU per trial), set the pace: with 1 s cases the workers sat idle between
+    # submissions on a loaded machine and rarely ran at the same moment at all.
+    scenario = replace(SHORT, duration=4.0, metric_t0=0.5)
     runs = []
     with Evaluator("process", workers=2) as ev:
         assert ev.window == 3
