@@ -30,7 +30,8 @@ _SCHEDULER_SCHEMES = ("tcp://", "tls://", "inproc://", "ucx://", "ws://", "wss:/
 DASK_CONNECT_TIMEOUT = 10.0
 
 
-def _error_record(index: int, case: Case, exc: BaseException, tb: str) -> dict[str, Any]:
+def error_record(index: int, case: Case, exc: BaseException, tb: str) -> dict[str, Any]:
+    """The record of a case that raised ``exc``: its index, label and case, ``status="error"`` and the error."""
     return {
         "index": index,
         "label": case.label,
@@ -40,12 +41,15 @@ def _error_record(index: int, case: Case, exc: BaseException, tb: str) -> dict[s
     }
 
 
-def _run_indexed(index: int, case: Case, keep_result: bool) -> dict[str, Any]:
-    """The task a worker runs: every exception becomes an error record, which pickles whatever raised."""
+def run_indexed(index: int, case: Case, keep_result: bool) -> dict[str, Any]:
+    """The task a worker runs, here and in :mod:`fnftsm.tuning.evaluator`: errors become records.
+
+    Every exception becomes an :func:`error_record`, which pickles whatever raised.
+    """
     try:
         record = run_case(case, keep_result=keep_result)
     except Exception as exc:
-        return _error_record(index, case, exc, traceback.format_exc())
+        return error_record(index, case, exc, traceback.format_exc())
     record["index"] = index
     return record
 
@@ -137,18 +141,18 @@ def warm_compiled_code(tasks: Sequence[tuple[int, Case]]) -> None:
 
 def _serial(tasks: Sequence[tuple[int, Case]], keep: bool) -> Iterator[dict[str, Any]]:
     for i, case in tasks:
-        yield _run_indexed(i, case, keep)
+        yield run_indexed(i, case, keep)
 
 
 def _pool(pool: concurrent.futures.Executor, tasks: Sequence[tuple[int, Case]], keep: bool) -> Iterator[dict[str, Any]]:
-    owner = {pool.submit(_run_indexed, i, case, keep): (i, case) for i, case in tasks}
+    owner = {pool.submit(run_indexed, i, case, keep): (i, case) for i, case in tasks}
     try:
         for fut in concurrent.futures.as_completed(owner):
             try:
                 yield fut.result()
             except Exception as exc:  # the worker died (BrokenProcessPool) or the task did not pickle
                 i, case = owner[fut]
-                yield _error_record(i, case, exc, traceback.format_exc())
+                yield error_record(i, case, exc, traceback.format_exc())
     finally:
         for fut in owner:
             fut.cancel()
@@ -159,7 +163,7 @@ def _dask(client: Any, tasks: Sequence[tuple[int, Case]], keep: bool) -> Iterato
     index = [i for i, _ in tasks]
     cases = [case for _, case in tasks]
     # pure=False: two equal cases are two runs (their records differ in wall time and worker).
-    futures = client.map(_run_indexed, index, cases, keep_result=keep, pure=False)
+    futures = client.map(run_indexed, index, cases, keep_result=keep, pure=False)
     owner = {fut.key: task for fut, task in zip(futures, tasks, strict=True)}
     try:
         for fut in distributed.as_completed(futures):
@@ -167,7 +171,7 @@ def _dask(client: Any, tasks: Sequence[tuple[int, Case]], keep: bool) -> Iterato
                 yield fut.result()
             except Exception as exc:  # the worker died (KilledWorker) or the scheduler lost the task
                 i, case = owner[fut.key]
-                yield _error_record(i, case, exc, traceback.format_exc())
+                yield error_record(i, case, exc, traceback.format_exc())
     finally:
         client.cancel([f for f in futures if not f.done()])
 

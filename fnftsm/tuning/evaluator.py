@@ -25,7 +25,7 @@ from typing import Any
 from fnftsm._guards import die_with_parent
 from fnftsm.errors import ParameterError, require
 from fnftsm.studies.case import Case
-from fnftsm.studies.executor import EXECUTORS, _error_record, _run_indexed, warm_compiled_code
+from fnftsm.studies.executor import EXECUTORS, error_record, run_indexed, warm_compiled_code
 
 __all__ = ["Batch", "Evaluator"]
 
@@ -36,7 +36,7 @@ LOST_WORKER = frozenset({"BrokenProcessPool", "KilledWorker", "CancelledError"})
 def run_timed(index: int, case: Case, keep_result: bool) -> dict[str, Any]:
     """The task a worker runs: the case's record (errors recorded) with the interval it ran in (``ran_unix_s``)."""
     start = time.time()
-    record = _run_indexed(index, case, keep_result)
+    record = run_indexed(index, case, keep_result)
     record["ran_unix_s"] = [start, time.time()]
     return record
 
@@ -202,7 +202,7 @@ class Evaluator:
                 if type(exc).__name__ in LOST_WORKER and self.kind == "process" and task.tries < 2:
                     self._restart(task)
                     continue
-                return _error_record(task.index, task.case, exc, traceback.format_exc())
+                return error_record(task.index, task.case, exc, traceback.format_exc())
 
     def _restart(self, task: _Task) -> None:
         """The task's worker was lost: a new pool if its pool is the current one, and the task once more on it."""
