@@ -38,6 +38,7 @@ __all__ = [
     "atomic_write",
     "atomic_write_json",
     "check_writable",
+    "pid_alive",
 ]
 
 _SUFFIX = ".part"
@@ -47,7 +48,10 @@ def _temp_name(target: Path) -> Path:
     return target.with_name(f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}{_SUFFIX}")
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` runs on this host (a pid <= 0 names none): stale temporaries, study locks."""
+    if pid <= 0:
+        return False
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -68,7 +72,7 @@ def _remove_stale(target: Path) -> None:
         if len(parts) != 2 or not parts[0].isdigit():
             continue
         pid = int(parts[0])
-        if pid != os.getpid() and not _pid_alive(pid):
+        if pid != os.getpid() and not pid_alive(pid):
             with contextlib.suppress(OSError):
                 entry.unlink()
 

@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from fnftsm._io import pid_alive
 from fnftsm.control.registry import ControllerSpec, ParameterSpace, get_controller
 from fnftsm.errors import FnftsmError, ParameterError, StudyMismatchError, StudyStorageError, require
 from fnftsm.scenarios import Scenario, get_scenario, scenario_seeds
@@ -285,7 +286,7 @@ class Tuner:
         host = socket.gethostname()
         for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
             owner = t.user_attrs.get("owner", {})
-            if owner.get("host") == host and not _pid_alive(int(owner.get("pid", -1))):
+            if owner.get("host") == host and not pid_alive(int(owner.get("pid", -1))):
                 study.tell(t.number, state=optuna.trial.TrialState.FAIL, skip_if_finished=True)
 
     def _tell(self, study: Any, trial: Any, records: Sequence[Mapping[str, Any]]) -> bool:
@@ -482,18 +483,6 @@ def _nominal(robot: str) -> Any:
     from fnftsm.scenarios import default_lock
 
     return load_robot(robot, lock=default_lock(robot), geometry=False)
-
-
-def _pid_alive(pid: int) -> bool:
-    if pid <= 0:
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 class _NoBar:
