@@ -242,8 +242,9 @@ def tracking(key: str, series: Sequence[Series]) -> Plot | None:
         return _plot(key, "Joint tracking", "Joint positions q(t) against the reference q_ref(t) (dashed).", fig)
 
 
-def error(key: str, series: Sequence[Series], tol: float = 0.01) -> Plot:
-    """Tracking error magnitude |e| on a log scale, one panel per joint, with the ±tol band's edge."""
+@contextlib.contextmanager
+def _log_magnitude(key: str, series: Sequence[Series], signal: str, ylabel: str) -> Iterator[tuple[Any, Any]]:
+    """A figure of |signal| per joint on log scales, each series' windowed maximum (zeros left out)."""
     first = series[0].result
     nv = first.nv
     nrows, ncols = _joint_grid(nv)
@@ -252,14 +253,22 @@ def error(key: str, series: Sequence[Series], tol: float = 0.01) -> Plot:
         for j in range(nv):
             ax = axes.flat[j]
             for s in series:
-                t, y = envelope(s.result.t, np.abs(s.result.e[:, j]), MAX_POINTS // 2)
+                t, y = envelope(s.result.t, np.abs(getattr(s.result, signal)[:, j]), MAX_POINTS // 2)
                 ax.plot(t, np.where(y > 0, y, np.nan), color=s.color, label=s.label)
-            ax.axhline(tol, label=f"|e| = {tol:g} rad", **_LIMIT)
             _log(ax)
             ax.set_title(names[j])
-            ax.set_ylabel("|e| [rad]")
+            ax.set_ylabel(ylabel)
             _xlabel(ax, "time [s]")
         _hide_unused(axes, nv)
+        yield fig, axes
+
+
+def error(key: str, series: Sequence[Series], tol: float = 0.01) -> Plot:
+    """Tracking error magnitude |e| on a log scale, one panel per joint, with the ±tol band's edge."""
+    first = series[0].result
+    with _log_magnitude(key, series, "e", "|e| [rad]") as (fig, axes):
+        for ax in axes.flat[: first.nv]:
+            ax.axhline(tol, label=f"|e| = {tol:g} rad", **_LIMIT)
         _legend(fig, axes)
         width = (first.t[-1] - first.t[0]) / max(1, MAX_POINTS // 2)
         return _plot(
@@ -341,21 +350,7 @@ def sliding(key: str, series: Sequence[Series]) -> Plot | None:
     used = [s for s in series if np.any(s.result.s != 0)]
     if not used:
         return None
-    first = used[0].result
-    nv = first.nv
-    nrows, ncols = _joint_grid(nv)
-    with _figure(key, nrows, ncols, 1.0 + 2.3 * nrows, sharex=True, sharey=True) as (fig, axes):
-        names = joint_names(first)
-        for j in range(nv):
-            ax = axes.flat[j]
-            for s in used:
-                t, y = envelope(s.result.t, np.abs(s.result.s[:, j]), MAX_POINTS // 2)
-                ax.plot(t, np.where(y > 0, y, np.nan), color=s.color, label=s.label)
-            _log(ax)
-            ax.set_title(names[j])
-            ax.set_ylabel("|s| [rad/s]")
-            _xlabel(ax, "time [s]")
-        _hide_unused(axes, nv)
+    with _log_magnitude(key, used, "s", "|s| [rad/s]") as (fig, axes):
         _legend(fig, axes)
         return _plot(
             key,
