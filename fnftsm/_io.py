@@ -38,6 +38,7 @@ __all__ = [
     "atomic_write",
     "atomic_write_json",
     "check_writable",
+    "output_errors",
     "pid_alive",
 ]
 
@@ -157,16 +158,29 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "wb", encoding: str | 
             os.fsync(fh.fileno())
 
 
+@contextlib.contextmanager
+def output_errors(
+    target: str | os.PathLike[str],
+    doing: str = "could not be written",
+    fix: str = "free disk space or choose another location",
+) -> Iterator[None]:
+    """Turn an ``OSError`` raised inside into an :class:`~fnftsm.errors.OutputError` naming ``target``.
+
+    An ``OutputError`` passes unchanged, so the first, most precise message is the one users read.
+    """
+    try:
+        yield
+    except OutputError:
+        raise
+    except OSError as exc:
+        raise OutputError(Path(target), f"{doing} ({exc.strerror or exc})", fix) from exc
+
+
 def atomic_write(path: str | os.PathLike[str], data: bytes | str, encoding: str = "utf-8") -> Path:
     """Write ``data`` (bytes, or text encoded with ``encoding``) to ``path`` atomically; return the path."""
     raw = data.encode(encoding) if isinstance(data, str) else data
-    try:
-        with atomic_open(path, "wb") as fh:
-            fh.write(raw)
-    except OSError as exc:
-        raise OutputError(
-            Path(path), f"could not be written ({exc.strerror or exc})", "free disk space or choose another location"
-        ) from exc
+    with output_errors(path), atomic_open(path, "wb") as fh:
+        fh.write(raw)
     return Path(path)
 
 
@@ -219,17 +233,9 @@ class _Group:
             OutputError: the file cannot be written (full disk, file too large), naming it.
         """
         tmp = self.path(name)
-        try:
-            with open(tmp, "wb") as fh:  # the atomic group's staging file, renamed at the end
-                yield fh
-        except OSError as exc:
-            if isinstance(exc, OutputError):
-                raise
-            raise OutputError(
-                self.directory / name,
-                f"could not be written ({exc.strerror or exc})",
-                "free disk space or choose another location; the earlier files are unchanged",
-            ) from exc
+        fix = "free disk space or choose another location; the earlier files are unchanged"
+        with output_errors(self.directory / name, fix=fix), open(tmp, "wb") as fh:  # renamed at the group's end
+            yield fh
 
     def write(self, name: str, data: bytes | str) -> Path:
         """Stage ``data`` as the file ``name``."""
@@ -307,7 +313,7 @@ def append_line(path: str | os.PathLike[str], line: str) -> Path:
         raise ParameterError("append_line writes one line: the text must not contain a newline")
     target = Path(path)
     data = (line + "\n").encode("utf-8")
-    try:
+    with output_errors(target, "could not be appended to"):
         target.parent.mkdir(parents=True, exist_ok=True)
         with _signals_deferred():  # a line is appended whole or not at all, whatever signal comes
             fd = os.open(target, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
@@ -325,10 +331,4 @@ def append_line(path: str | os.PathLike[str], line: str) -> Path:
                 os.fsync(fd)
             finally:
                 os.close(fd)
-    except OSError as exc:
-        if isinstance(exc, OutputError):
-            raise
-        raise OutputError(
-            target, f"could not be appended to ({exc.strerror or exc})", "free disk space or choose another location"
-        ) from exc
     return target

@@ -27,8 +27,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fnftsm._guards import memory_limit
-from fnftsm._io import atomic_open
-from fnftsm.errors import OutputError, ParameterError, ResultFileError, ShapeError
+from fnftsm._io import atomic_open, output_errors
+from fnftsm.errors import ParameterError, ResultFileError, ShapeError
 
 __all__ = ["ARRAY_NAMES", "Result", "package_versions"]
 
@@ -395,15 +395,8 @@ class Result:
         p = Path(os.fspath(path))
         if p.suffix.lower() != ".npz":
             p = p.with_name(p.name + ".npz")
-        try:
-            with atomic_open(p, "wb") as fh:
-                saver(fh, **payload)
-        except OSError as exc:
-            if isinstance(exc, OutputError):
-                raise
-            raise OutputError(
-                p, f"could not be written ({exc.strerror or exc})", "free disk space or choose another location"
-            ) from exc
+        with output_errors(p), atomic_open(p, "wb") as fh:
+            saver(fh, **payload)
         return p
 
     @classmethod

@@ -77,6 +77,14 @@ def test_uncreatable_directory_names_it(tmp_path):
         atomic_write(tmp_path / "file" / "x.json", "{}")
 
 
+def test_unwritable_location_is_reported_once(tmp_path):
+    """A temporary that cannot be opened gives one OutputError naming the directory, not one wrapped in another."""
+    with pytest.raises(OutputError) as info:
+        atomic_write("/proc/sys/fnftsm-test.json", "{}")  # /proc/sys takes no new files, even from root
+    assert info.value.path == "/proc/sys" and "is not writable" in str(info.value)
+    assert str(info.value).count("output ") == 1, str(info.value)
+
+
 def test_check_writable_refuses_a_file(tmp_path):
     """An output 'directory' that is a file is refused with the fix."""
     f = tmp_path / "file"
