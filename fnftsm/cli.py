@@ -34,6 +34,16 @@ def _torque_limit(text: str) -> Any:
     return vals[0] if len(vals) == 1 else vals
 
 
+def add_progress_option(parser: argparse.ArgumentParser, what: str = "progress") -> None:
+    """``--progress/--no-progress``, on by default when stderr is a terminal (every command and example)."""
+    parser.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=sys.stderr.isatty(),
+        help=f"show {what} (default: when run in a terminal)",
+    )
+
+
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The CLI's argument parser.
 
@@ -152,7 +162,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     )
     sim.add_argument("--out", type=Path, required=True, help="output directory (metrics.json, run.npz)")
     sim.add_argument("--replay", type=Path, default=None, help="also write a Meshcat HTML replay to this path")
-    sim.add_argument("--progress", action="store_true", help="show progress")
+    add_progress_option(sim, "progress of the run")
 
     tab = sub.add_parser(
         "table1",

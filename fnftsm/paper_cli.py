@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 from pathlib import Path
 from typing import Any
 
 from fnftsm._io import atomic_path, atomic_write, atomic_write_json, check_writable
+from fnftsm.cli import add_progress_option
 from fnftsm.errors import ParameterError
 from fnftsm.paper import INITIAL_STATE_READINGS, format_table1, ranking_holds, report, run_tables
 from fnftsm.result import Result
@@ -91,12 +91,7 @@ def add_table1_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
     parser.add_argument("--quick", action="store_true", help="a 3 s run for CI (the ranking is still checked)")
     parser.add_argument("--no-realistic", action="store_true", help="skip the realistic-conditions table")
     parser.add_argument("--replay", type=Path, default=None, help="write a Meshcat HTML replay of the three methods")
-    parser.add_argument(
-        "--progress",
-        action=argparse.BooleanOptionalAction,
-        default=sys.stderr.isatty(),
-        help="show progress of each run (default: when run in a terminal)",
-    )
+    add_progress_option(parser, "progress of each run")
     return parser
 
 

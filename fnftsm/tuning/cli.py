@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from fnftsm.cli import add_progress_option
 from fnftsm.errors import ParameterError
 
 __all__ = ["add_compare_arguments", "add_tune_arguments", "run_compare", "run_tune"]
@@ -78,12 +79,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
         "'chattering<=default'; a trial that breaks it is never the best; repeatable",
     )
     parser.add_argument("--out", type=Path, required=True, help="output directory")
-    parser.add_argument(
-        "--progress",
-        action=argparse.BooleanOptionalAction,
-        default=sys.stderr.isatty(),
-        help="progress bar (tqdm; default: when run in a terminal)",
-    )
+    add_progress_option(parser, "a progress bar (tqdm)")
 
 
 def add_tune_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
