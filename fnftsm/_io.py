@@ -234,7 +234,7 @@ class _Group:
         """
         tmp = self.path(name)
         fix = "free disk space or choose another location; the earlier files are unchanged"
-        with output_errors(self.directory / name, fix=fix), open(tmp, "wb") as fh:  # renamed at the group's end
+        with output_errors(self.directory / name, fix=fix), open(tmp, "wb") as fh:  # atomic: staged, renamed at the end
             yield fh
 
     def write(self, name: str, data: bytes | str) -> Path:
