@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fnftsm import _guards
+from fnftsm._progress import Progress
 from fnftsm._validation import as_vector, per_joint, positive_scalar
 from fnftsm.control.controller import Controller
 from fnftsm.disturbance import Disturbance, FunctionDisturbance, MeasurementNoise, NoDisturbance
@@ -57,38 +58,6 @@ def _disturbance(disturbance: Any, nv: int) -> Disturbance:
     if isinstance(disturbance, Disturbance):
         return disturbance
     return FunctionDisturbance(disturbance, nv=nv)
-
-
-class _Progress:
-    """Progress report for long runs (tqdm when installed, else a plain line every 10 %)."""
-
-    def __init__(self, total: int, enabled: bool, desc: str) -> None:
-        self.enabled = enabled
-        self.total = total
-        self.bar: Any = None
-        self.next_pct = 10
-        self.desc = desc
-        if enabled:
-            try:
-                from tqdm import tqdm
-
-                self.bar = tqdm(total=total, desc=desc, unit="step", mininterval=0.5)
-            except ImportError:
-                self.bar = None
-
-    def update(self, k: int) -> None:
-        if not self.enabled:
-            return
-        if self.bar is not None:
-            self.bar.n = k
-            self.bar.refresh()
-        elif 100 * k >= self.next_pct * self.total:
-            print(f"{self.desc}: {self.next_pct} %", flush=True)
-            self.next_pct += 10
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
 
 
 def simulate(
@@ -387,7 +356,7 @@ def _simulate_sampled(
     noisy = rng is not None or delay > 0
     qm, vm = measure(q, v)
     ctrl.reset(t0, qm, vm, (QR[0], VR[0], AR[0]))
-    bar = _Progress(n, progress, f"simulate {ctrl.name}")
+    bar = Progress(n, progress, f"simulate {ctrl.name}", "step")
     wall = _time.perf_counter()
     failure: str | None = None
     interrupted = False
@@ -424,9 +393,10 @@ def _simulate_sampled(
                 break
             q, v = advance(q, v, tau, t, k)
             if progress and k % 500 == 0:
-                bar.update(k)
+                bar.set(k)
     except KeyboardInterrupt:
         interrupted = True
+    bar.set(k_done)  # the steps logged: all of them, or up to the stop
     bar.close()
     meta["wall_time_s"] = _time.perf_counter() - wall
     if plant_step.implicit:
@@ -518,7 +488,7 @@ def _simulate_continuous(run: _Run, log_dt: float, method: str, rtol: float, ato
     xc0 = ctrl.cont_init(t0, q_init, v_init, ref_at(t0))
     y0 = np.concatenate([theta0, v_init, xc0])
     t_end = t0 + duration
-    bar = _Progress(100, progress, f"simulate {ctrl.name} (continuous)")
+    bar = Progress(100, progress, f"simulate {ctrl.name} (continuous)", "%")
     # Batched: the solver hands the right-hand side all columns of a finite-difference Jacobian at once
     # (vectorized=True) and the log is computed in one pass; state by state is the reference form.
     reason = ctrl.cont_batch_reason() if ctrl.cont_fast else "cont_fast = False"
@@ -593,6 +563,7 @@ def _simulate_continuous(run: _Run, log_dt: float, method: str, rtol: float, ato
             failure = f"the ODE solver failed: {sol.message}"
             t_fail = float(sol.t[-1]) if sol.t.size else t0
             y_fail = np.asarray(sol.y[:, -1], dtype=np.float64) if sol.t.size else y0
+    bar.set(round(100 * (float(times[-1][-1]) - t0) / duration))  # the time integrated: all of it, or to the stop
     bar.close()
     meta["wall_time_s"] = _time.perf_counter() - wall
     meta["rhs_calls"] = calls[0]
@@ -642,7 +613,7 @@ _LOG_KEYS = ("q", "tau", "tau_cmd", "q_ref", "v_ref", "a_ref", "e", "tau_dist", 
 _EXTRA_SIGNALS = ("dalpha_e", "bracket", "u")
 
 
-def _single_rhs(run: _Run, ref_at: Callable[[float], Any], bar: _Progress) -> tuple[Any, list[int]]:
+def _single_rhs(run: _Run, ref_at: Callable[[float], Any], bar: Progress) -> tuple[Any, list[int]]:
     """The reference right-hand side: one state per call through ``cont_step``; counters [states, calls]."""
     plant, ctrl, dist, lim, progress = run.plant, run.ctrl, run.dist, run.lim, run.progress
     nv, euclid, cfg, fd = plant.nv, plant.is_euclidean, plant.configuration, plant.forward_dynamics_unchecked
@@ -661,13 +632,13 @@ def _single_rhs(run: _Run, ref_at: Callable[[float], Any], bar: _Progress) -> tu
         if not math.isfinite(float(a.sum()) + float(tau.sum())):
             raise _Stop(t, y.copy(), "the state or the torque became non-finite (NaN or inf)")
         if progress and calls[0] % 2000 == 0:
-            bar.update(int(100 * (t - t0) / duration))
+            bar.set(int(100 * (t - t0) / duration))
         return np.concatenate([v, a, dxc])
 
     return rhs, calls
 
 
-def _batched_rhs(run: _Run, ref_at: Callable[[float], Any], bar: _Progress) -> tuple[Any, list[int]]:
+def _batched_rhs(run: _Run, ref_at: Callable[[float], Any], bar: Progress) -> tuple[Any, list[int]]:
     """The right-hand side at k states at once, y of shape (n, k) (``solve_ivp(vectorized=True)``).
 
     A finite-difference Jacobian of the paper case asks for 52 states at one time in one call. The
@@ -713,7 +684,7 @@ def _batched_rhs(run: _Run, ref_at: Callable[[float], Any], bar: _Progress) -> t
             j = int(np.argmax(bad))
             raise _Stop(t, Y[j].copy(), "the state or the torque became non-finite (NaN or inf)")
         if progress and calls[0] // 2000 > before // 2000:
-            bar.update(int(100 * (t - t0) / duration))
+            bar.set(int(100 * (t - t0) / duration))
         return out.T
 
     return rhs, calls

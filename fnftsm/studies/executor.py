@@ -15,6 +15,7 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 from fnftsm._guards import die_with_parent
+from fnftsm._progress import Progress
 from fnftsm.errors import CaseFailedError, DaskConnectionError, ParameterError, require
 from fnftsm.studies.case import Case
 from fnftsm.studies.worker import run_case
@@ -52,37 +53,6 @@ def run_indexed(index: int, case: Case, keep_result: bool) -> dict[str, Any]:
         return error_record(index, case, exc, traceback.format_exc())
     record["index"] = index
     return record
-
-
-class _Progress:
-    """Cases done: a tqdm bar when tqdm is installed, else a line every 10 %."""
-
-    def __init__(self, total: int, enabled: bool, desc: str) -> None:
-        self.total, self.enabled, self.desc = total, enabled, desc
-        self.done, self.next_pct = 0, 10
-        self.bar: Any = None
-        if enabled:
-            try:
-                from tqdm import tqdm
-
-                self.bar = tqdm(total=total, desc=desc, unit="case")
-            except ImportError:
-                self.bar = None
-
-    def update(self) -> None:
-        self.done += 1
-        if not self.enabled:
-            return
-        if self.bar is not None:
-            self.bar.update(1)
-            return
-        while self.total and 100 * self.done >= self.next_pct * self.total and self.next_pct <= 100:
-            print(f"{self.desc}: {self.done}/{self.total} cases ({self.next_pct} %)", flush=True)
-            self.next_pct += 10
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
 
 
 def _import_distributed() -> Any:
@@ -314,7 +284,7 @@ def execute(
     tasks = list(enumerate(cases))
     description, workers = _backend(executor, max_workers, len(tasks))
     done: dict[int, dict[str, Any]] = {}
-    bar = _Progress(len(tasks), progress, "study")
+    bar = Progress(len(tasks), progress, "study", "case")
     outcomes = _outcomes(executor, workers, tasks, keep_results)
     try:
         for record in outcomes:

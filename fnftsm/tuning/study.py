@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from fnftsm._io import pid_alive
+from fnftsm._progress import Progress
 from fnftsm.control.registry import ControllerSpec, ParameterSpace, get_controller
 from fnftsm.errors import FnftsmError, ParameterError, StudyMismatchError, StudyStorageError, require
 from fnftsm.scenarios import Scenario, get_scenario, scenario_seeds
@@ -380,7 +381,7 @@ class Tuner:
             point = default_point(self.spec, self.space, self.spec.defaults(_nominal(self.robot), self.scenario.dt))  # type: ignore[union-attr]
             if point is not None:
                 study.enqueue_trial(point, user_attrs={"default_gains": True})
-        bar = _bar(int(trials), done, progress, f"{self.robot} {self.method}")
+        bar = Progress(int(trials), progress, f"{self.robot} {self.method}", "trial", initial=done)
         owner = {"host": socket.gethostname(), "pid": os.getpid()}
         flight: deque[tuple[Any, Batch]] = deque()  # asked, not yet told; in number order
         try:
@@ -483,24 +484,6 @@ def _nominal(robot: str) -> Any:
     from fnftsm.scenarios import default_lock
 
     return load_robot(robot, lock=default_lock(robot), geometry=False)
-
-
-class _NoBar:
-    def update(self, n: int) -> None:
-        """Nothing to show."""
-
-    def close(self) -> None:
-        """Nothing to close."""
-
-
-def _bar(total: int, initial: int, enabled: bool, desc: str) -> Any:
-    if not enabled:
-        return _NoBar()
-    try:
-        from tqdm import tqdm
-    except ImportError:
-        return _NoBar()
-    return tqdm(total=total, initial=initial, desc=desc, unit="trial")
 
 
 def iter_trials(study: Any) -> Iterator[Any]:
