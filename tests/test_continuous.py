@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import fnftsm
+from fnftsm._progress import Progress
 from fnftsm.control import (
     ComputedTorque,
     Controller,
@@ -22,7 +23,7 @@ from fnftsm.control import (
 from fnftsm.control._continuous import unique_rows
 from fnftsm.disturbance import ConstantDisturbance, FunctionDisturbance, SinusoidalDisturbance
 from fnftsm.reference import PaperReference, SinusoidReference
-from fnftsm.simulation import _batched_rhs, _log_batched, _log_single, _Progress, _Run, _single_rhs, simulate
+from fnftsm.simulation import _batched_rhs, _log_batched, _log_single, _Run, _single_rhs, simulate
 
 # The batched and the state-by-state forms run the same numpy expressions on differently shaped
 # arrays; only the summation order inside matrix products may differ, by a few ulp.
@@ -178,7 +179,7 @@ def test_batched_rhs_equals_state_by_state(two_link, rng, name, dist):
     ref = PaperReference()
     run = _run(two_link, ctrl, ref, dist, lim)
     ctrl.cont_init(0.0, run.q0, run.v0, ref.evaluate(0.0))
-    bar = _Progress(1, False, "")
+    bar = Progress(1, False, "", "%")
     single, _ = _single_rhs(run, ref.evaluate, bar)
     batched, calls = _batched_rhs(run, ref.evaluate, bar)
     t, x, q, v, _ = _states(ctrl, two_link, rng, 1)
