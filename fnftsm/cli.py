@@ -419,6 +419,12 @@ def _one_line_warnings() -> None:
     warnings.formatwarning = fmt
 
 
+def interrupt_status(exc: BaseException) -> tuple[str, int]:
+    """The signal an interrupt stands for (``"SIGINT"``, ``"SIGTERM"``) and the exit status a shell would report."""
+    name = getattr(exc, "signal_name", None) or (str(exc) if str(exc) in _EXIT_SIGNAL else "SIGINT")
+    return name, _EXIT_SIGNAL.get(name, 130)
+
+
 def _terminate(signum: int, frame: Any) -> None:
     from fnftsm.errors import Terminated
 
@@ -438,12 +444,13 @@ def main(argv: list[str] | None = None) -> int:
 
     words = sys.argv[1:] if argv is None else list(argv)
     command = next((w for w in words if not w.startswith("-")), None)  # the first word that is no option
-    args = build_parser(command if command in _COMMANDS else None).parse_args(argv)
-    _one_line_warnings()
     previous = signal.getsignal(signal.SIGTERM)
     if previous is not signal.SIG_IGN:
         signal.signal(signal.SIGTERM, _terminate)
     try:
+        # inside the try: building the parser imports the command's modules, which Ctrl-C may interrupt
+        args = build_parser(command if command in _COMMANDS else None).parse_args(argv)
+        _one_line_warnings()
         if args.command == "simulate":
             return cmd_simulate(args)
         if args.command == "table1":
@@ -464,9 +471,9 @@ def main(argv: list[str] | None = None) -> int:
             return run_replay(args)
         return cmd_robots()
     except KeyboardInterrupt as exc:  # first: SimulationInterrupted is also an FnftsmError
-        name = getattr(exc, "signal_name", None) or (str(exc) if str(exc) in _EXIT_SIGNAL else "SIGINT")
+        name, status = interrupt_status(exc)
         print(f"interrupted by {name}; nothing more was written", file=sys.stderr)
-        return _EXIT_SIGNAL.get(name, 130)
+        return status
     except (FnftsmError, OSError) as exc:  # MissingDependencyError included: one line, no traceback
         print(f"error: {exc}", file=sys.stderr)
         return 2

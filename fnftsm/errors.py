@@ -168,6 +168,10 @@ class StudyStorageError(FnftsmError, OSError):
     """A tuning study's storage (an SQLite file or an SQLAlchemy URL) cannot be opened."""
 
 
+class WorkerLostError(FnftsmError, RuntimeError):
+    """Cases that a study needs were lost with their worker (a killed process) twice; rerunning resumes."""
+
+
 class StudyMismatchError(FnftsmError, ValueError):
     """A stored tuning study was created with another robot, method, scenario, space or objective."""
 

@@ -159,6 +159,75 @@ def test_resume_after_sigkill(tmp_path):
     assert sum(r["state"] in {"complete", "infeasible"} for r in rows) == 12
 
 
+class _InterruptedAt(Tuner):
+    """A tuner whose ``cases`` raise KeyboardInterrupt on call ``at``: Ctrl-C after a trial is asked, before it runs."""
+
+    def __init__(self, *args, at: int, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.calls, self.at = 0, at
+
+    def cases(self, params, seeds):
+        self.calls += 1
+        if self.calls == self.at:
+            raise KeyboardInterrupt
+        return super().cases(params, seeds)
+
+
+def test_interrupt_between_ask_and_submit_leaves_no_running_trial(tmp_path):
+    """Ctrl-C after Optuna handed out a trial but before its cases were submitted fails that trial (`interrupted`).
+
+    Nothing stays RUNNING (which only a rerun on this host would have repaired), and the resumed study
+    still ends with exactly N finished trials.
+    """
+    url = storage_url(None, tmp_path)
+    with Evaluator("serial") as ev:
+        with pytest.raises(KeyboardInterrupt):
+            _InterruptedAt("two_link", "ctc_pd", SHORT, plants=1, seed=3, storage=url, at=3).optimize(5, ev)
+        tuner = Tuner("two_link", "ctc_pd", SHORT, plants=1, seed=3, storage=url)
+        states = {t.number: (t.state.name, t.user_attrs.get("interrupted", False)) for t in tuner.open_study().trials}
+        assert states == {0: ("COMPLETE", False), 1: ("COMPLETE", False), 2: ("FAIL", True)}
+        study = tuner.optimize(5, ev)
+    assert len(tuner.finished(study)) == 5 and not any(t.state.name == "RUNNING" for t in study.trials)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
+def test_signal_to_a_pool_tune_exits_with_its_status_and_no_worker(tmp_path, sig):
+    """SIGINT to the process group (Ctrl-C) or SIGTERM to the driver alone, during a 2-worker tune.
+
+    The driver exits 130 / 143 with one line naming the signal; its workers, which leave Ctrl-C to the
+    driver, are gone with it (killed, not awaited); no trial stays RUNNING.
+    """
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "fnftsm", "tune", "--robot", "two_link", "--method", "ctc_pd", "--trials", "40"]
+    cmd += ["--plants", "2", "--heldout", "1", "--scenario", str(_short_file(tmp_path, 3.0)), "--out", str(out)]
+    cmd += ["--executor", "process", "--workers", "2", "--no-progress"]
+    proc = subprocess.Popen(cmd, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    url, name = storage_url(None, out), "two_link-ctc_pd-short"
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+        try:
+            if len(_finished(url, name)) >= 2:
+                break
+        except Exception:  # the study does not exist yet
+            continue
+    assert proc.poll() is None, "the study finished before the signal: " + proc.stderr.read().decode()
+    if sig == signal.SIGINT:
+        os.killpg(proc.pid, sig)
+    else:
+        os.kill(proc.pid, sig)
+    code = proc.wait(timeout=120)
+    stderr = proc.stderr.read().decode()
+    assert code == {signal.SIGINT: 130, signal.SIGTERM: 143}[sig], stderr
+    assert f"interrupted by {sig.name}: finished trials are stored" in stderr and "Traceback" not in stderr, stderr
+    time.sleep(0.5)  # the workers' SIGKILL is delivered; they are reaped by init
+    with pytest.raises(ProcessLookupError):
+        os.killpg(proc.pid, 0)
+    trials = optuna.load_study(study_name=name, storage=url).trials
+    assert trials and not any(t.state.name == "RUNNING" for t in trials)
+
+
 @pytest.mark.slow
 def test_cli_tune_simulate_compare_end_to_end(tmp_path):
     """`tune`, `simulate --params best.json` and `compare` on two_link with a tiny budget write their files."""

@@ -8,8 +8,10 @@ process boundary. Dask is imported only when a Dask executor is asked for.
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import logging
 import os
+import signal
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
@@ -29,6 +31,34 @@ EXECUTORS = ("serial", "process", "dask")
 _SCHEDULER_SCHEMES = ("tcp://", "tls://", "inproc://", "ucx://", "ws://", "wss://")
 #: Longest wait for a Dask scheduler given by address [s].
 DASK_CONNECT_TIMEOUT = 10.0
+
+
+def _pool_worker(parent_pid: int) -> None:
+    """Initializer of every fnftsm worker process: it dies with its parent and leaves Ctrl-C to it.
+
+    SIGINT is ignored in the worker: Ctrl-C reaches the whole process group, and the parent, which
+    owns the study, decides what stops (it kills its workers when it stops early). SIGTERM keeps its
+    meaning: the pool itself terminates its workers with it when one of them died.
+    """
+    die_with_parent(parent_pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def process_pool(workers: int | None) -> concurrent.futures.ProcessPoolExecutor:
+    """A process pool of ``workers`` fnftsm workers (None: one per CPU; see :func:`close_pool`)."""
+    # workers die with this process on any signal, SIGKILL included (no orphan keeps computing)
+    return concurrent.futures.ProcessPoolExecutor(
+        max_workers=workers, initializer=_pool_worker, initargs=(os.getpid(),)
+    )
+
+
+def close_pool(pool: concurrent.futures.ProcessPoolExecutor, *, kill: bool = False) -> None:
+    """Shut ``pool`` down; ``kill``: first SIGKILL its workers (stopping early: a running case is not waited for)."""
+    if kill:
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):  # no public API before 3.14
+            with contextlib.suppress(Exception):
+                proc.kill()
+    pool.shutdown(wait=True, cancel_futures=True)
 
 
 def error_record(index: int, case: Case, exc: BaseException, tb: str) -> dict[str, Any]:
@@ -197,14 +227,13 @@ def _outcomes(executor: Any, workers: int | None, tasks: Sequence[tuple[int, Cas
         yield from _serial(tasks, keep)
     elif executor == "process":
         warm_compiled_code(tasks)
-        # workers die with this process on any signal, SIGKILL included (no orphan keeps computing)
-        pool = concurrent.futures.ProcessPoolExecutor(
-            max_workers=workers, initializer=die_with_parent, initargs=(os.getpid(),)
-        )
+        pool = process_pool(workers)
+        stopped = True
         try:
             yield from _pool(pool, tasks, keep)
+            stopped = False
         finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+            close_pool(pool, kill=stopped)
     elif executor == "dask":
         distributed = _import_distributed()
         cluster = distributed.LocalCluster(

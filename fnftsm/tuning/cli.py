@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from fnftsm.cli import add_progress_option
+from fnftsm.cli import add_progress_option, interrupt_status
 from fnftsm.errors import ParameterError
 
 __all__ = ["add_compare_arguments", "add_tune_arguments", "run_compare", "run_tune"]
@@ -156,12 +156,13 @@ def _tuner_args(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
-def _interrupted(out: Path) -> int:
+def _interrupted(out: Path, exc: KeyboardInterrupt) -> int:
+    name, status = interrupt_status(exc)  # 130 for SIGINT, 143 for SIGTERM
     print(
-        f"\ninterrupted: finished trials are stored; rerun the same command to resume (outputs in {out})",
+        f"\ninterrupted by {name}: finished trials are stored; rerun the same command to resume (outputs in {out})",
         file=sys.stderr,
     )
-    return 130
+    return status
 
 
 def _write_report(out: Path) -> None:
@@ -197,8 +198,8 @@ def run_tune(args: argparse.Namespace) -> int:
     try:
         with Evaluator(args.executor, args.workers, args.scheduler) as ev:
             best, _ = tune(tuner, args.trials, ev, args.out, heldout=args.heldout, progress=args.progress)
-    except KeyboardInterrupt:
-        return _interrupted(args.out)
+    except KeyboardInterrupt as exc:
+        return _interrupted(args.out, exc)
     print(json.dumps({"params": best["params"], "tuning": best["tuning"]["values"]}))
     for gains in ("default", "tuned"):
         s = best["heldout"][gains]
@@ -231,8 +232,8 @@ def run_compare(args: argparse.Namespace) -> int:
                 replays=not args.no_replays,
                 **_tuner_args(args),
             )
-    except KeyboardInterrupt:
-        return _interrupted(args.out)
+    except KeyboardInterrupt as exc:
+        return _interrupted(args.out, exc)
     print(compare_markdown(table))
     print(f"wrote {args.out / 'compare.json'}, {args.out / 'compare.md'}, figures and replays")
     _write_report(args.out)

@@ -25,12 +25,22 @@ from typing import Any
 from fnftsm._guards import die_with_parent
 from fnftsm.errors import ParameterError, require
 from fnftsm.studies.case import Case
-from fnftsm.studies.executor import EXECUTORS, error_record, run_indexed, warm_compiled_code
+from fnftsm.studies.executor import (
+    EXECUTORS,
+    close_pool,
+    error_record,
+    process_pool,
+    run_indexed,
+    warm_compiled_code,
+)
 
 __all__ = ["Batch", "Evaluator"]
 
-#: Exceptions that mean a worker was lost rather than that the case failed.
-LOST_WORKER = frozenset({"BrokenProcessPool", "KilledWorker", "CancelledError"})
+#: Exceptions that mean a worker was lost rather than that the case failed: a dead process or Dask
+#: worker, a cancelled future (a lost scheduler connection), a worker told to stop by a signal.
+LOST_WORKER = frozenset(
+    {"BrokenProcessPool", "KilledWorker", "CancelledError", "FutureCancelledError", "SimulationInterrupted"}
+)
 
 
 def run_timed(index: int, case: Case, keep_result: bool) -> dict[str, Any]:
@@ -92,10 +102,7 @@ class Evaluator:
 
     def _start(self) -> None:
         if self.kind == "process":
-            # workers die with this process on any signal, SIGKILL included (no orphan keeps computing)
-            self._backend = concurrent.futures.ProcessPoolExecutor(
-                max_workers=self.workers, initializer=die_with_parent, initargs=(os.getpid(),)
-            )
+            self._backend = process_pool(self.workers)
             self._owned.append(self._backend)
         elif self.kind == "dask":
             distributed = require("distributed", "dask", "the Dask executor")
@@ -109,7 +116,7 @@ class Evaluator:
                     n_workers=self.workers,
                     threads_per_worker=1,
                     processes=True,
-                    dashboard_address=None,
+                    dashboard_address=":0",  # any free port (None still serves one on 8787)
                     silence_logs=logging.ERROR,
                 )
                 self._owned.append(cluster)
@@ -118,15 +125,15 @@ class Evaluator:
             self._owned.insert(0, client)
             self._backend = client
 
-    def __exit__(self, *exc: object) -> None:
-        self._close()
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        self._close(kill=exc_type is not None)  # stopping early (Ctrl-C, an error): running cases are not awaited
         self._live.clear()
 
-    def _close(self) -> None:
+    def _close(self, kill: bool = False) -> None:
         for obj in self._owned:
             try:
-                if isinstance(obj, concurrent.futures.Executor):
-                    obj.shutdown(wait=True, cancel_futures=True)
+                if isinstance(obj, concurrent.futures.ProcessPoolExecutor):
+                    close_pool(obj, kill=kill)
                 else:  # a Dask client (close, never shutdown: that would stop a user's cluster) or cluster
                     obj.close()
             except Exception:  # closing is best effort: the work is already stored

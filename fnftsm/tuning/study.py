@@ -35,7 +35,14 @@ import numpy as np
 from fnftsm._io import pid_alive
 from fnftsm._progress import Progress
 from fnftsm.control.registry import ControllerSpec, ParameterSpace, get_controller
-from fnftsm.errors import FnftsmError, ParameterError, StudyMismatchError, StudyStorageError, require
+from fnftsm.errors import (
+    FnftsmError,
+    ParameterError,
+    StudyMismatchError,
+    StudyStorageError,
+    WorkerLostError,
+    require,
+)
 from fnftsm.scenarios import Scenario, get_scenario, scenario_seeds
 from fnftsm.studies.case import Case, jsonable
 from fnftsm.tuning.evaluator import LOST_WORKER, Batch, Evaluator
@@ -297,7 +304,7 @@ class Tuner:
         errors = [r for r in records if r.get("status") == "error"]
         if errors:
             err = errors[0]["error"]
-            lost = err["type"] in LOST_WORKER  # a lost worker says nothing about the sample: not counted
+            lost = _lost(records)  # a lost worker says nothing about the sample: not counted
             if not lost:
                 trial.set_user_attr("infeasible", f"{err['type']}: {err['message']}")
             study.tell(trial, state=optuna.trial.TrialState.FAIL)
@@ -338,9 +345,15 @@ class Tuner:
     def _default_value(self, study: Any, name: str, trial: Any, agg: Mapping[str, float]) -> float:
         if trial.user_attrs.get("default_gains"):
             return agg[name]
-        for t in study.get_trials(deepcopy=False):
-            if t.user_attrs.get("default_gains") and "objectives" in t.user_attrs:
+        defaults = [t for t in study.get_trials(deepcopy=False) if t.user_attrs.get("default_gains")]
+        for t in defaults:
+            if "objectives" in t.user_attrs:
                 return float(t.user_attrs["objectives"][name])
+        if any(t.state.name == "FAIL" and "infeasible" not in t.user_attrs for t in defaults):
+            raise WorkerLostError(
+                f"constraint '{name}<=default' needs the default gains' value, but their trial lost its worker "
+                "twice (or was interrupted); rerun the same command: it evaluates the default gains first"
+            )
         raise ParameterError(
             f"constraint '{name}<=default' needs the default gains evaluated as trial 0, but they are not in the "
             "space (or were infeasible); give a number instead of 'default'"
@@ -384,10 +397,11 @@ class Tuner:
         bar = Progress(int(trials), progress, f"{self.robot} {self.method}", "trial", initial=done)
         owner = {"host": socket.gethostname(), "pid": os.getpid()}
         flight: deque[tuple[Any, Batch]] = deque()  # asked, not yet told; in number order
+        asked: Any = None  # asked, not yet in flight (an interrupt there must not leave it RUNNING)
         try:
             while done < trials:
                 while len(flight) < evaluator.window and done + len(flight) < trials:
-                    trial = study.ask()
+                    trial = asked = study.ask()
                     trial.set_user_attr("owner", owner)
                     params = jsonable(self.space.kwargs(self.space.suggest(trial)))
                     trial.set_user_attr("params", {**self.fixed, **params})
@@ -396,15 +410,20 @@ class Tuner:
                     except FnftsmError as exc:  # refused before any case runs: infeasible at once
                         trial.set_user_attr("infeasible", f"{type(exc).__name__}: {exc}")
                         study.tell(trial, state=optuna.trial.TrialState.FAIL)
+                        asked = None
                         done += 1
                         bar.update(1)
                         continue
                     # what the controller refuses (the sampled-data check) raises in the worker building it
                     flight.append((trial, evaluator.submit(cases)))
+                    asked = None
                 if not flight:
                     continue
                 trial, batch = flight[0]
                 records = evaluator.gather(batch)
+                if trial.user_attrs.get("default_gains") and _lost(records):
+                    # the reference of 'objective<=default' constraints: evaluated once more before later trials
+                    records = evaluator.run([task.case for task in batch.tasks])
                 counted = self._tell(study, trial, records)
                 flight.popleft()
                 if counted:
@@ -413,11 +432,9 @@ class Tuner:
                 if on_trial is not None:
                     on_trial(done, int(trials))
         except BaseException:
-            for trial, batch in flight:
+            for _, batch in flight:
                 evaluator.cancel(batch)
-                with contextlib.suppress(Exception):  # already told (interrupted right after its tell)
-                    trial.set_user_attr("interrupted", True)
-                study.tell(trial, state=optuna.trial.TrialState.FAIL, skip_if_finished=True)
+            _abandon(study, [t for t in (asked, *(t for t, _ in flight)) if t is not None])
             raise
         finally:
             bar.close()
@@ -484,6 +501,29 @@ def _nominal(robot: str) -> Any:
     from fnftsm.scenarios import default_lock
 
     return load_robot(robot, lock=default_lock(robot), geometry=False)
+
+
+def _lost(records: Sequence[Mapping[str, Any]]) -> bool:
+    """Whether the trial's first error is a lost worker (not the sample's fault: the trial does not count)."""
+    errors = [r for r in records if r.get("status") == "error"]
+    return bool(errors) and errors[0]["error"]["type"] in LOST_WORKER
+
+
+def _abandon(study: Any, trials: Sequence[Any]) -> None:
+    """Mark the trials left unfinished by an interrupt as failed (``interrupted``), as far as the storage lets us.
+
+    The interrupt may have struck inside a storage transaction, whose session would then hold SQLite's
+    lock: the session is dropped first. Nothing here may hide the interrupt itself; a trial that stays
+    RUNNING is failed by the next run on this host (``_fail_stale``).
+    """
+    optuna = _optuna()
+    with contextlib.suppress(Exception):
+        study._storage.remove_session()  # Optuna's RDB storage: roll back a transaction cut by the interrupt
+    for trial in trials:
+        with contextlib.suppress(Exception):  # already told (interrupted right after its tell)
+            trial.set_user_attr("interrupted", True)
+        with contextlib.suppress(Exception):
+            study.tell(trial, state=optuna.trial.TrialState.FAIL, skip_if_finished=True)
 
 
 def iter_trials(study: Any) -> Iterator[Any]:
