@@ -1,4 +1,4 @@
-"""Atomic file writing: every file fnftsm writes goes through this module.
+"""Atomic file writing and bounded reading: every file fnftsm writes, and every user file it reads, goes through here.
 
 A write lands in a temporary file next to its target (same directory, so the final rename
 stays on one file system), is flushed and fsynced, then renamed over the target. On any
@@ -13,6 +13,13 @@ and new files.
 Temporary files are named ``.<target name>.<pid>.<random>.part``. A temporary left behind by a
 process that was killed with SIGKILL (which nothing can catch) is removed by the next write
 to the same target once its process is gone.
+
+Reading: :func:`open_input` and :func:`read_input` open a path the user gave (a URDF, a scenario, a
+``best.json``, a saved run, a report's inputs) only when it is a regular file, symlinks followed, and
+of at most a stated number of bytes (:data:`MAX_TEXT_BYTES` for text, the caller's limit otherwise). A
+FIFO, a device such as ``/dev/zero`` or a symlink to one is refused in one line instead of blocking
+forever or filling the memory. The file is opened non-blocking first and checked with ``fstat`` on the
+open descriptor, so a FIFO swapped in after a check cannot block the read.
 """
 
 from __future__ import annotations
@@ -22,13 +29,14 @@ import json
 import os
 import secrets
 import signal
+import stat
 import tempfile
 import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
-from fnftsm.errors import OutputError, ParameterError
+from fnftsm.errors import InputFileError, OutputError, ParameterError
 
 __all__ = [
     "append_line",
@@ -38,11 +46,114 @@ __all__ = [
     "atomic_write",
     "atomic_write_json",
     "check_writable",
+    "open_input",
     "output_errors",
     "pid_alive",
+    "read_input",
+    "read_input_text",
 ]
 
 _SUFFIX = ".part"
+
+#: Largest text input read from a user path: scenarios, parameter files, ``metrics.json``,
+#: ``best.json``, ``trials.csv``, study files and journals [bytes] (64 MiB; fnftsm writes these at
+#: a few kB to a few MB).
+MAX_TEXT_BYTES = 64 * 2**20
+
+_KINDS = (
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+    (stat.S_ISDIR, "a directory"),
+)
+
+
+def _kind(mode: int) -> str:
+    return next((name for test, name in _KINDS if test(mode)), "not a regular file")
+
+
+def _mib(n: float) -> str:
+    return f"{n / 2**20:.4g} MiB"
+
+
+def open_input(
+    path: str | os.PathLike[str],
+    what: str = "file",
+    *,
+    limit: float = MAX_TEXT_BYTES,
+    too_large: str = "pass the file fnftsm wrote, or split it",
+) -> IO[bytes]:
+    """Open a user-given file for binary reading when it is a regular file of at most ``limit`` bytes.
+
+    Symlinks are followed and the target is checked. A missing or unreadable file raises the
+    ``OSError`` of ``open`` (callers name it their way).
+
+    Args:
+        path: the file.
+        what: what the file is, for the message ("URDF", "scenario file").
+        limit: largest size accepted [bytes].
+        too_large: the fix named when the file is larger than ``limit``.
+
+    Raises:
+        InputFileError: the path is a FIFO, a device, a socket or a directory (or a symlink to one), or
+            holds more than ``limit`` bytes.
+    """
+    name = os.fspath(path)
+    fd = os.open(name, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            link = " (through a symlink)" if os.path.islink(name) else ""
+            raise InputFileError(
+                name,
+                f"is {_kind(info.st_mode)}{link}; fnftsm reads a {what} only from a regular file",
+                "pass the file itself",
+            )
+        if info.st_size > limit:
+            raise InputFileError(
+                name,
+                f"holds {_mib(info.st_size)}, more than the {_mib(limit)} fnftsm reads for a {what}",
+                too_large,
+            )
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def read_input(
+    path: str | os.PathLike[str],
+    what: str = "file",
+    *,
+    limit: float = MAX_TEXT_BYTES,
+    too_large: str = "pass the file fnftsm wrote, or split it",
+) -> bytes:
+    """The bytes of a user-given regular file of at most ``limit`` bytes (see :func:`open_input`).
+
+    The file is read to its end in blocks and refused as soon as it passes ``limit`` (a file that
+    grows while it is read), so no more than ``limit`` plus one block is ever held.
+    """
+    chunks: list[bytes] = []
+    total = 0
+    with open_input(path, what, limit=limit, too_large=too_large) as fh:
+        while block := fh.read(1 << 20):
+            total += len(block)
+            if total > limit:
+                raise InputFileError(
+                    os.fspath(path),
+                    f"grew past the {_mib(limit)} fnftsm reads for a {what} while it was read",
+                    "pass a finished file",
+                )
+            chunks.append(block)
+    return b"".join(chunks)
+
+
+def read_input_text(path: str | os.PathLike[str], what: str = "file", *, limit: float = MAX_TEXT_BYTES) -> str:
+    """The UTF-8 text of a user-given regular file (see :func:`read_input`); ``UnicodeDecodeError`` if not UTF-8."""
+    return read_input(path, what, limit=limit).decode("utf-8")
 
 
 def _temp_name(target: Path) -> Path:

@@ -164,6 +164,25 @@ class OutputError(FnftsmError, OSError):
         return f"output {self.path!r} {self.reason}; {self.fix}"
 
 
+class InputFileError(FnftsmError, OSError):
+    """A file given as input is not a regular file, or is larger than fnftsm reads.
+
+    Attributes:
+        path: the file.
+        reason: what is wrong with it.
+        fix: what to pass instead.
+    """
+
+    def __init__(self, path: Any, reason: str, fix: str) -> None:
+        self.path = str(path)
+        self.reason = reason
+        self.fix = fix
+        super().__init__(f"input {self.path!r} {reason}; {fix}")
+
+    def __str__(self) -> str:
+        return f"input {self.path!r} {self.reason}; {self.fix}"
+
+
 class StudyStorageError(FnftsmError, OSError):
     """A tuning study's storage (an SQLite file or an SQLAlchemy URL) cannot be opened."""
 

@@ -27,8 +27,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fnftsm._guards import memory_limit
-from fnftsm._io import atomic_open, output_errors
-from fnftsm.errors import ParameterError, ResultFileError, ShapeError
+from fnftsm._io import atomic_open, open_input, output_errors
+from fnftsm.errors import InputFileError, ParameterError, ResultFileError, ShapeError
 
 __all__ = ["ARRAY_NAMES", "Result", "package_versions"]
 
@@ -419,6 +419,8 @@ class Result:
 
         Raises:
             FileNotFoundError: ``path`` does not exist.
+            InputFileError: ``path`` is not a regular file (a FIFO, a device, or a symlink to one), or is
+                larger than ``max_bytes``.
             ResultFileError: the file is not a readable saved Result (not an archive, truncated,
                 corrupt, a foreign or newer format, oversized, or invalid content); the message
                 names the file and what is wrong.
@@ -432,7 +434,7 @@ class Result:
         try:
             contents = _read_npz(p, limit)
             return _from_contents(cls, p, contents)
-        except ResultFileError:
+        except (ResultFileError, InputFileError):
             raise
         except (ParameterError, ShapeError) as exc:
             raise ResultFileError(p, f"its content is invalid ({exc})") from exc
@@ -464,15 +466,25 @@ def _json_depth(text: str) -> int:
 
 
 def _read_npz(p: Path, limit: float) -> dict[str, NDArray[Any]]:
-    """Read every entry of a Result archive with its header and size checked first."""
-    if not zipfile.is_zipfile(p):
-        with open(p, "rb") as fh:  # reading: is it a lone .npy?
-            head = fh.read(6)
-        if head == b"\x93NUMPY":
+    """Read every entry of a Result archive with its header and size checked first.
+
+    Only a regular file is opened (a FIFO or ``/dev/zero`` is refused before a byte is read), its
+    size is bounded by ``limit`` too, and the archive is read from that one open descriptor.
+    """
+    fix = "raise max_bytes (CLI: FNFTSM_MEMORY_LIMIT=BYTES) if the run is genuine"
+    with open_input(p, "saved run", limit=limit, too_large=fix) as raw:
+        return _read_archive(p, raw, limit)
+
+
+def _read_archive(p: Path, raw: IO[bytes], limit: float) -> dict[str, NDArray[Any]]:
+    if not zipfile.is_zipfile(raw):
+        raw.seek(0)
+        if raw.read(6) == b"\x93NUMPY":
             raise ResultFileError(p, "it holds a single array (.npy), not a saved Result (.npz archive)")
         raise ResultFileError(p, "it is not an .npz (zip) archive (truncated, or another kind of file)")
+    raw.seek(0)
     contents: dict[str, NDArray[Any]] = {}
-    with zipfile.ZipFile(p) as zf:
+    with zipfile.ZipFile(raw) as zf:
         infos = zf.infolist()
         names = [i.filename for i in infos]
         if len(names) != len(set(names)):

@@ -31,9 +31,10 @@ from typing import Any
 
 import numpy as np
 
+from fnftsm._io import read_input_text
 from fnftsm.disturbance import MeasurementNoise
 from fnftsm.dynamics import Payload, RandomPerturbation
-from fnftsm.errors import ParameterError
+from fnftsm.errors import FnftsmError, ParameterError
 from fnftsm.studies.case import Case
 
 __all__ = ["SCENARIOS", "Scenario", "default_lock", "get_scenario", "load_scenario", "scenario_seeds"]
@@ -286,15 +287,13 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
                 import tomllib
             else:  # pragma: no cover - Python 3.10
                 import tomli as tomllib
-            with open(p, "rb") as fh:
-                data = tomllib.load(fh)
+            data = tomllib.loads(read_input_text(p, "scenario file"))
         elif p.suffix.lower() == ".json":
-            with open(p, encoding="utf-8") as fh:
-                data = json.load(fh)
+            data = json.loads(read_input_text(p, "scenario file"))
         else:
             raise ParameterError(f"scenario file {str(p)!r} must end in .toml or .json")
     except (OSError, ValueError) as exc:
-        if isinstance(exc, ParameterError):
+        if isinstance(exc, FnftsmError):
             raise
         raise ParameterError(f"cannot read scenario file {str(p)!r}: {exc}") from exc
     if not isinstance(data, Mapping):

@@ -219,18 +219,20 @@ def test_load_robot_bad_spec(spec):
         fnftsm.load_robot(spec)  # type: ignore[arg-type]
 
 
-def test_huge_model_is_a_clear_memory_error(tmp_path):
-    """A 2000-joint chain, whose Pinocchio data cannot be allocated, is a ModelTooLargeError (a MemoryError)."""
-    parts = ["<robot name='big'><link name='l0'/>"]
-    for i in range(1, 2001):
-        parts.append(
-            f"<link name='l{i}'><inertial><mass value='1'/><inertia {INERTIA}/></inertial></link>"
-            f"<joint name='j{i}' type='revolute'><parent link='l{i - 1}'/><child link='l{i}'/>"
-            "<origin xyz='0 0 0.1'/><axis xyz='0 1 0'/><limit lower='-1' upper='1' effort='1' velocity='1'/></joint>"
-        )
-    parts.append("</robot>")
+def test_huge_model_is_a_clear_memory_error():
+    """A 2000-joint chain, whose Pinocchio data cannot be allocated, is a ModelTooLargeError (a MemoryError).
+
+    The model is built with Pinocchio's API: as a URDF it is refused before parsing (too many links).
+    """
+    from fnftsm.dynamics.robot import RobotModel
+
+    model = pin.Model()
+    parent = 0
+    for i in range(2000):
+        parent = model.addJoint(parent, pin.JointModelRY(), pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.1])), f"j{i}")
+        model.appendBodyToJoint(parent, pin.Inertia.FromBox(1.0, 0.1, 0.1, 0.1), pin.SE3.Identity())
     with pytest.raises(ModelTooLargeError, match=r"nv = 2000.*lock") as info:
-        fnftsm.load_robot(write(tmp_path, "".join(parts)), geometry=False)
+        RobotModel(model, name="big", source="big")
     assert isinstance(info.value, MemoryError)
 
 

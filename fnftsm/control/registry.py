@@ -27,7 +27,7 @@ from fnftsm.control.controller import FRICTION_FEEDBACK, Controller
 from fnftsm.control.methods import make_observer, method1, method2, method3
 from fnftsm.control.spaces import Param, ParameterSpace, odd_pairs, split_pq
 from fnftsm.dynamics import RobotModel
-from fnftsm.errors import ParameterError
+from fnftsm.errors import InputFileError, ParameterError
 
 __all__ = [
     "CONTROLLER_SPECS",
@@ -395,9 +395,12 @@ def load_params(source: Any, method: str | None = None) -> dict[str, Any]:
     import os
 
     if isinstance(source, str | os.PathLike):
+        from fnftsm._io import read_input_text
+
         try:
-            with open(source, encoding="utf-8") as fh:
-                data = json.load(fh)
+            data = json.loads(read_input_text(source, "parameter file"))
+        except InputFileError:
+            raise
         except (OSError, ValueError) as exc:
             raise ParameterError(f"cannot read parameters from {str(source)!r}: {exc}") from exc
     else:

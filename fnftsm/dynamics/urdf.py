@@ -15,6 +15,13 @@ blocks (linear time, constant memory), for three markers:
 
 The search is conservative: a marker inside a comment counts too (an ``<!ENTITY`` in a comment is
 refused; a ``<mimic`` in a comment costs one extra parse and finds nothing).
+
+The same pass bounds what urdfdom is handed: the file must be a regular file of at most
+:data:`MAX_URDF_BYTES` (a FIFO or ``/dev/zero`` is refused, :func:`fnftsm._io.open_input`) with at most
+:data:`MAX_URDF_LINKS` ``<link`` elements. urdfdom builds its tree recursively: a chain of 4,000 links
+overflowed its 8 MiB stack and killed the process with a segmentation fault (measured with Pinocchio
+4.1 at 3,000, 4,000 and 5,000 links), which no Python code can catch, so a long file is refused
+before it is parsed.
 """
 
 from __future__ import annotations
@@ -23,12 +30,21 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from fnftsm.errors import URDFError
+from fnftsm._io import open_input, read_input
+from fnftsm.errors import FnftsmError, URDFError
 
 #: Block size of the marker search [bytes].
 BLOCK = 1 << 23
 
-ENTITY, MIMIC, SDF = b"<!ENTITY", b"<mimic", b"<sdf"
+#: Largest URDF file read [bytes] (64 MiB; example-robot-data's largest, tiago_dual, is 211 kB:
+#: meshes live in their own files).
+MAX_URDF_BYTES = 64 * 2**20
+
+#: Most ``<link`` elements a URDF may have (example-robot-data's largest, tiago_dual, has 130; urdfdom
+#: crashed between 3,000 and 4,000 links in a chain, see the module docstring).
+MAX_URDF_LINKS = 1000
+
+ENTITY, MIMIC, SDF, LINK = b"<!ENTITY", b"<mimic", b"<sdf", b"<link"
 _MARKERS = (ENTITY, MIMIC, SDF)
 
 
@@ -58,33 +74,44 @@ class URDFScan:
         return self.mimic.get(name)
 
 
-def find_markers(path: str | Path, markers: tuple[bytes, ...] = _MARKERS) -> set[bytes]:
-    """Which of ``markers`` occur in the file's bytes (one pass in blocks of :data:`BLOCK` bytes)."""
+def _search(path: str | Path, markers: tuple[bytes, ...]) -> tuple[set[bytes], int]:
+    """Which of ``markers`` occur in the file's bytes, and how many ``<link`` (one pass in blocks of :data:`BLOCK`)."""
     found: set[bytes] = set()
-    overlap = max(len(m) for m in markers) - 1
+    links = 0
+    overlap = max(len(m) for m in (*markers, LINK)) - 1
     tail = b""
-    with Path(path).open("rb") as f:
-        while True:
-            block = f.read(BLOCK)
-            if not block:
-                return found
+    too_large = f"fnftsm loads URDFs of at most {MAX_URDF_BYTES // 2**20} MiB; keep meshes in their own files"
+    with open_input(path, "URDF", limit=MAX_URDF_BYTES, too_large=too_large) as f:
+        while block := f.read(BLOCK):
             window = tail + block
             found.update(m for m in markers if m not in found and m in window)
-            if len(found) == len(markers):
-                return found
+            # an occurrence wholly inside the tail was counted with the previous block
+            links += window.count(LINK) - tail.count(LINK)
             tail = window[-overlap:]
+    return found, links
+
+
+def find_markers(path: str | Path, markers: tuple[bytes, ...] = _MARKERS) -> set[bytes]:
+    """Which of ``markers`` occur in the file's bytes (one pass in blocks of :data:`BLOCK` bytes)."""
+    return _search(path, markers)[0]
 
 
 def scan_urdf(path: str | Path) -> URDFScan:
     """Pre-check a URDF file in linear time (see the module docstring).
 
     Raises:
-        URDFError: the file declares XML entities, or cannot be read.
+        URDFError: the file declares XML entities, has more than :data:`MAX_URDF_LINKS` links, or cannot
+            be read.
+        InputFileError: the path is not a regular file, or holds more than :data:`MAX_URDF_BYTES`.
     """
     p = Path(path)
     try:
-        found = find_markers(p)
+        found, links = _search(p, _MARKERS)
+    except URDFError:
+        raise
     except OSError as exc:
+        if isinstance(exc, FnftsmError):
+            raise
         raise URDFError(
             str(p), f"cannot read the file ({exc.strerror or exc}); check the path and its permissions"
         ) from exc
@@ -93,6 +120,13 @@ def scan_urdf(path: str | Path) -> URDFScan:
             str(p),
             "the document declares XML entities (<!ENTITY>); fnftsm refuses entity declarations (entity-expansion "
             "and external-entity attacks): write the values out and remove the DOCTYPE",
+        )
+    if links > MAX_URDF_LINKS:
+        raise URDFError(
+            str(p),
+            f"it has {links} <link> elements, more than the {MAX_URDF_LINKS} fnftsm loads (urdfdom's recursive "
+            "parser crashes on chains of a few thousand links); merge the links joined by fixed joints, or model "
+            "fewer bodies",
         )
     return URDFScan(str(p), has_mimic=MIMIC in found, looks_like_sdf=SDF in found)
 
@@ -126,7 +160,7 @@ def mimic_relations(path: str | Path) -> dict[str, tuple[str, float, float]]:
     valid URDFs ("The parent joint of the mimic joint is not in the kinematic tree", example-robot-data's
     ``alex_psyonic_hands``) and would parse the file a second time.
     """
-    data = _COMMENT.sub(b"", Path(path).read_bytes())
+    data = _COMMENT.sub(b"", read_input(path, "URDF", limit=MAX_URDF_BYTES))
     out: dict[str, tuple[str, float, float]] = {}
     pos = 0
     while True:

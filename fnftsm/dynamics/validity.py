@@ -94,6 +94,20 @@ def _nonneg(source: str, name: str, values: Any, joints: list[str], unit: str, f
         raise PhysicalModelError(source, f"{name} must be finite and >= 0 {unit} (got {which})", fix)
 
 
+def joint_axis(joint: Any, q: Any) -> Any:
+    """The direction of a one-degree-of-freedom joint, from its motion subspace at ``q`` (shape (3,)).
+
+    Read from ``S`` rather than the joint's ``axis`` attribute: Pinocchio's bindings give
+    ``JointModelRevoluteUnboundedUnaligned`` (a continuous joint about any axis but x, y or z, e.g.
+    ``0 -1 0`` or ``1 1 0``) no ``axis``. Pinocchio normalises the URDF's axis, so a zero axis shows
+    as a zero (or non-finite) column.
+    """
+    jdata = joint.createData()
+    joint.calc(jdata, q)
+    motion = np.array(jdata.S, dtype=float).reshape(6, -1)[:, 0]
+    return motion[:3] if "Prismatic" in joint.shortname() else motion[3:]
+
+
 def velocity_joint_names(model: Any) -> list[str]:
     """The joint name of each velocity index of a Pinocchio model (shape (nv,))."""
     names = [""] * model.nv
@@ -116,6 +130,7 @@ def check_model_physics(model: Any, data: Any, source: str, coulomb: Any = None)
     Raises:
         PhysicalModelError: the first rule broken (see the module docstring).
     """
+    neutral = pin.neutral(model)
     for jid in range(1, model.njoints):
         body = model.inertias[jid]
         problem = inertia_problem(float(body.mass), np.array(body.inertia))
@@ -130,7 +145,7 @@ def check_model_physics(model: Any, data: Any, source: str, coulomb: Any = None)
             )
         joint = model.joints[jid]
         if joint.shortname() in _UNALIGNED:
-            axis = np.array(joint.extract().axis, dtype=float)
+            axis = joint_axis(joint, neutral)
             if not np.all(np.isfinite(axis)) or float(np.linalg.norm(axis)) == 0.0:
                 raise PhysicalModelError(
                     source,

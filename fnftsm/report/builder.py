@@ -18,8 +18,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from fnftsm._io import atomic_group, check_writable
-from fnftsm.errors import FnftsmError, ParameterError, ReportSizeWarning
+from fnftsm._io import atomic_group, check_writable, read_input
+from fnftsm.errors import FnftsmError, InputFileError, ParameterError, ReportSizeWarning
 from fnftsm.report import figures as F
 from fnftsm.report.context import (
     _PLACEHOLDER,
@@ -92,7 +92,9 @@ def _record(item: _Replay, fps: float, caught: list[tuple[str, type[Warning]]]) 
     """The replay page's bytes, or a message saying why there is none."""
     if item.file is not None:
         try:
-            return item.file.read_bytes()
+            return read_input(item.file, "replay page", limit=DEFAULT_HARD_MAX_BYTES)
+        except InputFileError as exc:
+            return str(exc)
         except OSError as exc:
             return f"{item.file} cannot be read ({exc})"
     from fnftsm.replay import record_replay

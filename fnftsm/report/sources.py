@@ -22,13 +22,15 @@ by the description fnftsm's recorder embeds) are shown with the section.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from fnftsm.errors import FnftsmError, ReportInputError
+from fnftsm._io import open_input, read_input_text
+from fnftsm.errors import FnftsmError, InputFileError, ReportInputError
 from fnftsm.result import Result
 
 __all__ = [
@@ -129,7 +131,9 @@ def _one_line(text: str) -> str:
 def read_json(path: Path, kind: str) -> Any:
     """Parse a JSON file; a missing, unreadable or corrupted file is an error naming it."""
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_input_text(path, f"{kind} file")
+    except InputFileError:
+        raise
     except (OSError, UnicodeDecodeError) as exc:
         raise ReportInputError(path, f"cannot be read ({_one_line(str(exc))})", _FIX[kind]) from exc
     try:
@@ -142,6 +146,8 @@ def read_result(path: Path, kind: str) -> Result:
     """Load a saved Result; a truncated or corrupted file is an error naming it."""
     try:
         return Result.load(path)
+    except InputFileError:
+        raise
     except (FnftsmError, OSError, ValueError, KeyError, EOFError) as exc:
         raise ReportInputError(path, f"is not a readable saved run ({_one_line(str(exc))[:300]})", _FIX[kind]) from exc
 
@@ -163,7 +169,7 @@ def is_study(obj: Any) -> bool:
 def is_replay_file(path: Path) -> bool:
     """True for a replay written by :func:`fnftsm.replay.record_replay` (its description is near the top)."""
     try:
-        with open(path, "rb") as fh:
+        with open_input(path, "replay page", limit=float("inf")) as fh:
             head = fh.read(16384).decode("utf-8", "replace")
     except OSError:
         return False
@@ -178,8 +184,9 @@ TRIALS_TAIL = ("diverged_cases", "divergence", "reason", "duration_s")
 
 def _read_trials(path: Path) -> list[dict[str, str]]:
     try:
-        with open(path, newline="", encoding="utf-8") as fh:
-            rows = list(csv.DictReader(fh))
+        rows = list(csv.DictReader(io.StringIO(read_input_text(path, "trials.csv"), newline="")))
+    except InputFileError:
+        raise
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise ReportInputError(path, f"cannot be read as CSV ({_one_line(str(exc))})", _FIX["tune"]) from exc
     if not rows:

@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fnftsm._io import append_line, atomic_write, atomic_write_json
-from fnftsm.errors import ParameterError, StudyFileError
+from fnftsm._io import append_line, atomic_write, atomic_write_json, read_input_text
+from fnftsm.errors import InputFileError, ParameterError, StudyFileError
 from fnftsm.studies.case import Case
 
 __all__ = ["PERCENTILES", "StudyJournal", "StudyResult", "aggregate"]
@@ -29,6 +29,9 @@ __all__ = ["PERCENTILES", "StudyJournal", "StudyResult", "aggregate"]
 _STUDY_KEYS = ("kind", "records", "design", "executor", "wall_time_s")
 _JOURNAL_MARK = "fnftsm_study_journal"
 _JOURNAL_VERSION = 1
+
+#: Largest study file or journal read [bytes] (1 GiB: a record takes about 1 kB, so about a million cases).
+MAX_STUDY_BYTES = 2**30
 
 #: Percentiles reported by :func:`aggregate` [%].
 PERCENTILES = (5, 50, 95)
@@ -178,9 +181,11 @@ class StudyResult:
         """
         p = Path(path)
         try:
-            text = p.read_text(encoding="utf-8")
+            text = read_input_text(p, "study file", limit=MAX_STUDY_BYTES)
         except FileNotFoundError as exc:
             raise StudyFileError(p, "does not exist") from exc
+        except InputFileError:
+            raise
         except (OSError, UnicodeDecodeError) as exc:
             raise StudyFileError(p, f"cannot be read ({exc})") from exc
         try:
@@ -323,9 +328,11 @@ class StudyJournal:
         """
         p = Path(path)
         try:
-            lines = p.read_text(encoding="utf-8").split("\n")
+            lines = read_input_text(p, "study journal", limit=MAX_STUDY_BYTES).split("\n")
         except FileNotFoundError as exc:
             raise StudyFileError(p, "does not exist", "pass the journal path the study wrote") from exc
+        except InputFileError:
+            raise
         except (OSError, UnicodeDecodeError) as exc:
             raise StudyFileError(p, f"cannot be read ({exc})", "pass the journal path the study wrote") from exc
         complete = lines[:-1]  # text after the last newline is a line cut by a kill (or empty)
