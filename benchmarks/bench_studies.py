@@ -31,7 +31,8 @@ from typing import Any
 
 from fnftsm._io import atomic_write_json
 from fnftsm.dynamics import RandomPerturbation
-from fnftsm.studies import Case, execute, monte_carlo
+from fnftsm.paper import paper_case
+from fnftsm.studies import execute, monte_carlo
 
 BOUNDS = RandomPerturbation(mass=0.1, inertia=0.1, com=0.01)  # relative, relative, [m]
 
@@ -72,7 +73,7 @@ def main() -> None:
     p.add_argument("--out", type=Path, default=None, help="write the numbers as JSON")
     args = p.parse_args()
 
-    base = Case.paper("method1", duration=args.duration, metric_t0=min(2.0, args.duration))
+    base = paper_case("method1", mode="sampled", duration=args.duration, metric_t0=min(2.0, args.duration))
     monte_carlo(base, 1, perturbation=BOUNDS, seed=0)  # warm-up: imports and the robot cache of this process
     study = monte_carlo(base, args.n, perturbation=BOUNDS, seed=0)
     cases = study.cases()

@@ -9,7 +9,8 @@ from pathlib import Path
 
 from fnftsm._io import atomic_write
 from fnftsm.dynamics import RandomPerturbation
-from fnftsm.studies import Case, monte_carlo
+from fnftsm.paper import paper_case
+from fnftsm.studies import monte_carlo
 
 METHODS = ("method1", "method3")
 BOUNDS = RandomPerturbation(mass=0.1, inertia=0.1, com=0.01)  # relative, relative, [m] per axis
@@ -32,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     for method in METHODS:
         # The paper's case (3 sin(2 pi t) N m on each joint), 1 kHz sampled; the same seed draws the
         # same plants for both methods, so their difference is not sampling noise.
-        base = Case.paper(method, duration=args.duration, dt=1e-3, metric_t0=min(2.0, args.duration))
+        base = paper_case(method, mode="sampled", duration=args.duration, dt=1e-3, metric_t0=min(2.0, args.duration))
         study = monte_carlo(
             base,
             args.n,

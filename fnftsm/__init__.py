@@ -4,6 +4,7 @@
 import them when called.
 """
 
+from fnftsm import _moved
 from fnftsm.control import ComputedTorque, SlidingModeController, boundary_layer_smc, method1, method2, method3
 from fnftsm.dynamics import Payload, RandomPerturbation, RobotModel, available_robots, load_robot, perturb
 from fnftsm.errors import (
@@ -20,6 +21,8 @@ from fnftsm.errors import (
 )
 from fnftsm.result import Result
 from fnftsm.simulation import simulate
+
+_moved.install()
 
 __version__ = "0.1.0"
 

@@ -85,10 +85,10 @@ class StabilityError(FnftsmError, ValueError):
 class SimulationDiverged(FnftsmError, RuntimeError):
     """A simulation left its admissible region; the part computed so far is kept.
 
-    The message ends with advice that looks at the cause, read from the partial result: a failure
-    at the first step points at the input or the model, an error that flips sign every control
-    period while growing at the control period (sampled-data instability), a smooth growth at the
-    gains or the plant/model mismatch (see :func:`fnftsm._guards.divergence_advice`).
+    The message ends with advice that looks at the cause, read from the partial result by
+    :func:`fnftsm.simulation.diagnosis.divergence_advice` (a failure at the first step points at
+    the input or the model, an error that flips sign every control period while growing at the
+    control period, a smooth growth at the gains or the plant/model mismatch).
 
     Attributes:
         time: simulated time at which the check tripped [s].
@@ -100,15 +100,25 @@ class SimulationDiverged(FnftsmError, RuntimeError):
         advice: what to change.
     """
 
-    def __init__(self, time: float, check: str, q: Any, v: Any, result: Any = None) -> None:
+    #: The advice when nothing is known of the run.
+    UNKNOWN_ADVICE = "lower the gains, use a band-limited fractional operator or a faster control rate"
+
+    def __init__(
+        self,
+        time: float,
+        check: str,
+        q: Any,
+        v: Any,
+        result: Any = None,
+        cause: str = "unknown",
+        advice: str = UNKNOWN_ADVICE,
+    ) -> None:
         self.time = float(time)
         self.check = check
         self.q = q
         self.v = v
         self.result = result
-        from fnftsm._guards import divergence_advice
-
-        self.cause, self.advice = divergence_advice(result, check)
+        self.cause, self.advice = cause, advice
         super().__init__(
             f"simulation diverged at t = {self.time:.6g} s: {check}; q = {q!r}, v = {v!r}. "
             "The partial result up to this time is in the exception's .result attribute. "

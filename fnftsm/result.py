@@ -26,8 +26,8 @@ from typing import IO, Any, TypeVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fnftsm._guards import memory_limit
 from fnftsm._io import atomic_open, open_input, output_errors
+from fnftsm._limits import memory_limit
 from fnftsm.errors import InputFileError, ParameterError, ResultFileError, ShapeError
 
 __all__ = ["ARRAY_NAMES", "Result", "package_versions"]
@@ -411,7 +411,7 @@ class Result:
         Args:
             path: path of the ``.npz`` file.
             max_bytes: largest total decompressed size to accept [bytes] (default: the memory
-                limit of :func:`fnftsm._guards.memory_limit`, half the available memory unless
+                limit of :func:`fnftsm._limits.memory_limit`, half the available memory unless
                 ``FNFTSM_MEMORY_LIMIT`` says otherwise).
 
         Returns:

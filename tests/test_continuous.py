@@ -23,7 +23,9 @@ from fnftsm.control import (
 from fnftsm.control._continuous import unique_rows
 from fnftsm.disturbance import ConstantDisturbance, FunctionDisturbance, SinusoidalDisturbance
 from fnftsm.reference import PaperReference, SinusoidReference
-from fnftsm.simulation import _batched_rhs, _log_batched, _log_single, _Run, _single_rhs, simulate
+from fnftsm.simulation import simulate
+from fnftsm.simulation.continuous import batched_rhs, log_batched, log_single, single_rhs
+from fnftsm.simulation.run import Run
 
 # The batched and the state-by-state forms run the same numpy expressions on differently shaped
 # arrays; only the summation order inside matrix products may differ, by a few ulp.
@@ -155,10 +157,10 @@ def test_unique_rows_groups_bitwise_equal_rows():
     np.testing.assert_array_equal(b[first][inv], b)
 
 
-def _run(plant: fnftsm.RobotModel, ctrl: Controller, reference: Any, dist: Any, lim: Any = None) -> _Run:
+def _run(plant: fnftsm.RobotModel, ctrl: Controller, reference: Any, dist: Any, lim: Any = None) -> Run:
     q0 = plant.configuration(reference.evaluate(0.0)[0])
     v0 = np.zeros(plant.nv)
-    return _Run(plant, ctrl, reference, 1.0, 0.0, q0, v0, dist, lim, 1e3, False, {})
+    return Run(plant, ctrl, reference, 1.0, 0.0, q0, v0, dist, lim, 1e3, False, {})
 
 
 @pytest.mark.parametrize(
@@ -180,8 +182,8 @@ def test_batched_rhs_equals_state_by_state(two_link, rng, name, dist):
     run = _run(two_link, ctrl, ref, dist, lim)
     ctrl.cont_init(0.0, run.q0, run.v0, ref.evaluate(0.0))
     bar = Progress(1, False, "", "%")
-    single, _ = _single_rhs(run, ref.evaluate, bar)
-    batched, calls = _batched_rhs(run, ref.evaluate, bar)
+    single, _ = single_rhs(run, ref.evaluate, bar)
+    batched, calls = batched_rhs(run, ref.evaluate, bar)
     t, x, q, v, _ = _states(ctrl, two_link, rng, 1)
     y = np.concatenate([q[0], v[0], x[0]])
     # a Jacobian's columns: y plus one small step per state, as scipy's num_jac builds them
@@ -202,8 +204,8 @@ def test_batched_log_equals_reference_log(two_link):
     Y[:, 4:] = np.random.default_rng(3).standard_normal((len(r), ctrl.n_states))
     ctrl.cont_init(0.0, run.q0, run.v0, PaperReference().evaluate(0.0))
     ref_at = PaperReference().evaluate
-    log_b = _log_batched(run, r.t, Y, ref_at)
-    log_1 = _log_single(run, r.t, Y, ref_at)
+    log_b = log_batched(run, r.t, Y, ref_at)
+    log_1 = log_single(run, r.t, Y, ref_at)
     assert set(log_b["extra"]) == set(log_1["extra"]) == {"dalpha_e", "bracket", "u"}
     for key in ("q", "tau", "tau_cmd", "q_ref", "v_ref", "a_ref", "e", "tau_dist", "tau_hat", "s"):
         # evaluate_many (numpy sin/cos over arrays) and evaluate (math.sin) may differ by an ulp

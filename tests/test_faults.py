@@ -316,9 +316,10 @@ def test_row2_sigkill_during_the_run_loses_nothing_earlier(tmp_path: Path, earli
 
 STUDY = """
 import sys
-from fnftsm.studies import Case, monte_carlo
+from fnftsm.paper import paper_case
+from fnftsm.studies import monte_carlo
 from fnftsm.dynamics import RandomPerturbation
-base = Case.paper("method1", duration=0.3, metric_t0=0.1)
+base = paper_case("method1", mode="sampled", duration=0.3, metric_t0=0.1)
 try:
     study = monte_carlo(base, 6, perturbation=RandomPerturbation(0.1, 0.1, 0.01), seed=3, executor="process",
                         max_workers=2, journal=sys.argv[1])
@@ -569,7 +570,7 @@ def test_row8_plots_take_a_result_or_name_the_mistake(two_link: fnftsm.RobotMode
 
     Without matplotlib a MissingDependencyError names the extra.
     """
-    from fnftsm import plotting
+    from fnftsm.paper import figures as plotting
 
     plotting.close(plotting.plot_tracking(short_run))
     plotting.close(plotting.plot_error(short_run))
@@ -585,10 +586,11 @@ def test_row8_plots_take_a_result_or_name_the_mistake(two_link: fnftsm.RobotMode
 def test_row8_dask_dead_address_and_closed_client(monkeypatch: pytest.MonkeyPatch) -> None:
     """A scheduler address where nothing listens and a closed client raise DaskConnectionError, in seconds."""
     distributed = pytest.importorskip("distributed")
-    from fnftsm.studies import Case, executor, run_batch
+    from fnftsm.paper import paper_case
+    from fnftsm.studies import executor, run_batch
 
     monkeypatch.setattr(executor, "DASK_CONNECT_TIMEOUT", 2.0)
-    case = Case.paper("method1", duration=0.01, metric_t0=0.0)
+    case = paper_case("method1", mode="sampled", duration=0.01, metric_t0=0.0)
     with pytest.raises(DaskConnectionError, match=re.escape("no Dask scheduler answers at 'tcp://127.0.0.1:1'")):
         run_batch([case], executor="tcp://127.0.0.1:1")
     with distributed.LocalCluster(n_workers=1, processes=False, dashboard_address=None) as cluster:

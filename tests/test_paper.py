@@ -206,27 +206,28 @@ def test_cli_errors_are_clean(tmp_path):
 
 
 def test_one_builder_of_the_paper_case():
-    """`Case.paper`, the `paper` scenario and `run_paper_case` all use `paper_case` (one definition)."""
+    """The `paper` scenario and `run_paper_case` use `paper_case` (one definition); aliases resolve to one case."""
     from dataclasses import replace
 
     from fnftsm.paper import paper_case, run_paper_case
     from fnftsm.scenarios import get_scenario
-    from fnftsm.studies import Case, run_case
+    from fnftsm.studies import run_case
 
     sampled = paper_case("ctc", mode="sampled", duration=0.3)
     assert sampled.controller == "ctc_pd" and (sampled.q0, sampled.v0) == ([0.0, 1.0], [3.0, 0.0])
-    assert Case.paper("ctc_pd", duration=0.3) == sampled
+    assert paper_case("ctc_pd", mode="sampled", duration=0.3) == sampled
     scen = get_scenario("paper").base_case("two_link", "ctc_pd", duration=0.3, metric_t0=0.3)
     assert replace(scen, label=sampled.label) == sampled
     direct = run_paper_case("method1", mode="sampled", duration=0.3)
-    record = run_case(Case.paper("method1", duration=0.3), keep_result=True)
+    record = run_case(paper_case("method1", mode="sampled", duration=0.3), keep_result=True)
     np.testing.assert_array_equal(direct.q, record["result"].q)  # same case, same run, bit for bit
 
 
 def test_cli_paper_run_is_the_paper_case(tmp_path):
     """`python -m fnftsm simulate` on two_link runs `paper_case` (reference, disturbance, initial state) bit for bit."""
+    from fnftsm.paper import paper_case
     from fnftsm.result import Result
-    from fnftsm.studies import Case, run_case
+    from fnftsm.studies import run_case
 
     proc = subprocess.run(
         [
@@ -247,7 +248,7 @@ def test_cli_paper_run_is_the_paper_case(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     cli = Result.load(tmp_path / "run.npz")
-    case = run_case(Case.paper("method1", duration=0.3, metric_t0=0.1), keep_result=True)["result"]
+    case = run_case(paper_case("method1", mode="sampled", duration=0.3, metric_t0=0.1), keep_result=True)["result"]
     for name in ("q", "v", "tau", "q_ref", "tau_dist"):
         np.testing.assert_array_equal(getattr(cli, name), getattr(case, name), err_msg=name)
     assert np.abs(cli.tau_dist).max() > 0.5  # the paper's 3 sin(2 pi t) N m disturbance is on
@@ -279,7 +280,8 @@ def test_cli_builds_only_the_command_asked_for():
         "from fnftsm.cli import build_parser\n"
         "args = build_parser('simulate').parse_args(['simulate', '--duration', '0.5', '--out', 'x'])\n"
         "print(args.duration, sorted(m for m in sys.modules if m.startswith(('fnftsm.tuning', 'fnftsm.report', "
-        "'fnftsm.replay', 'fnftsm.paper_cli'))))\n"
+        "'fnftsm.replay', 'fnftsm.paper', 'fnftsm.cli.table1', 'fnftsm.cli.tune', 'fnftsm.cli.compare', "
+        "'fnftsm.cli.replay', 'fnftsm.cli.report'))))\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr

@@ -78,7 +78,7 @@ def test_aliases_and_unknown_names():
     ):
         assert resolve_name(alias) == canonical
         assert Case(controller=alias).controller == canonical
-    from fnftsm.cli import CONTROLLERS
+    from fnftsm.cli.simulate import CONTROLLERS
 
     assert set(controller_names(aliases=True)) == set(CONTROLLERS)
     with pytest.raises(ParameterError, match=r"'method4' is unknown; valid controllers: method1, .*bl_smc"):

@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 import fnftsm
+from fnftsm.cli.replay import add_replay_arguments, replay_option_help, run_replay
 from fnftsm.dynamics import visual
 from fnftsm.errors import FnftsmError, ParameterError
 from fnftsm.replay import (
@@ -34,7 +35,6 @@ from fnftsm.replay import (
     play_live,
     record_replay,
 )
-from fnftsm.replay.cli import add_replay_arguments, replay_option_help, run_replay
 from fnftsm.replay.resample import frame_count, frame_times, resample_configurations
 from fnftsm.result import Result
 
@@ -126,7 +126,7 @@ def two_link_run(two_link: fnftsm.RobotModel) -> Result:
 def test_import_does_not_load_meshcat() -> None:
     """Importing fnftsm, fnftsm.replay and its CLI module loads neither meshcat nor matplotlib."""
     code = (
-        "import sys, fnftsm, fnftsm.replay, fnftsm.replay.cli, fnftsm.dynamics.visual; "
+        "import sys, fnftsm, fnftsm.replay, fnftsm.cli.replay, fnftsm.dynamics.visual; "
         "print(any(m.split('.')[0] in ('meshcat', 'matplotlib') for m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

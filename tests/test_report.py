@@ -83,11 +83,12 @@ def paper_dir(work: Path) -> Path:
 def study_dir(work: Path) -> Path:
     """A Monte Carlo study of methods 1 and 3 (3 plants each, 0.5 s), as examples/two_link_monte_carlo.py writes it."""
     from fnftsm.dynamics import RandomPerturbation
-    from fnftsm.studies import Case, monte_carlo
+    from fnftsm.paper import paper_case
+    from fnftsm.studies import monte_carlo
 
     out = work / "mc"
     for method in ("method1", "method3"):
-        base = Case.paper(method, duration=0.5, dt=1e-3, metric_t0=0.25)
+        base = paper_case(method, mode="sampled", duration=0.5, dt=1e-3, metric_t0=0.25)
         study = monte_carlo(base, 3, perturbation=RandomPerturbation(mass=0.1, inertia=0.1), seed=7)
         study.to_json(out / f"mc_{method}.json")
     return out
@@ -381,7 +382,7 @@ def test_report_directory_and_rerun(paper_dir: Path, tmp_path: Path) -> None:
 def test_import_loads_neither_matplotlib_nor_meshcat() -> None:
     """Importing fnftsm.report (and building the CLI parser) loads neither matplotlib nor meshcat."""
     code = (
-        "import sys, fnftsm.report, fnftsm.report.cli, fnftsm.cli; fnftsm.cli.build_parser(); "
+        "import sys, fnftsm.report, fnftsm.cli.report, fnftsm.cli; fnftsm.cli.build_parser(); "
         "print(any(m.split('.')[0] in ('meshcat', 'matplotlib') for m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -15,7 +15,7 @@ import pytest
 from fnftsm import metrics
 from fnftsm.dynamics import RandomPerturbation
 from fnftsm.errors import ParameterError
-from fnftsm.paper import run_paper_case
+from fnftsm.paper import paper_case, run_paper_case
 from fnftsm.studies import (
     Case,
     CaseFailedError,
@@ -39,7 +39,7 @@ BOUNDS = RandomPerturbation(mass=0.1, inertia=0.1, com=0.01)  # ±10 %, ±10 %, 
 @pytest.fixture(scope="module")
 def tiny() -> Case:
     """The paper case, method 1, 0.3 s at 1 kHz; metrics window from 0.1 s."""
-    return Case.paper("method1", duration=0.3, metric_t0=0.1)
+    return paper_case("method1", mode="sampled", duration=0.3, metric_t0=0.1)
 
 
 def _metric_arrays(records: list[dict[str, Any]]) -> dict[str, np.ndarray]:
@@ -280,11 +280,11 @@ def test_process_pool_workers_inherit_the_loaded_kernels():
     """
     code = (
         "import sys\n"
-        "from fnftsm.studies import Case\n"
+        "from fnftsm.paper import paper_case\n"
         "from fnftsm.studies.executor import warm_compiled_code\n"
-        "warm_compiled_code([(0, Case.paper('method1', duration=0.5, mode='continuous', dt=None, metric_t0=0.1))])\n"
+        "warm_compiled_code([(0, paper_case('method1', duration=0.5, mode='continuous', dt=None, metric_t0=0.1))])\n"
         "print('numba' in sys.modules)\n"
-        "warm_compiled_code([(0, Case.paper('method1', duration=0.5, metric_t0=0.1))])\n"
+        "warm_compiled_code([(0, paper_case('method1', mode='sampled', duration=0.5, metric_t0=0.1))])\n"
         "from fnftsm.control import _kernels\n"
         "print(len(_kernels.control_step.signatures) > 0)\n"
     )

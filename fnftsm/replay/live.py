@@ -33,7 +33,7 @@ from collections.abc import Sequence
 from types import TracebackType
 from typing import IO, Any
 
-from fnftsm._guards import die_with_parent
+from fnftsm._interrupts import die_with_parent
 from fnftsm.dynamics import RobotModel
 from fnftsm.dynamics import visual as vz
 from fnftsm.errors import FnftsmError, ParameterError, ViewerConnectionError

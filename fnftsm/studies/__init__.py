@@ -5,9 +5,10 @@ run by :func:`run_case` in a worker that rebuilds its robot from the name, and a
 :class:`StudyResult` of small JSON-friendly records with aggregate statistics::
 
     from fnftsm.dynamics import RandomPerturbation
-    from fnftsm.studies import Case, monte_carlo, sweep
+    from fnftsm.paper import paper_case
+    from fnftsm.studies import monte_carlo, sweep
 
-    base = Case.paper("method1", duration=5.0)
+    base = paper_case("method1", mode="sampled", duration=5.0)  # the paper's case at 1 kHz
     mc = monte_carlo(base, 100, perturbation=RandomPerturbation(0.1, 0.1, 0.01), seed=1, executor="process")
     print(mc.table())
     sw = sweep(base, {"a": [30, 60, 90], "c": [20, 50, 200]}, executor="dask", max_workers=2)

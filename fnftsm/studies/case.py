@@ -226,22 +226,6 @@ class Case:
             ]
         return out
 
-    @classmethod
-    def paper(cls, controller: str = "method1", **overrides: Any) -> Case:
-        """The paper's case (section 4) at 1 kHz sampled data, for one controller: :func:`fnftsm.paper.paper_case`.
-
-        The paper's arm, ``q_ref = (cos πt, sin πt)``, ``tau_d = 3 sin(2πt)`` [N m] on each joint,
-        the initial state read as ``q0 = (0, 1)`` [rad], ``v0 = (3, 0)`` [rad/s] (fnftsm.paper's
-        default reading), T = 10 s.
-
-        Args:
-            controller: controller name (default ``"method1"``).
-            **overrides: any other :class:`Case` field.
-        """
-        from fnftsm.paper import paper_case
-
-        return paper_case(controller, **{"mode": "sampled", "dt": 1e-3, **overrides})
-
     def simulate(self, plant: Any, controller: Controller, reference: Reference, disturbance: Any, **extra: Any) -> Any:
         """Run :func:`fnftsm.simulation.simulate` with this case's settings.
 

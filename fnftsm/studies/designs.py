@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from fnftsm import _guards
+from fnftsm import _limits
 from fnftsm.dynamics import RandomPerturbation
 from fnftsm.errors import CaseFailedError, ParameterError
 from fnftsm.studies.case import Case, controller_parameters, jsonable
@@ -49,9 +49,9 @@ def _check_memory(cases: list[Case], executor: Any, max_workers: int | None, kee
         return int(case.duration / period) + 1
 
     biggest = max(cases, key=samples)
-    run_bytes = _guards.estimate_run_bytes(samples(biggest), nq, nv)
+    run_bytes = _limits.estimate_run_bytes(samples(biggest), nq, nv)
     workers = 1 if executor == "serial" else int(max_workers or os.cpu_count() or 1)
-    _guards.check_study(len(cases), run_bytes, min(workers, len(cases)), keep_results)
+    _limits.check_study(len(cases), run_bytes, min(workers, len(cases)), keep_results)
 
 
 def _run(

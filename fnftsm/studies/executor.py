@@ -16,7 +16,7 @@ import traceback
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
-from fnftsm._guards import die_with_parent
+from fnftsm._interrupts import die_with_parent
 from fnftsm._progress import Progress
 from fnftsm.errors import CaseFailedError, DaskConnectionError, ParameterError, require
 from fnftsm.studies.case import Case

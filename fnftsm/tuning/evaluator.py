@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from fnftsm._guards import die_with_parent
+from fnftsm._interrupts import die_with_parent
 from fnftsm.errors import ParameterError, require
 from fnftsm.studies.case import Case
 from fnftsm.studies.executor import (

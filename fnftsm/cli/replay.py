@@ -1,8 +1,8 @@
-"""Command-line glue for replays: ``python -m fnftsm replay RUN.npz [RUN2.npz ...] --out replay.html``.
+"""``python -m fnftsm replay RUN.npz [RUN2.npz ...] --out replay.html``: saved runs into a Meshcat replay.
 
-The package CLI adds a ``replay`` sub-command with :func:`add_replay_arguments` and runs it with
-:func:`run_replay`. Other commands that offer ``--replay PATH`` call
-:func:`fnftsm.replay.record_replay` on their results (see :func:`replay_option_help`).
+The entry point adds the options with :func:`add_replay_arguments` and runs :func:`run_replay`.
+Other commands that offer ``--replay PATH`` call :func:`fnftsm.replay.record_replay` on their
+results (see :func:`replay_option_help`).
 This module imports neither meshcat nor Pinocchio until a replay actually runs.
 """
 
@@ -159,13 +159,3 @@ def _live(args: argparse.Namespace, results: list[Any], options: dict[str, Any],
             if getattr(exc, "signal_name", None) == "SIGTERM":
                 raise
     return EXIT_OK
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Stand-alone entry point (``python -m fnftsm.replay.cli``), for use before the package CLI wires it."""
-    parser = add_replay_arguments(argparse.ArgumentParser(prog="fnftsm replay"))
-    return run_replay(parser.parse_args(argv))
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

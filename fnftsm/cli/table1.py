@@ -1,7 +1,7 @@
-"""``python -m fnftsm table1`` and ``examples/two_link.py``: options, printing and files of the paper reproduction.
+"""``python -m fnftsm table1`` and ``examples/two_link.py``: the options and printing of the paper reproduction.
 
-The computation is :mod:`fnftsm.paper` (``run_tables``, ``report``); this module only
-parses arguments, prints the report and writes ``table1.json``, ``table1.md``, Figures 2-5 and the runs.
+The computation and the files are :mod:`fnftsm.paper` (``run_tables``, ``report``,
+``save_table1_outputs``); this module only parses arguments and prints.
 """
 
 from __future__ import annotations
@@ -9,51 +9,13 @@ from __future__ import annotations
 import argparse
 import os
 from pathlib import Path
-from typing import Any
 
-from fnftsm._io import atomic_path, atomic_write, atomic_write_json, check_writable
-from fnftsm.cli import add_progress_option
+from fnftsm._io import check_writable
+from fnftsm.cli._common import add_progress_option
 from fnftsm.errors import ParameterError
-from fnftsm.paper import INITIAL_STATE_READINGS, format_table1, ranking_holds, report, run_tables
-from fnftsm.result import Result
+from fnftsm.paper import INITIAL_STATE_READINGS, ranking_holds, report, run_tables, save_table1_outputs
 
-__all__ = ["add_table1_arguments", "run_table1_command", "save_table1_outputs"]
-
-
-def save_table1_outputs(
-    out: Any, table: dict[str, Any], results: dict[str, Result], realistic: dict[str, Any] | None = None
-) -> list[str]:
-    """Write ``table1.json``, ``table1.md``, ``fig2_tracking.png`` ... ``fig5_disturbance.png`` and the runs.
-
-    Returns:
-        The names of the files written in ``out``.
-    """
-    from fnftsm import plotting
-
-    out = check_writable(out)
-    written = ["table1.json", "table1.md"]
-    atomic_write_json(out / "table1.json", table)
-    md = format_table1(table, "Table 1 (paper case)")
-    if realistic is not None:
-        md += "\n\n" + format_table1(realistic, "Realistic: 1 kHz, |tau| <= 800/400 N m, noise")
-        atomic_write_json(out / "table1_realistic.json", realistic)
-        written.append("table1_realistic.json")
-    atomic_write(out / "table1.md", md + "\n")
-    for name, r in results.items():
-        r.save(out / f"{name}.npz")
-        written.append(f"{name}.npz")
-    labelled = {name.replace("method", "method "): r for name, r in results.items()}
-    for fname, fig in (
-        ("fig2_tracking.png", plotting.plot_tracking(labelled)),
-        ("fig3_error.png", plotting.plot_error(labelled)),
-        ("fig4_control.png", plotting.plot_control(results["method1"])),
-        ("fig5_disturbance.png", plotting.plot_disturbance(results["method1"])),
-    ):
-        with atomic_path(out / fname) as tmp:
-            fig.savefig(tmp, dpi=120, format="png")
-        plotting.close(fig)
-        written.append(fname)
-    return written
+__all__ = ["add_table1_arguments", "run_table1_command"]
 
 
 def add_table1_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:

@@ -17,6 +17,8 @@ from fnftsm._io import atomic_path
 from fnftsm.errors import ParameterError, require
 from fnftsm.result import Result
 
+__all__ = ["close", "plot_control", "plot_disturbance", "plot_error", "plot_tracking"]
+
 _STYLE = {"reference": {"color": "k", "linestyle": "--", "linewidth": 1.2}}
 _COLORS = ["tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown"]
 

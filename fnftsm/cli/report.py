@@ -1,8 +1,8 @@
-"""Command-line glue: ``python -m fnftsm report PATH... --out report.html``.
+"""``python -m fnftsm report PATH... --out report.html``: one standalone HTML page of output directories.
 
-The package CLI adds the ``report`` sub-command with :func:`add_report_arguments` and runs it with
-:func:`run_report`. Errors are one line on stderr (the file, the rule and the fix), never a
-traceback, and nothing is written.
+The entry point adds the options with :func:`add_report_arguments` and runs :func:`run_report`.
+Errors are one line on stderr (the file, the rule and the fix), never a traceback, and nothing
+is written.
 """
 
 from __future__ import annotations

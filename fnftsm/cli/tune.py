@@ -1,4 +1,7 @@
-"""``python -m fnftsm tune`` and ``python -m fnftsm compare``: options and printing over :mod:`fnftsm.tuning.run`."""
+"""``python -m fnftsm tune``: options and printing over :func:`fnftsm.tuning.tune`.
+
+The options it shares with ``compare`` (:mod:`fnftsm.cli.compare`) are :func:`add_study_options`.
+"""
 
 from __future__ import annotations
 
@@ -8,10 +11,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from fnftsm.cli import add_progress_option, interrupt_status
+from fnftsm.cli._common import add_progress_option, interrupt_status
 from fnftsm.errors import ParameterError
 
-__all__ = ["add_compare_arguments", "add_tune_arguments", "run_compare", "run_tune"]
+__all__ = ["add_study_options", "add_tune_arguments", "narrowed_space", "run_tune"]
 
 
 def _positive_int(text: str) -> int:
@@ -24,11 +27,8 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _names(text: str) -> list[str]:
-    return [x.strip() for x in text.split(",") if x.strip()]
-
-
-def _common(parser: argparse.ArgumentParser) -> None:
+def add_study_options(parser: argparse.ArgumentParser) -> None:
+    """The options of ``tune`` and ``compare``: budget, scenario, objective, storage, executor, output."""
     from fnftsm.scenarios import SCENARIOS
     from fnftsm.tuning.objectives import AGGREGATES, OBJECTIVES
 
@@ -90,7 +90,7 @@ def add_tune_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPars
     parser.add_argument(
         "--method", required=True, choices=controller_names(aliases=True), help="controller to tune (registry name)"
     )
-    _common(parser)
+    add_study_options(parser)
     parser.add_argument("--study-name", default=None, help="study name in the storage (default ROBOT-METHOD-SCENARIO)")
     parser.add_argument(
         "--space",
@@ -100,22 +100,6 @@ def add_tune_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPars
         help="narrow or fix a parameter of the space: 'a=10:100' (a range inside the default one), "
         "'pq=3/5,5/7' (choices), 'alpha=0.1' (fixed); repeatable",
     )
-    return parser
-
-
-def add_compare_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """Options of ``python -m fnftsm compare``."""
-    parser.add_argument(
-        "--robots", type=_names, default=["ur5", "panda", "kinova", "two_link"], help="comma-separated robot names"
-    )
-    parser.add_argument(
-        "--methods",
-        type=_names,
-        default=["method1", "method3", "bl_smc", "ctc_pd"],
-        help="comma-separated controller names",
-    )
-    _common(parser)
-    parser.add_argument("--no-replays", action="store_true", help="skip the replays of the median held-out runs")
     return parser
 
 
@@ -145,7 +129,7 @@ def narrowed_space(space: Any, items: list[str]) -> Any:
     return space.narrowed(**bounds)
 
 
-def _tuner_args(args: argparse.Namespace) -> dict[str, Any]:
+def tuner_args(args: argparse.Namespace) -> dict[str, Any]:
     return {
         "objective": args.objective,
         "aggregate": args.aggregate,
@@ -156,7 +140,7 @@ def _tuner_args(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
-def _interrupted(out: Path, exc: KeyboardInterrupt) -> int:
+def interrupted(out: Path, exc: KeyboardInterrupt) -> int:
     name, status = interrupt_status(exc)  # 130 for SIGINT, 143 for SIGTERM
     print(
         f"\ninterrupted by {name}: finished trials are stored; rerun the same command to resume (outputs in {out})",
@@ -165,7 +149,7 @@ def _interrupted(out: Path, exc: KeyboardInterrupt) -> int:
     return status
 
 
-def _write_report(out: Path) -> None:
+def write_report(out: Path) -> None:
     """Write ``out/report.html`` (one page with the tables, figures and replays) or say why it was not written."""
     from fnftsm.errors import FnftsmError
     from fnftsm.report import report_directory
@@ -193,13 +177,13 @@ def run_tune(args: argparse.Namespace) -> int:
         space=space,
         storage=storage_url(args.storage, args.out),
         study_name=args.study_name,
-        **_tuner_args(args),
+        **tuner_args(args),
     )
     try:
         with Evaluator(args.executor, args.workers, args.scheduler) as ev:
             best, _ = tune(tuner, args.trials, ev, args.out, heldout=args.heldout, progress=args.progress)
     except KeyboardInterrupt as exc:
-        return _interrupted(args.out, exc)
+        return interrupted(args.out, exc)
     print(json.dumps({"params": best["params"], "tuning": best["tuning"]["values"]}))
     for gains in ("default", "tuned"):
         s = best["heldout"][gains]
@@ -208,33 +192,5 @@ def run_tune(args: argparse.Namespace) -> int:
             f"{s['chattering_median']} N m/s, diverged {s['diverged']}/{s['n']}"
         )
     print(f"wrote {args.out / 'best.json'}, {args.out / 'trials.csv'} and figures")
-    _write_report(args.out)
-    return 0
-
-
-def run_compare(args: argparse.Namespace) -> int:
-    """Run ``compare``: tune every (robot, method), write compare.json, compare.md, figures and replays."""
-    from fnftsm.tuning.evaluator import Evaluator
-    from fnftsm.tuning.run import compare, compare_markdown
-
-    try:
-        with Evaluator(args.executor, args.workers, args.scheduler) as ev:
-            table = compare(
-                args.robots,
-                args.methods,
-                args.trials,
-                args.out,
-                ev,
-                scenario=args.scenario,
-                heldout=args.heldout,
-                storage=args.storage,
-                progress=args.progress,
-                replays=not args.no_replays,
-                **_tuner_args(args),
-            )
-    except KeyboardInterrupt as exc:
-        return _interrupted(args.out, exc)
-    print(compare_markdown(table))
-    print(f"wrote {args.out / 'compare.json'}, {args.out / 'compare.md'}, figures and replays")
-    _write_report(args.out)
+    write_report(args.out)
     return 0

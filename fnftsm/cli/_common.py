@@ -1,0 +1,65 @@
+"""What every command of the CLI shares: the progress option, exit statuses, error and warning lines.
+
+Below the commands: they import from here, never from the entry point (:mod:`fnftsm.cli`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any, TextIO
+
+import numpy as np
+
+__all__ = ["EXIT_SIGNAL", "add_progress_option", "interrupt_status", "one_line_warnings", "print_error", "strict_json"]
+
+#: Exit status after a signal: 128 + its number, as a shell reports it.
+EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143, "KeyboardInterrupt": 130}
+
+
+def add_progress_option(parser: argparse.ArgumentParser, what: str = "progress") -> None:
+    """``--progress/--no-progress``, on by default when stderr is a terminal (every command and example)."""
+    parser.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=sys.stderr.isatty(),
+        help=f"show {what} (default: when run in a terminal)",
+    )
+
+
+def interrupt_status(exc: BaseException) -> tuple[str, int]:
+    """The signal an interrupt stands for (``"SIGINT"``, ``"SIGTERM"``) and the exit status a shell would report."""
+    name = getattr(exc, "signal_name", None) or (str(exc) if str(exc) in EXIT_SIGNAL else "SIGINT")
+    return name, EXIT_SIGNAL.get(name, 130)
+
+
+def print_error(exc: BaseException | str, prefix: str = "error", file: TextIO | None = None) -> None:
+    """One ``prefix: message`` line on ``file`` (default stderr)."""
+    print(f"{prefix}: {exc}", file=sys.stderr if file is None else file)
+
+
+def one_line_warnings() -> None:
+    """Show fnftsm's warnings as one ``warning: ...`` line (the library's own format shows a source line)."""
+    import warnings
+
+    from fnftsm.errors import FnftsmWarning
+
+    plain = warnings.formatwarning
+
+    def fmt(message: Any, category: Any, filename: str, lineno: int, line: str | None = None) -> str:
+        if isinstance(category, type) and issubclass(category, FnftsmWarning):
+            return f"warning: {message} ({category.__name__})\n"
+        return plain(message, category, filename, lineno, line)
+
+    warnings.formatwarning = fmt
+
+
+def strict_json(x: Any) -> Any:
+    """``x`` with NaN and inf replaced by None (strict JSON)."""
+    if isinstance(x, float):
+        return x if np.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: strict_json(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [strict_json(v) for v in x]
+    return x

@@ -1,0 +1,321 @@
+"""Continuous-time mode: the controller's states integrated with the plant by ``solve_ivp``.
+
+The right-hand side runs state by state (:func:`single_rhs`, the reference form) or batched
+over the columns of a finite-difference Jacobian (:func:`batched_rhs`); the logged signals are
+recomputed from the solver's output afterwards (:func:`log_single`, :func:`log_batched`).
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fnftsm._interrupts import STOP
+from fnftsm._progress import Progress
+from fnftsm.errors import SimulationInterrupted
+from fnftsm.result import Result
+from fnftsm.simulation.diagnosis import diverged_error, first_divergence
+from fnftsm.simulation.run import Run
+
+__all__ = ["batched_rhs", "log_batched", "log_single", "simulate_continuous", "single_rhs"]
+
+FloatArray = NDArray[np.float64]
+
+
+class _Stop(Exception):
+    """Raised inside the ODE right-hand side when the state or the torque becomes non-finite."""
+
+    def __init__(self, t: float, y: FloatArray, reason: str) -> None:
+        super().__init__(reason)
+        self.t, self.y, self.reason = t, y, reason
+
+
+def simulate_continuous(run: Run, log_dt: float, method: str, rtol: float, atol: float) -> Result:
+    """Integrate the plant and the controller's states together with ``solve_ivp``; log every ``log_dt``."""
+    plant, ctrl, reference = run.plant, run.ctrl, run.reference
+    duration, t0, q_init, v_init = run.duration, run.t0, run.q0, run.v0
+    max_speed, progress, meta = run.max_speed, run.progress, run.meta
+    from scipy.integrate import solve_ivp
+
+    nv = plant.nv
+    euclid = plant.is_euclidean
+    cfg = plant.configuration
+
+    def ref_at(t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        qr, vr, ar = reference.evaluate(t)
+        return (qr if euclid else cfg(qr)), vr, ar
+
+    # The integrator works on joint coordinates theta (nv), unwrapped for continuous joints.
+    theta0 = plant.coordinates(q_init)
+    xc0 = ctrl.cont_init(t0, q_init, v_init, ref_at(t0))
+    y0 = np.concatenate([theta0, v_init, xc0])
+    t_end = t0 + duration
+    bar = Progress(100, progress, f"simulate {ctrl.name} (continuous)", "%")
+    # Batched: the solver hands the right-hand side all columns of a finite-difference Jacobian at once
+    # (vectorized=True) and the log is computed in one pass; state by state is the reference form.
+    reason = ctrl.cont_batch_reason() if ctrl.cont_fast else "cont_fast = False"
+    batched = reason is None
+    meta["continuous_evaluation"] = "batched" if batched else f"state by state ({reason})"
+    rhs, calls = (batched_rhs if batched else single_rhs)(run, ref_at, bar)
+
+    def too_fast(t: float, y: FloatArray) -> float:
+        return max_speed - float(np.max(np.abs(y[nv : 2 * nv])))
+
+    too_fast.terminal = True  # type: ignore[attr-defined]
+    # SIGINT/SIGTERM (the flag of STOP): a terminal event at the first solver step that sees it.
+    # It is continuous in t (t_seen - t) so that the solver's root search lands on that step's end.
+    stop_flag, t_seen = STOP, [math.inf]
+
+    def interrupted(t: float, y: FloatArray) -> float:
+        if stop_flag.signal is None:
+            return 1.0
+        if t_seen[0] == math.inf:
+            t_seen[0] = t
+        return t_seen[0] - t
+
+    interrupted.terminal = True  # type: ignore[attr-defined]
+    n_log = round(duration / log_dt) + 1
+    t_eval = np.minimum(t0 + log_dt * np.arange(n_log), t_end)
+    failure: str | None = None
+    t_fail, y_fail = t0, y0
+
+    def integrate(t_stop: float, te: FloatArray) -> Any:
+        with np.errstate(over="ignore", invalid="ignore"):
+            return solve_ivp(
+                rhs,
+                (t0, t_stop),
+                y0,
+                method=method,
+                t_eval=te,
+                rtol=rtol,
+                atol=atol,
+                events=(too_fast, interrupted),
+                vectorized=batched,
+            )
+
+    wall = _time.perf_counter()
+    was_interrupted = False
+    try:
+        sol = integrate(t_end, t_eval)
+    except _Stop as stop:
+        # solve_ivp returns nothing when its right-hand side raises: integrate again up to the last log
+        # point before the failure (deterministic, so the same trajectory) to keep what was computed.
+        failure, t_fail, y_fail = stop.reason, stop.t, stop.y
+        sol = None
+        # the solver may have probed past its last accepted step: back off until the rerun succeeds
+        for frac in (1.0, 0.99, 0.9, 0.7, 0.5, 0.25):
+            kept = t_eval[t_eval < t0 + frac * (t_fail - t0) - log_dt]
+            if kept.size < 2:
+                break
+            try:
+                sol = integrate(float(kept[-1]), kept)
+                break
+            except _Stop:
+                continue
+    if sol is None:
+        times, states = [t_eval[:1]], [y0[:, None]]
+    else:
+        times, states = [np.asarray(sol.t, dtype=np.float64)], [np.asarray(sol.y, dtype=np.float64)]
+        if failure is None and sol.status == 1 and sol.t_events[1].size:
+            was_interrupted = True
+        elif failure is None and sol.status == 1:
+            failure = f"|v| exceeded max_speed = {max_speed:g}"
+            t_fail, y_fail = float(sol.t_events[0][0]), np.asarray(sol.y_events[0][0], dtype=np.float64)
+        elif failure is None and sol.status < 0:
+            failure = f"the ODE solver failed: {sol.message}"
+            t_fail = float(sol.t[-1]) if sol.t.size else t0
+            y_fail = np.asarray(sol.y[:, -1], dtype=np.float64) if sol.t.size else y0
+    bar.set(round(100 * (float(times[-1][-1]) - t0) / duration))  # the time integrated: all of it, or to the stop
+    bar.close()
+    meta["wall_time_s"] = _time.perf_counter() - wall
+    meta["rhs_calls"] = calls[0]
+    meta["rhs_batches"] = calls[1]
+    T = np.concatenate(times)
+    Y = np.concatenate(states, axis=1).T
+    with np.errstate(over="ignore", invalid="ignore"):  # samples past a divergence may overflow
+        log = (log_batched if batched else log_single)(run, T, Y, ref_at)
+    m = T.size
+    Q, TAU, TAUC, QR, VR, AR, E, TD, TH, S, extra = (log[k_] for k_ in _LOG_KEYS)
+    V = Y[:, nv : 2 * nv].copy() if m else np.zeros((0, nv))
+    if failure is None:
+        k_bad = first_divergence(Q, V, TAU, max_speed, plant)
+        if k_bad is not None:
+            failure, m, t_fail, y_fail = k_bad[1], k_bad[0] + 1, float(T[k_bad[0]]), Y[k_bad[0]]
+    cut = slice(0, m)
+    result = Result(
+        t=T[cut],
+        q=Q[cut],
+        v=V[cut],
+        tau=TAU[cut],
+        tau_cmd=TAUC[cut],
+        q_ref=QR[cut],
+        v_ref=VR[cut],
+        a_ref=AR[cut],
+        e=E[cut],
+        tau_dist=TD[cut],
+        tau_hat=TH[cut],
+        s=S[cut],
+        signals={k_: a_[cut] for k_, a_ in extra.items()},
+        metadata=meta,
+    )
+    if was_interrupted and failure is None:
+        t_stop = float(result.t[-1]) if m else t0
+        result.metadata.update(status="interrupted", interrupted_at_s=t_stop)
+        raise SimulationInterrupted(t_stop, stop_flag.signal or "SIGINT", result)
+    if failure is not None:
+        result.metadata.update(status="diverged", diverged_at_s=t_fail, divergence=failure)
+        theta_f, vf_arr = y_fail[:nv], y_fail[nv : 2 * nv]
+        qf = (theta_f if euclid else cfg(theta_f)).tolist()
+        vf = vf_arr.tolist()
+        raise diverged_error(t_fail, failure, qf, vf, result)
+    return result
+
+
+_LOG_KEYS = ("q", "tau", "tau_cmd", "q_ref", "v_ref", "a_ref", "e", "tau_dist", "tau_hat", "s", "extra")
+_EXTRA_SIGNALS = ("dalpha_e", "bracket", "u")
+
+
+def single_rhs(run: Run, ref_at: Callable[[float], Any], bar: Progress) -> tuple[Any, list[int]]:
+    """The reference right-hand side: one state per call through ``cont_step``; counters [states, calls]."""
+    plant, ctrl, dist, lim, progress = run.plant, run.ctrl, run.dist, run.lim, run.progress
+    nv, euclid, cfg, fd = plant.nv, plant.is_euclidean, plant.configuration, plant.forward_dynamics_unchecked
+    t0, duration = run.t0, run.duration
+    calls = [0, 0]
+
+    def rhs(t: float, y: FloatArray) -> FloatArray:
+        calls[0] += 1
+        calls[1] += 1
+        theta, v, xc = y[:nv], y[nv : 2 * nv], y[2 * nv :]
+        q = theta if euclid else cfg(theta)
+        tau, dxc = ctrl.cont_step(t, xc, q, v, ref_at(t))
+        if lim is not None:
+            tau = np.clip(tau, -lim, lim)
+        a = fd(q, v, tau + dist(t, q, v))
+        if not math.isfinite(float(a.sum()) + float(tau.sum())):
+            raise _Stop(t, y.copy(), "the state or the torque became non-finite (NaN or inf)")
+        if progress and calls[0] % 2000 == 0:
+            bar.set(int(100 * (t - t0) / duration))
+        return np.concatenate([v, a, dxc])
+
+    return rhs, calls
+
+
+def batched_rhs(run: Run, ref_at: Callable[[float], Any], bar: Progress) -> tuple[Any, list[int]]:
+    """The right-hand side at k states at once, y of shape (n, k) (``solve_ivp(vectorized=True)``).
+
+    A finite-difference Jacobian of the paper case asks for 52 states at one time in one call. The
+    controller evaluates them with one pass of its composed law (``cont_step_many``); the nominal
+    model's M0, C0, G0 and a state-dependent disturbance are computed once per distinct (q, v): the
+    columns that perturb controller states share the base point's. The plant's ABA runs per column.
+    """
+    plant, ctrl, dist, lim, progress = run.plant, run.ctrl, run.dist, run.lim, run.progress
+    nv, euclid, cfg, fd = plant.nv, plant.is_euclidean, plant.configuration, plant.forward_dynamics_unchecked
+    t0, duration = run.t0, run.duration
+    from fnftsm.control._continuous import unique_rows
+
+    calls = [0, 0]
+    single, _ = single_rhs(run, ref_at, bar)
+
+    def rhs(t: float, y: FloatArray) -> FloatArray:
+        if y.shape[1] == 1:  # the solver's own steps: one state, the reference form is the cheapest
+            calls[0] += 1
+            calls[1] += 1
+            return single(t, y[:, 0])[:, None]
+        Y = np.ascontiguousarray(y.T)  # (k, n): one state per row
+        k, n = Y.shape
+        before = calls[0]
+        calls[0] += k
+        calls[1] += 1
+        theta, v, xc = Y[:, :nv], Y[:, nv : 2 * nv], Y[:, 2 * nv :]
+        q = theta if euclid else np.array([cfg(row) for row in theta])
+        tau, dxc = ctrl.cont_step_many(t, xc, q, v, ref_at(t))
+        if lim is not None:
+            tau = np.clip(tau, -lim, lim)
+        if dist.time_only:
+            tau_in = tau + dist(t, q[0], v[0])
+        else:
+            first, inv = unique_rows(q, v)
+            tau_in = tau + np.array([dist(t, q[j], v[j]) for j in first])[inv]
+        out = np.empty((k, n))
+        out[:, :nv] = v
+        for j in range(k):
+            out[j, nv : 2 * nv] = fd(q[j], v[j], tau_in[j])
+        out[:, 2 * nv :] = dxc
+        if not math.isfinite(float(out[:, nv : 2 * nv].sum()) + float(tau.sum())):
+            bad = ~(np.isfinite(out[:, nv : 2 * nv]).all(axis=1) & np.isfinite(tau).all(axis=1))
+            j = int(np.argmax(bad))
+            raise _Stop(t, Y[j].copy(), "the state or the torque became non-finite (NaN or inf)")
+        if progress and calls[0] // 2000 > before // 2000:
+            bar.set(int(100 * (t - t0) / duration))
+        return out.T
+
+    return rhs, calls
+
+
+def log_single(run: Run, T: FloatArray, Y: FloatArray, ref_at: Callable[[float], Any]) -> dict[str, Any]:
+    """The logged signals, re-running ``cont_step`` at each sample (the reference form)."""
+    plant, ctrl, dist = run.plant, run.ctrl, run.dist
+    nv, nq, euclid, cfg = plant.nv, plant.nq, plant.is_euclidean, plant.configuration
+    m = T.size
+    out: dict[str, Any] = {key: np.zeros((m, nq if key in ("q", "q_ref") else nv)) for key in _LOG_KEYS[:-1]}
+    extra: dict[str, FloatArray] = {}
+    for k in range(m):
+        theta, v, xc = Y[k, :nv], Y[k, nv : 2 * nv], Y[k, 2 * nv :]
+        q = theta.copy() if euclid else cfg(theta)
+        ref = ref_at(T[k])
+        tau, _ = ctrl.cont_step(T[k], xc, q, v, ref)
+        sig = ctrl.signals
+        out["tau_cmd"][k] = sig.get("tau_cmd", tau)
+        out["q"][k], out["tau"][k], out["q_ref"][k], out["v_ref"][k], out["a_ref"][k] = q, tau, ref[0], ref[1], ref[2]
+        out["e"][k] = plant.difference_unchecked(q, ref[0])
+        out["tau_dist"][k] = dist(T[k], q, v)
+        out["tau_hat"][k] = sig.get("tau_hat", 0.0)
+        out["s"][k] = sig.get("s", 0.0)
+        for key in _EXTRA_SIGNALS:
+            if key in sig:
+                extra.setdefault(key, np.zeros((m, nv)))[k] = sig[key]
+    out["extra"] = extra
+    return out
+
+
+def log_batched(run: Run, T: FloatArray, Y: FloatArray, ref_at: Callable[[float], Any]) -> dict[str, Any]:
+    """The logged signals in one pass over all samples (``cont_step_many``, ``evaluate_many``)."""
+    plant, ctrl, dist, reference = run.plant, run.ctrl, run.dist, run.reference
+    nv, euclid, cfg = plant.nv, plant.is_euclidean, plant.configuration
+    m = T.size
+    if m == 0:
+        return log_single(run, T, Y, ref_at)
+    theta, V, X = Y[:, :nv], Y[:, nv : 2 * nv], Y[:, 2 * nv :]
+    Q = theta.copy() if euclid else np.array([cfg(row) for row in theta])
+    QR, VR, AR = reference.evaluate_many(T)
+    if not euclid:
+        QR = np.array([cfg(row) for row in QR])
+    tau, _ = ctrl.cont_step_many(T, np.ascontiguousarray(X), Q, V, (QR, VR, AR))
+    sig = ctrl.signals
+    zero = np.zeros((m, nv))
+    if euclid:
+        E = QR - Q
+    else:
+        E = np.array([plant.difference_unchecked(Q[k], QR[k]) for k in range(m)])
+    if dist.time_only:
+        TD = np.asarray(dist.evaluate_many(T), dtype=np.float64)
+    else:
+        TD = np.array([dist(float(T[k]), Q[k], V[k]) for k in range(m)])
+    return {
+        "q": Q,
+        "tau": tau,
+        "tau_cmd": np.asarray(sig.get("tau_cmd", tau)),
+        "q_ref": QR,
+        "v_ref": VR,
+        "a_ref": AR,
+        "e": E,
+        "tau_dist": TD,
+        "tau_hat": np.broadcast_to(sig.get("tau_hat", zero), (m, nv)).copy(),
+        "s": np.broadcast_to(sig.get("s", zero), (m, nv)).copy(),
+        "extra": {key: np.asarray(sig[key]) for key in _EXTRA_SIGNALS if key in sig},
+    }

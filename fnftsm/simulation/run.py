@@ -1,0 +1,111 @@
+"""What both simulation modes share: the validated run, its torque limit, disturbance and metadata."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fnftsm._validation import per_joint
+from fnftsm.control.controller import Controller
+from fnftsm.disturbance import Disturbance, FunctionDisturbance, NoDisturbance
+from fnftsm.dynamics import RobotModel
+from fnftsm.errors import ParameterError
+from fnftsm.reference import Reference
+from fnftsm.result import package_versions
+
+__all__ = ["Run", "as_disturbance", "run_metadata", "torque_limit_of"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Run:
+    """What both simulation modes share (validated by :func:`fnftsm.simulate`)."""
+
+    plant: RobotModel
+    ctrl: Controller
+    reference: Reference
+    duration: float
+    t0: float
+    q0: FloatArray
+    v0: FloatArray
+    dist: Disturbance
+    lim: FloatArray | None
+    max_speed: float
+    progress: bool
+    meta: dict[str, Any]
+
+
+def torque_limit_of(torque_limit: Any, plant: RobotModel) -> FloatArray | None:
+    """The actuators' limit [N m] per joint of ``torque_limit`` (None, ``"urdf"`` or values), or None."""
+    if torque_limit is None:
+        return None
+    if isinstance(torque_limit, str):
+        if torque_limit != "urdf":
+            raise ParameterError(f"torque_limit = {torque_limit!r}: use None, 'urdf' or a value [N m] per joint")
+        lim = plant.effort_limit
+        if np.any(lim <= 0):
+            raise ParameterError(
+                f"torque_limit='urdf' but the URDF's effort limits are {lim.tolist()}; give explicit limits [N m]"
+            )
+        return lim
+    return per_joint("torque_limit", torque_limit, plant.nv, positive=True)
+
+
+def as_disturbance(
+    disturbance: Disturbance | Callable[[float, FloatArray, FloatArray], ArrayLike] | None, nv: int
+) -> Disturbance:
+    """``disturbance`` as a :class:`~fnftsm.disturbance.Disturbance` (None: none; a function: wrapped)."""
+    if disturbance is None:
+        return NoDisturbance(nv)
+    if isinstance(disturbance, Disturbance):
+        return disturbance
+    return FunctionDisturbance(disturbance, nv=nv)
+
+
+_VERSIONS: dict[str, str | None] = {}
+
+
+def _versions() -> dict[str, str | None]:
+    # installed-package metadata costs ~4 ms to read: once per process
+    if not _VERSIONS:
+        _VERSIONS.update(package_versions())
+    return dict(_VERSIONS)
+
+
+def run_metadata(
+    plant: RobotModel,
+    controller: Controller,
+    reference: Reference,
+    dist: Disturbance,
+    mode: str,
+    duration: float,
+    t0: float,
+    q_init: FloatArray,
+    v_init: FloatArray,
+    lim: FloatArray | None,
+) -> dict[str, Any]:
+    """The metadata every run records (the mode's own entries are added by the mode)."""
+    return {
+        "robot": plant.name,
+        "robot_spec": controller.robot.spec,
+        "plant_spec": plant.spec,
+        "plant_perturbation": plant.perturbation,
+        "controller": controller.name,
+        "controller_params": controller.params(),
+        "reference": reference.to_dict(),
+        "disturbance": dist.to_dict(),
+        "mode": mode,
+        "duration_s": duration,
+        "t0_s": t0,
+        "q0": q_init.tolist(),
+        "v0": v_init.tolist(),
+        "torque_limit_Nm": None if lim is None else lim.tolist(),
+        "joint_names": plant.joint_names,
+        "versions": _versions(),
+        "status": "complete",
+    }

@@ -1,0 +1,188 @@
+"""``simulate``: one closed-loop run, sampled data (zero-order hold, RK4 plant) or continuous time (solve_ivp).
+
+``simulate`` returns a :class:`~fnftsm.result.Result` and never plots. A run that leaves the
+admissible region raises :class:`~fnftsm.errors.SimulationDiverged` carrying the partial result.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fnftsm._interrupts import STOP
+from fnftsm._validation import as_vector, positive_scalar
+from fnftsm.control.controller import Controller
+from fnftsm.disturbance import Disturbance, MeasurementNoise
+from fnftsm.dynamics import RobotModel
+from fnftsm.errors import FnftsmWarning, ParameterError, ShapeError
+from fnftsm.reference import Reference
+from fnftsm.result import Result
+from fnftsm.simulation.checks import check_run
+from fnftsm.simulation.continuous import simulate_continuous
+from fnftsm.simulation.diagnosis import MAX_SPEED
+from fnftsm.simulation.run import Run, as_disturbance, run_metadata, torque_limit_of
+from fnftsm.simulation.sampled import plant_integrator, simulate_sampled
+
+__all__ = ["simulate"]
+
+FloatArray = NDArray[np.float64]
+
+
+def simulate(
+    plant: RobotModel,
+    controller: Controller,
+    reference: Reference,
+    *,
+    duration: float,
+    q0: ArrayLike | None = None,
+    v0: ArrayLike | None = None,
+    t0: float = 0.0,
+    mode: str = "sampled",
+    dt: float | None = None,
+    substeps: int = 1,
+    integrator: str = "auto",
+    disturbance: Disturbance | Callable[[float, FloatArray, FloatArray], ArrayLike] | None = None,
+    torque_limit: ArrayLike | str | None = None,
+    noise: MeasurementNoise | None = None,
+    delay: int = 0,
+    log_dt: float | None = None,
+    method: str = "BDF",
+    rtol: float = 1e-6,
+    atol: float = 1e-8,
+    max_speed: float = MAX_SPEED,
+    progress: bool = False,
+    metadata: dict[str, Any] | None = None,
+) -> Result:
+    """Simulate ``controller`` on ``plant`` tracking ``reference``.
+
+    Args:
+        plant: the "true" robot (possibly a perturbed copy of the controller's nominal model).
+        controller: a :class:`~fnftsm.control.Controller` on the nominal model.
+        reference: joint-coordinate reference (mapped to configurations for continuous joints).
+        duration: simulated time [s].
+        q0: initial configuration, shape (nq,) (default: the reference at t0).
+        v0: initial velocity, shape (nv,) (default: zero).
+        t0: initial time [s].
+        mode: ``"sampled"`` (controller at period dt, zero-order hold, RK4 plant) or
+            ``"continuous"`` (controller states integrated with the plant by ``solve_ivp``).
+        dt: control period [s] (default: the controller's).
+        substeps: RK4 plant steps per control period (sampled mode).
+        integrator: plant step (sampled mode): ``"rk4"``, ``"rk4_implicit_friction"`` (joint
+            friction by implicit half steps around RK4, stable however stiff the URDF's damping and
+            Coulomb friction are) or ``"auto"`` (the implicit scheme when explicit RK4 would be
+            near its stability limit); see :mod:`fnftsm.dynamics.integrator`. Recorded in the
+            metadata as ``integrator``.
+        disturbance: ``tau_d(t, q, v)`` added to the applied torque (paper eq. 8), or None.
+        torque_limit: None, ``"urdf"`` (the plant's effort limits) or limits [N m] (default: the
+            controller's own limit); the controller is told the same limit (``step_unchecked``)
+            so that its observer sees the applied torque.
+        noise: Gaussian measurement noise on q and v (sampled mode only).
+        delay: measurement delay in whole control periods (sampled mode only).
+        log_dt: logging period [s] (continuous mode; default 1e-3 s).
+        method: ``solve_ivp`` method (continuous mode). Default BDF: the Oustaloup filters (poles
+            up to ~1e3 rad/s) and method 1's velocity gain (a w_h^0.9 ~ 3e4 1/s) make the paper
+            case stiff; on it BDF needs ~2e4 right-hand sides per 10 s where RK45 needs ~6e5 and
+            LSODA ~1.3e5, for the same Table 1 numbers (0.3 % apart at rtol 1e-6).
+        rtol: relative tolerance (continuous mode).
+        atol: absolute tolerance (continuous mode).
+        max_speed: divergence bound on |v| [rad/s].
+        progress: show progress (tqdm when installed).
+        metadata: extra metadata merged into the result's.
+
+    Returns:
+        The :class:`Result`, time-major, one row per control period (sampled) or per ``log_dt``.
+
+    Raises:
+        SimulationDiverged: non-finite values, |v| > max_speed or |coordinate| > 1e3; its
+            ``result`` holds the run up to that time.
+        SimulationInterrupted: KeyboardInterrupt (SIGINT) during a sampled run: it stops at the
+            current step; ``result`` holds the completed periods (metadata status "interrupted").
+    """
+    if not isinstance(plant, RobotModel):
+        raise ParameterError(f"plant must be a fnftsm.RobotModel, got {type(plant)!r}")
+    # time grids and the memory estimate, before anything is allocated
+    check_run(
+        plant=plant, controller=controller, disturbance=disturbance, duration=duration, mode=mode, dt=dt,
+        substeps=substeps, delay=delay, log_dt=log_dt, rtol=rtol, atol=atol, max_speed=max_speed, t0=t0,
+        reference=reference, q0=q0,
+    )  # fmt: skip
+    if plant.nv != controller.nv or plant.nq != controller.robot.nq:
+        raise ParameterError(
+            f"plant has nq={plant.nq}, nv={plant.nv} but the controller's model has nq={controller.robot.nq}, "
+            f"nv={controller.nv}; build both from the same robot"
+        )
+    if reference.nv != plant.nv:
+        raise ParameterError(f"reference has nv={reference.nv} but the robot has nv={plant.nv}")
+    duration = positive_scalar("duration", duration, "[s]")
+    t0 = float(t0)
+    ref0 = reference.evaluate(t0)
+    q_init = plant.configuration(ref0[0]) if q0 is None else as_vector("q0", q0, plant.nq)
+    v_init = np.zeros(plant.nv) if v0 is None else as_vector("v0", v0, plant.nv)
+    dist = as_disturbance(disturbance, plant.nv)
+    d0 = np.asarray(dist(t0, q_init, v_init))
+    if d0.shape != (plant.nv,):
+        raise ShapeError("disturbance(t, q, v)", (plant.nv,), d0.shape, "return one torque [N m] per joint")
+    lim = torque_limit_of(torque_limit, plant)
+    if mode == "sampled" and controller.dt is None:
+        raise ParameterError(
+            f"{controller.name} was built for continuous time (dt=None); build it with its control period "
+            "(e.g. method1(robot, 1e-3)) for sampled-data simulation"
+        )
+    if mode == "continuous" and controller.dt is not None:
+        warnings.warn(
+            f"{controller.name} was built for sampled data at dt = {controller.dt:g} s; continuous mode integrates "
+            "its continuous-time form with the operators chosen for that period (e.g. its Oustaloup band); build it "
+            "with dt=None for the continuous-time defaults",
+            FnftsmWarning,
+            stacklevel=2,
+        )
+    # The limit the actuators apply in this run (given here, else the controller's own); the controller
+    # saturates to it too (passed to step_unchecked) so that its observer sees the applied torque.
+    if lim is None:
+        lim = controller.torque_limit
+    previous_limit = controller.torque_limit
+    try:
+        meta = run_metadata(plant, controller, reference, dist, mode, duration, t0, q_init, v_init, lim)
+        run = Run(plant, controller, reference, duration, t0, q_init, v_init, dist, lim, max_speed, progress, meta)
+        if mode == "sampled":
+            h = controller.dt if dt is None else positive_scalar("dt", dt, "[s]")
+            if h is None:
+                raise ParameterError(
+                    "sampled-data simulation needs a control period: pass dt= or build the controller with dt"
+                )
+            if controller.dt is not None and abs(h - controller.dt) > 1e-15 * h:
+                raise ParameterError(
+                    f"dt = {h!r} differs from the controller's period {controller.dt!r}; the controller's operators "
+                    "are built for its own period: rebuild it with this dt"
+                )
+            if int(substeps) != substeps or substeps < 1:
+                raise ParameterError(f"substeps = {substeps!r} must be a positive integer")
+            if int(delay) != delay or delay < 0:
+                raise ParameterError(f"delay = {delay!r} must be a non-negative integer number of control periods")
+            plant_step = plant_integrator(run, h, int(substeps), integrator)
+            meta.update(
+                dt_s=h,
+                substeps=int(substeps),
+                delay_samples=int(delay),
+                noise=None if noise is None else noise.to_dict(),
+                **plant_step.metadata(),
+                **(metadata or {}),
+            )
+            STOP.install()  # SIGINT/SIGTERM stop the loop at the current step (restored below)
+            return simulate_sampled(run, h, int(substeps), noise, int(delay), plant_step)
+        if mode == "continuous":
+            if noise is not None or delay:
+                raise ParameterError("noise and delay are sampled-data effects; use mode='sampled' for them")
+            ld = 1e-3 if log_dt is None else positive_scalar("log_dt", log_dt, "[s]")
+            controller.torque_limit = lim  # continuous time saturates to the controller's own limit
+            meta.update(log_dt_s=ld, integrator=method, rtol=rtol, atol=atol, **(metadata or {}))
+            STOP.install()  # SIGINT/SIGTERM end the integration at the current step (restored below)
+            return simulate_continuous(run, ld, method, rtol, atol)
+        raise ParameterError(f"mode = {mode!r} must be 'sampled' or 'continuous'")
+    finally:
+        STOP.restore()
+        controller.torque_limit = previous_limit
