@@ -130,7 +130,9 @@ def test_cycle_finder_finds_a_cycle_through_a_function_local_import(tmp_path: Pa
     (pkg / "__init__.py").write_text("")
     (pkg / "a.py").write_text("def f():\n    from fnftsm.sub import b\n")
     (pkg / "sub" / "__init__.py").write_text("")
-    (pkg / "sub" / "b.py").write_text("from typing import TYPE_CHECKING\nimport fnftsm.a\nif TYPE_CHECKING:\n    pass\n")
+    (pkg / "sub" / "b.py").write_text(
+        "from typing import TYPE_CHECKING\nimport fnftsm.a\nif TYPE_CHECKING:  # never runs\n    import fnftsm\n"
+    )
     modules = {
         "fnftsm": pkg / "__init__.py",
         "fnftsm.a": pkg / "a.py",
