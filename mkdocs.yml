@@ -43,6 +43,7 @@ nav:
   - Studies: studies.md
   - Tune a controller for your robot: tuning.md
   - Compare fairly: compare.md
+  - Task space: task_space.md
   - Command line: cli.md
   - API reference:
       - Dynamics: api/dynamics.md
@@ -51,6 +52,7 @@ nav:
       - Simulation, results, metrics: api/simulation.md
       - Replay: api/replay.md
       - Studies: api/studies.md
+      - Task space: api/task.md
       - Tuning, scenarios, registry: api/tuning.md
       - Errors: api/errors.md
   - Developer guide: develop.md

@@ -440,3 +440,30 @@ class ModelTooLargeError(FnftsmError, MemoryError):
 
 class TimeGridWarning(FnftsmWarning):
     """A time grid (control period, logging period) does something the caller may not expect."""
+
+
+class UnreachablePathError(FnftsmError, ValueError):
+    """A tool path the joint reference cannot follow: refused before the run.
+
+    Raised by the task-space IK (:mod:`fnftsm.task.ik`) when the path leaves the workspace or needs
+    more than the joint position or velocity limits allow.
+
+    Attributes:
+        time: the first time the IK misses the path [s].
+        position: the target position there [m], (x, y, z).
+        distance_mm: the position missed [mm].
+        angle_deg: the orientation missed [deg] (0 when orientation is not tracked).
+        reason: what stops the IK (a joint at a limit, or the workspace's edge).
+    """
+
+    def __init__(self, time: float, position: Any, distance_mm: float, angle_deg: float, reason: str, fix: str) -> None:
+        self.time = float(time)
+        self.position = [float(x) for x in position]
+        self.distance_mm = float(distance_mm)
+        self.angle_deg = float(angle_deg)
+        self.reason = reason
+        xyz = ", ".join(f"{x:.4g}" for x in self.position)
+        super().__init__(
+            f"the tool path is unreachable at t = {self.time:.4g} s: the target ({xyz}) m is missed by "
+            f"{self.distance_mm:.3g} mm and {self.angle_deg:.3g} deg ({reason}); nothing was run. {fix}"
+        )

@@ -342,6 +342,29 @@ class RobotModel:
         pin.framesForwardKinematics(self._model, self._data, self._q(q))
         return np.array(self._data.oMf[fid].translation, dtype=float)
 
+    def frame_placements(self, qs: ArrayLike, frame: str) -> tuple[FloatArray, FloatArray]:
+        """World positions [m] (N, 3) and rotation matrices (N, 3, 3) of a frame at configurations (N, nq)."""
+        fid = self.frame_id(frame)
+        qq = np.asarray(qs, dtype=np.float64)
+        if qq.ndim != 2 or qq.shape[1] != self.nq:
+            raise ParameterError(f"qs has shape {qq.shape}; pass configurations of shape (N, nq = {self.nq})")
+        pos = np.empty((qq.shape[0], 3))
+        rot = np.empty((qq.shape[0], 3, 3))
+        for k in range(qq.shape[0]):
+            pin.framesForwardKinematics(self._model, self._data, qq[k])
+            placement = self._data.oMf[fid]
+            pos[k] = placement.translation
+            rot[k] = placement.rotation
+        return pos, rot
+
+    def frame_jacobian(self, q: ArrayLike, frame: str) -> FloatArray:
+        """Frame Jacobian in the world-aligned frame at the frame's origin (linear rows first), shape (6, nv)."""
+        fid = self.frame_id(frame)
+        qq = self._q(q)
+        pin.computeJointJacobians(self._model, self._data, qq)
+        pin.updateFramePlacements(self._model, self._data)
+        return np.array(pin.getFrameJacobian(self._model, self._data, fid, pin.LOCAL_WORLD_ALIGNED))
+
     def frame_id(self, frame: str) -> int:
         """Pinocchio index of a frame, with a clear error listing the frames when unknown."""
         if not self._model.existFrame(frame):
