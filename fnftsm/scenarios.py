@@ -102,6 +102,9 @@ class Scenario:
         duration: simulated time [s].
         metric_t0: start of the metrics window [s] (RMSE after it).
         robots: the robots the scenario applies to (None: any).
+        path: a tool path (``"circle:radius=0.1,period=4,plane=xy"``, a file, or a description) that
+            replaces the joint reference by its IK (:mod:`fnftsm.task`), or None.
+        frame: the tool frame of ``path`` (default: the robot's last frame).
     """
 
     name: str
@@ -122,6 +125,8 @@ class Scenario:
     metric_t0: float = 2.0
     robots: tuple[str, ...] | None = None
     options: dict[str, Any] = field(default_factory=dict)
+    path: str | dict[str, Any] | None = None
+    frame: str | None = None
 
     def __post_init__(self) -> None:
         if self.reference not in _REFERENCES:
@@ -202,6 +207,9 @@ class Scenario:
             "options": dict(self.options),
             "label": f"{self.name}:{robot}:{controller}",
         }
+        if self.path is not None:
+            common["path"] = self.path
+            common["frame"] = self.frame
         if self.reference == "paper":
             from fnftsm.paper import paper_case
 

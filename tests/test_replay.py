@@ -320,14 +320,15 @@ def test_several_robots_share_one_replay_side_by_side(
     np.testing.assert_allclose(offsets, [[-spacing / 2, 0, 0], [spacing / 2, 0, 0]], atol=1e-12)
     np.testing.assert_allclose(info["duration"], 1.5)  # the longer run sets the clock
     assert [r["color"] for r in info["results"]] == ["#ff0000", "#0080ff"]
-    assert info["results"][0]["reference"] == "ghost-collision"  # UR5 DAE visuals ignore colours
+    # A recording draws the ghost from the robot's own (DAE) visual meshes, cloned and recoloured in the page.
+    assert info["results"][0]["reference"] == "ghost-visual"
 
 
 def test_kinova_with_continuous_joints_records(tmp_path: Path, kinova: fnftsm.RobotModel) -> None:
-    """A Kinova run (nq = 9, nv = 6) records; its DAE collision meshes become a coloured ghost."""
+    """A Kinova run (nq = 9, nv = 6) records; its visual meshes, cloned and recoloured, are the ghost."""
     out = record_replay(analytic_run(kinova, duration=0.5), tmp_path / "kinova.html", fps=20)
     (entry,) = recorded_info(out)["results"]
-    assert entry["geometry"] == "visual" and entry["reference"] == "ghost-collision"
+    assert entry["geometry"] == "visual" and entry["reference"] == "ghost-visual"
 
 
 def test_markers_style_and_no_reference(tmp_path: Path, two_link_run: Result) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from fnftsm.cli.tune import add_study_options, interrupted, tuner_args, write_report
+from fnftsm.cli.tune import add_study_options, interrupted, study_scenario, tuner_args, write_report
 
 __all__ = ["add_compare_arguments", "run_compare"]
 
@@ -42,7 +42,7 @@ def run_compare(args: argparse.Namespace) -> int:
                 args.trials,
                 args.out,
                 ev,
-                scenario=args.scenario,
+                scenario=study_scenario(args),
                 heldout=args.heldout,
                 storage=args.storage,
                 progress=args.progress,

@@ -83,6 +83,20 @@ def add_simulate_arguments(parser: argparse.ArgumentParser) -> argparse.Argument
         help="paper: q1 = cos(pi t), q2 = sin(pi t) (two joints); sinusoid: per-joint sinusoids about "
         "the home posture; hold: stay at home; auto: paper for two_link, else sinusoid",
     )
+    parser.add_argument(
+        "--path",
+        default=None,
+        metavar="SPEC|FILE",
+        help="make the tool follow a Cartesian path instead (its IK on the nominal model is the reference): "
+        "circle:radius=0.1,period=4,plane=xy (also center=x/y/z, sweep=RAD for an arc), "
+        "lissajous:amplitude=0.1/0.05,frequency=0.25/0.5, line:offset=0.1/0/0,duration=2, or a .csv/.json "
+        "file of t,x,y,z[,qx,qy,qz,qw]; a path without a centre starts at the tool's home position; the "
+        "torque limit then defaults to the URDF's effort limits",
+    )
+    parser.add_argument("--frame", default=None, help="tool frame of --path (default: the robot's last frame)")
+    parser.add_argument(
+        "--ik-dt", type=float, default=None, help="IK period of --path [s] (default: the control period, or 1e-3)"
+    )
     parser.add_argument("--amplitude", type=float, default=0.3, help="sinusoid amplitude [rad] (default 0.3)")
     parser.add_argument("--frequency", type=float, default=0.25, help="sinusoid frequency [Hz] (default 0.25)")
     parser.add_argument(
@@ -141,6 +155,27 @@ def _reference(args: argparse.Namespace, robot: Any) -> tuple[Any, Any]:
     """The reference and, for the paper's reference, the paper's case (:func:`fnftsm.paper.paper_case`), else None."""
     from fnftsm.reference import ConstantReference, SinusoidReference
 
+    if getattr(args, "path", None) is not None:
+        from fnftsm.task import IKOptions, solve_path
+        from fnftsm.task.spec import parse_path
+
+        home = None if args.q0 is None else robot.coordinates(robot.configuration(args.q0))
+        ref = solve_path(
+            robot,
+            parse_path(args.path),
+            duration=args.duration,
+            frame=args.frame,
+            options=IKOptions(dt=args.ik_dt),
+            home=home,
+            control_dt=args.dt if args.mode == "sampled" else None,
+        )
+        return ref, None
+    if getattr(args, "frame", None) is not None:
+        from fnftsm.errors import ParameterError
+
+        raise ParameterError(
+            f"--frame {args.frame} is the tool frame of a path: pass --path too (e.g. circle:radius=0.1,period=4)"
+        )
     kind = args.reference
     if kind == "auto":
         kind = "paper" if robot.nv == 2 and robot.name == "two_link" else "sinusoid"
@@ -160,6 +195,14 @@ def _reference(args: argparse.Namespace, robot: Any) -> tuple[Any, Any]:
     if kind == "hold":
         return ConstantReference(home), None
     return SinusoidReference(home, args.amplitude, args.frequency), None
+
+
+def _torque_limit_of(args: argparse.Namespace, robot: Any) -> Any:
+    """--torque-limit; for a tool path on a robot whose URDF gives effort limits, those by default (physical)."""
+    if args.torque_limit is not None or args.path is None:
+        return args.torque_limit
+    limits = robot.effort_limit
+    return "urdf" if limits.size and np.all(np.isfinite(limits) & (limits > 0)) else None
 
 
 def _controller(args: argparse.Namespace, robot: Any) -> Any:
@@ -237,7 +280,7 @@ def run_simulate(args: argparse.Namespace) -> int:
                 v0=v0,
                 mode=args.mode,
                 disturbance=dist,
-                torque_limit=args.torque_limit,
+                torque_limit=_torque_limit_of(args, robot),
                 noise=noise,
                 progress=args.progress,
             )
@@ -264,6 +307,10 @@ def run_simulate(args: argparse.Namespace) -> int:
         summary["warnings"] = result.metadata["warnings"]
     if len(result) >= 2:
         summary.update(metrics.summary(result, t0=min(2.0, float(result.t[-1]))))
+        if args.path is not None:  # the tool's error through the true plant's forward kinematics [mm]
+            from fnftsm.task.metrics import task_summary
+
+            summary.update(task_summary(result, plant, t0=min(2.0, float(result.t[-1]))))
     with atomic_group(out) as group:  # the run and its metrics replace the earlier pair together
         with group.open(run_name) as fh:
             result.save(fh)
@@ -276,7 +323,13 @@ def run_simulate(args: argparse.Namespace) -> int:
         )
         return status
     print(
-        json.dumps({k: v for k, v in summary.items() if k in {"status", "first_reach_s"} or k.startswith("rmse_after")})
+        json.dumps(
+            {
+                k: v
+                for k, v in summary.items()
+                if k in {"status", "first_reach_s"} or k.startswith(("rmse_after", "task_rmse", "task_max_after"))
+            }
+        )
     )
     print(f"wrote {out / 'metrics.json'} and {out / 'run.npz'}" + (" (replacing the earlier run)" if replaced else ""))
     if args.replay is not None:

@@ -41,6 +41,14 @@ def add_study_options(parser: argparse.ArgumentParser) -> None:
         help=f"built-in scenario ({', '.join(SCENARIOS)}) or a .toml/.json file of scenario fields (default realistic)",
     )
     parser.add_argument(
+        "--path",
+        default=None,
+        metavar="SPEC|FILE",
+        help="the tool follows this Cartesian path (as simulate --path, e.g. circle:radius=0.1,period=4,plane=xy) "
+        "instead of the scenario's joint reference; then --objective task_rmse tunes for the tool's error in mm",
+    )
+    parser.add_argument("--frame", default=None, help="tool frame of --path (default: the robot's last frame)")
+    parser.add_argument(
         "--objective",
         default="rmse",
         help=f"objective(s) to minimise: one of {', '.join(OBJECTIVES)}; 'rmse,chattering' for a Pareto front; "
@@ -129,6 +137,23 @@ def narrowed_space(space: Any, items: list[str]) -> Any:
     return space.narrowed(**bounds)
 
 
+def study_scenario(args: argparse.Namespace) -> Any:
+    """The scenario, with --path/--frame in place of its joint reference when given."""
+    from dataclasses import replace
+
+    from fnftsm.errors import ParameterError
+    from fnftsm.scenarios import get_scenario
+
+    scenario = get_scenario(args.scenario)
+    if args.path is None:
+        if args.frame is not None:
+            raise ParameterError(f"--frame {args.frame} is the tool frame of a path: pass --path too")
+        return scenario
+    from fnftsm.task.spec import path_description
+
+    return replace(scenario, path=path_description(args.path), frame=args.frame)
+
+
 def tuner_args(args: argparse.Namespace) -> dict[str, Any]:
     return {
         "objective": args.objective,
@@ -173,7 +198,7 @@ def run_tune(args: argparse.Namespace) -> int:
     tuner = Tuner(
         args.robot,
         args.method,
-        args.scenario,
+        study_scenario(args),
         space=space,
         storage=storage_url(args.storage, args.out),
         study_name=args.study_name,
@@ -190,6 +215,7 @@ def run_tune(args: argparse.Namespace) -> int:
         print(
             f"held out, {gains} gains: RMSE median {s['rmse_median_rad']} rad (p95 {s['rmse_p95_rad']}), chattering "
             f"{s['chattering_median']} N m/s, diverged {s['diverged']}/{s['n']}"
+            + (f", tool RMSE median {s['task_rmse_median_mm']} mm" if s.get("task_rmse_median_mm") is not None else "")
         )
     print(f"wrote {args.out / 'best.json'}, {args.out / 'trials.csv'} and figures")
     write_report(args.out)

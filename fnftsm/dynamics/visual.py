@@ -14,6 +14,7 @@ load it. Nothing here talks to a Meshcat server by itself: the functions write i
 from __future__ import annotations
 
 import importlib
+import os
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -248,10 +249,23 @@ def load_geometry(
     viz.viewerVisualGroupName = root
     rgba = None if color is None else [*map(float, color[:3]), float(opacity)]
     out = GeometryLoad()
+    # A recording window draws each mesh once per page and clones it elsewhere (fnftsm.replay.recorder).
+    shared: dict[Any, tuple[str, str]] | None = getattr(counter.inner, "shared_meshes", None)
     for index, obj in enumerate(geometry_model.geometryObjects):
         path = f"{root}/{obj.name}"
+        key = _mesh_key(obj)
+        if shared is not None and key is not None and key in shared:
+            source, how = shared[key]
+            counter.inner.clone_object(source, viewer[path].path.lower(), rgba)
+            out.paths.append(path)
+            out.indices.append(index)
+            out.static.append(int(obj.parentJoint) == 0)
+            out.baked_scale.append(how == "triangles")
+            continue
         # With a colour, a DAE mesh would keep its own materials: draw its triangles instead.
         attempts = ["triangles"] if rgba is not None and not is_colourable(obj) else ["pinocchio"]
+        if attempts == ["pinocchio"] and _triangles_smaller(obj):
+            attempts = ["triangles", "pinocchio"]  # a large DAE/STL text: its triangles in binary are smaller
         if _has_triangles(obj) and "triangles" not in attempts:
             # Pinocchio warns and skips what it cannot load (a mesh file missing or unreadable
             # now); the triangles it loaded with the model are the fallback.
@@ -283,7 +297,27 @@ def load_geometry(
         out.indices.append(index)
         out.static.append(int(obj.parentJoint) == 0)
         out.baked_scale.append(drawn == "triangles")
+        if shared is not None and key is not None:
+            shared[key] = (viewer[path].path.lower(), drawn)
     return out
+
+
+def _mesh_key(obj: Any) -> Any:
+    """What identifies a mesh across geometry objects and robots: its file and scale (None for primitives)."""
+    if not obj.meshPath:
+        return None
+    return (str(obj.meshPath), tuple(np.round(np.asarray(obj.meshScale, dtype=float), 12).tolist()))
+
+
+def _triangles_smaller(obj: Any) -> bool:
+    """Whether the mesh's triangles (float32 vertices, uint32 faces) take fewer bytes than its file."""
+    if not obj.meshPath or not _has_triangles(obj):
+        return False
+    try:
+        size = os.path.getsize(obj.meshPath)
+    except OSError:
+        return False
+    return 12 * (int(obj.geometry.num_vertices) + int(obj.geometry.num_tris)) < size
 
 
 class _CountingWindow:

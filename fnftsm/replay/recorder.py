@@ -89,6 +89,27 @@ class RecordingWindow:
         self.camera_target: list[float] | None = None
         self.web_url = None
         self.zmq_url = None
+        #: Meshes drawn once per page: mesh key -> (scene path, how it was drawn); see :meth:`clone_object`.
+        self.shared_meshes: dict[Any, tuple[str, str]] = {}
+        self._clones: dict[str, tuple[list[str], list[str], list[float] | None]] = {}
+
+    def clone_object(self, source: str, target: str, rgba: Sequence[float] | None = None) -> None:
+        """Draw at ``target`` a copy of the object already drawn at ``source``, sharing its mesh in the page.
+
+        The page sends the mesh once; its script clones the three.js object (geometry shared), with its
+        own materials replaced by ``rgba`` (r, g, b, opacity in [0, 1]) when given. A live Meshcat
+        server has no such command: :func:`fnftsm.dynamics.visual.load_geometry` uses it only where the
+        window offers it.
+        """
+        src = [p for p in source.split("/") if p]
+        dst = [p for p in target.split("/") if p]
+        self.sent += 1
+        from meshcat.servers.tree import find_node
+
+        node = find_node(self.tree, dst)
+        node.object = None
+        node.properties = []
+        self._clones["/".join(dst)] = (src, dst, None if rgba is None else [float(c) for c in rgba])
 
     # ----------------------------------------------------------- the window protocol
     def send(self, command: Any) -> None:
@@ -105,6 +126,7 @@ class RecordingWindow:
             node = find_node(self.tree, path)
             node.object = packed
             node.properties = []
+            self._clones.pop("/".join(path), None)
         elif kind == "set_transform":
             find_node(self.tree, path).transform = packed
         elif kind == "set_property":
@@ -117,6 +139,11 @@ class RecordingWindow:
                 parent.pop(path[-1], None)
             else:
                 self.tree = self._scene_tree()
+            prefix = "/".join(path)
+            self._clones = {k: v for k, v in self._clones.items() if prefix and not (k + "/").startswith(prefix + "/")}
+            self.shared_meshes = {
+                k: v for k, v in self.shared_meshes.items() if prefix and not v[0].strip("/").startswith(prefix)
+            }
         else:
             raise FnftsmError(f"the recorder cannot record meshcat command {kind!r}")
 
@@ -157,7 +184,12 @@ class RecordingWindow:
             if node.animation is not None:
                 animations.append(node.animation)
         # Animations last: their targets then exist with their final objects.
-        return out + animations
+        return out + self._clone_entries() + animations
+
+    def _clone_entries(self) -> list[bytes]:
+        import json
+
+        return [json.dumps({"clone": [s, d], "rgba": c}).encode() for s, d, c in self._clones.values()]
 
     def payload_bytes(self) -> int:
         """Size of the recorded commands once base64-encoded in the page [bytes]."""
@@ -166,7 +198,10 @@ class RecordingWindow:
     def render(self) -> str:
         """The HTML page: meshcat's viewer inlined, then the commands, the legend and the info."""
         js = viewer_js_path().read_text(encoding="utf-8")
-        commands = ",\n".join(f'"{base64.b64encode(c).decode("ascii")}"' for c in self._commands())
+        commands = ",\n".join(
+            c.decode() if c.startswith(b'{"clone"') else f'"{base64.b64encode(c).decode("ascii")}"'
+            for c in self._commands()
+        )
         legend = "".join(
             f'<div class="row"><span class="swatch" style="background:{html.escape(color)}"></span>'
             f'<b>{html.escape(label)}</b> <span class="detail">{html.escape(detail)}</span></div>'
@@ -221,9 +256,21 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
   var commands = [
 {commands}
   ];
+  function clone(c) {{
+    var THREE = MeshCat.THREE;
+    var obj = viewer.scene_tree.find(c.clone[0].concat(["<object>"])).object.clone();
+    if (c.rgba) {{
+      obj.traverse(function (m) {{
+        if (m.isMesh) m.material = new THREE.MeshPhongMaterial({{color: new THREE.Color(c.rgba[0], c.rgba[1],
+          c.rgba[2]), opacity: c.rgba[3], transparent: c.rgba[3] < 1}});
+      }});
+    }}
+    viewer.set_object(c.clone[1], obj);
+  }}
   for (var i = 0; i < commands.length; i++) {{
     try {{
-      viewer.handle_command_bytearray(decode(commands[i]));
+      if (typeof commands[i] === "string") viewer.handle_command_bytearray(decode(commands[i]));
+      else clone(commands[i]);
     }} catch (err) {{
       console.error("fnftsm replay: scene command " + i + " failed:", err);
     }}
@@ -402,4 +449,6 @@ def _legend_detail(robot: str, metadata: dict[str, Any], reference_kind: str) ->
         parts.append("sphere: reference end effector")
     if reference_kind:
         parts.append("line: reference path")
+    if (metadata.get("reference") or {}).get("type") == "TaskReference":
+        parts.append("dark line: target tool path, coloured line: the tool's trace")
     return " · ".join(parts)

@@ -9,6 +9,8 @@ no server) or a live server (:mod:`fnftsm.replay.live`). Scene layout under ``/m
     /meshcat/<key>/reference/<geom> the reference: a translucent ghost following q_ref(t),
                                     or one end-effector marker ("markers" style)
     /meshcat/<key>/trail            the reference end-effector path, as a line
+    /meshcat/<key>/target           a tool-path run's target path (fnftsm.task), as a dark line
+    /meshcat/<key>/tool             the tool's actual trace (forward kinematics of q), in the run's colour
 
 ``<key>`` is derived from the result's label (letters, digits, ``_`` and ``-``), unique in the scene.
 """
@@ -264,6 +266,7 @@ class ReplayScene:
                 track, e.reference_kind = self._load_reference(vis, e)
                 e.tracks.append(track)
                 self._load_trail(vis, e)
+            self._load_task_lines(vis, e)
             for tr in e.tracks:
                 first = resample_configurations(e.robot, e.result.t, getattr(e.result, tr.source), e.result.t[:1])
                 pos, quat = vz.geometry_poses(e.robot, tr.geometry, first)
@@ -312,6 +315,13 @@ class ReplayScene:
             return _track(geom, load, "q_ref"), "marker"
         visual, collision = e.robot.visual_model, e.robot.collision_model
         candidates: list[tuple[str, Any]] = []
+        if (
+            getattr(vis.window, "shared_meshes", None) is not None
+            and visual is not None
+            and len(visual.geometryObjects)
+        ):
+            # A recording clones the robot's own meshes for the ghost (sent once, recoloured in the page).
+            candidates.append(("visual", visual))
         # DAE meshes ignore colours: prefer a model that takes them, else Pinocchio's triangles.
         if visual is not None and len(visual.geometryObjects) and all(map(vz.is_colourable, visual.geometryObjects)):
             candidates.append(("visual", visual))
@@ -342,6 +352,30 @@ class ReplayScene:
             mg.LineBasicMaterial(color=vz._rgb_int(e.color), linewidth=2.0),
         )
         vis[f"{e.key}/trail"].set_object(line)
+
+    def _load_task_lines(self, vis: Any, e: _Entry) -> None:
+        """A tool-path run: its target path (dark line) and the tool's trace through forward kinematics."""
+        from fnftsm.task.metrics import task_path
+
+        found = task_path(e.result)
+        if found is None:
+            return
+        path, frame, _ = found
+        mg = vz.import_meshcat().geometry
+        res = e.result
+        step = max(1, math.ceil(res.n_samples / _MAX_TRAIL_POINTS))
+        index = np.unique(np.r_[np.arange(0, res.n_samples, step), res.n_samples - 1])
+        lines = {
+            "target": (path.positions(res.t[index]), 0x222222),
+            "tool": (vz.frame_positions(e.robot, res.q[index], frame), vz._rgb_int(e.color)),
+        }
+        for name, (points, color) in lines.items():
+            if points.shape[0] >= 2:
+                line = mg.Line(
+                    mg.PointsGeometry(np.ascontiguousarray(points.T, dtype=np.float32)),
+                    mg.LineBasicMaterial(color=color, linewidth=2.0),
+                )
+                vis[f"{e.key}/{name}"].set_object(line)
 
     def _camera(self) -> tuple[FloatArray, FloatArray]:
         """Camera position and target in world coordinates [m], framing every robot from the front (-y)."""

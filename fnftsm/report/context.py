@@ -40,6 +40,7 @@ _SCORE_FIELDS: dict[str, tuple[str, str]] = {
     "effort_rms_median": ("RMS torque, median", "N m"),
     "peak_torque_median": ("peak torque, median", "N m"),
     "saturation_median": ("samples saturated, median", "–"),
+    "task_rmse_median_mm": ("tool RMSE, median", "mm"),
 }
 
 
@@ -173,8 +174,18 @@ def _run_figures(ctx: _Context, series: list[F.Series], tol: float = 0.01) -> st
             F.sliding(ctx.key("sliding"), series),
             F.observer(ctx.key("observer"), series),
             F.phase(ctx.key("phase"), series),
+            *_task_figures(ctx, series),
         ]
     )
+
+
+def _task_figures(ctx: _Context, series: list[F.Series]) -> list[Any]:
+    """Tool error over time and the path from above, for runs that followed a tool path."""
+    if not any((s.result.metadata.get("reference") or {}).get("type") == "TaskReference" for s in series):
+        return []
+    from fnftsm.report import task_figures as T
+
+    return [T.task_error(ctx.key("task_error"), series), T.task_top_view(ctx.key("task_path"), series)]
 
 
 def _note_run(ctx: _Context, where: str, result: Result) -> None:

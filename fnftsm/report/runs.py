@@ -41,6 +41,16 @@ def _metrics_table(metrics: dict[str, Any], names: list[str], source: str) -> st
                 for j, v in enumerate(value)
             ]
         )
+    task = [(k, v) for k, v in metrics.items() if k.startswith(("task_", "ik_residual")) and not isinstance(v, list)]
+    for key, value in task:  # tool-path runs: one value per run, not per joint
+        if key == "task_frame":
+            continue
+        unit = "mm" if key.endswith("_mm") else "deg"
+        label = key.removesuffix("_mm").removesuffix("_deg").replace("_", " ")
+        rows.append(
+            [text(label, "key"), text(unit), num(value, source, json_key([key]), none="–")]
+            + [text("")] * (len(names) - 1)
+        )
     header = [text("metric"), text("unit")] + [Cell(esc(n), cls="num") for n in names]
     tol, t0 = metrics.get("tol_rad"), metrics.get("t0_s")
     cap = f"Metrics of the run (band tol = {fmt(tol)} rad, window t ≥ {fmt(t0)} s), from <code>{esc(source)}</code>."
@@ -65,7 +75,13 @@ def _run_section(ctx: _Context, src: RunSource) -> Section:
 
         t0 = min(2.0, float(r.t[-1]))
         if r.n_samples >= 2:
-            body += _metrics_table(metrics.summary(r, t0=t0), names, f"{src.path} (computed from the run)")
+            computed = metrics.summary(r, t0=t0)
+            if (r.metadata.get("reference") or {}).get("type") == "TaskReference":
+                from fnftsm.dynamics import rebuild_robot
+                from fnftsm.task.metrics import task_summary
+
+                computed.update(task_summary(r, rebuild_robot(r.metadata["robot_spec"], geometry=False), t0))
+            body += _metrics_table(computed, names, f"{src.path} (computed from the run)")
     anchor = ctx.anchor(title)
     children = [
         Section(ctx.anchor(title + " figures"), "Figures", _run_figures(ctx, [F.Series(label, color, r)]), 3),

@@ -122,6 +122,12 @@ class Case:
         metric_tol: error band of the band times in the metrics [rad].
         metric_t0: start of the steady-state window of the metrics [s], 0 <= metric_t0 <= duration.
         label: free text carried into the record.
+        path: a tool path (:func:`fnftsm.task.spec.parse_path`: a specification such as
+            ``"circle:radius=0.1,period=4,plane=xy"``, a file name, a description or a Path), stored as its
+            description; the reference is then its IK on the nominal model (``reference`` is ignored) and
+            the record's metrics gain the task metrics (tool error in mm).
+        frame: the tool frame of ``path`` (default: the robot's last frame).
+        ik: keyword arguments of :class:`fnftsm.task.IKOptions` (e.g. ``{"dt": 5e-4}``).
 
     A Case is frozen; its dict fields are copied at construction (it is not hashable). Derive
     variants with :func:`dataclasses.replace` or :meth:`with_params`.
@@ -146,6 +152,9 @@ class Case:
     metric_tol: float = 0.01
     metric_t0: float = 2.0
     label: str = ""
+    path: dict[str, Any] | None = None
+    frame: str | None = None
+    ik: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         def put(name: str, value: Any) -> None:
@@ -204,6 +213,23 @@ class Case:
             put("torque_limit", jsonable(self.torque_limit))
         if self.gravity is not None and not isinstance(self.gravity, int | float):
             put("gravity", [float(x) for x in self.gravity])
+        if self.path is not None:
+            from fnftsm.task.spec import path_description
+
+            put("path", jsonable(path_description(self.path)))
+        if self.frame is not None and not (isinstance(self.frame, str) and self.frame):
+            raise ParameterError(f"frame = {self.frame!r} must be a frame name (a non-empty string) or None")
+        if not isinstance(self.ik, Mapping):
+            raise ParameterError(f"ik = {self.ik!r} must be a mapping of fnftsm.task.IKOptions arguments")
+        if self.ik:
+            from fnftsm.task import IKOptions
+
+            try:
+                IKOptions(**self.ik)
+            except TypeError:
+                valid = ", ".join(f.name for f in fields(IKOptions))
+                raise ParameterError(f"ik = {dict(self.ik)!r} has unknown option(s); valid: {valid}") from None
+        put("ik", dict(self.ik))
 
     @staticmethod
     def _checked_perturbation(value: Mapping[str, Any]) -> dict[str, Any]:
@@ -259,6 +285,28 @@ class Case:
                 "give one reference coordinate per joint"
             )
         return reference
+
+    def make_task_reference(self, robot: Any) -> Reference:
+        """The joint reference of this case's tool path on ``robot`` (the nominal model), by IK (cached).
+
+        Raises:
+            ParameterError: the case has no path, or an unknown frame.
+            UnreachablePathError: the path cannot be followed within the joint limits.
+        """
+        if self.path is None:
+            raise ParameterError("this case has no tool path; set path=... (e.g. 'circle:radius=0.1,period=4')")
+        from fnftsm.task import IKOptions, path_from_dict, solve_path
+
+        home = None if self.q0 is None else robot.coordinates(self.q0)
+        return solve_path(
+            robot,
+            path_from_dict(self.path),
+            duration=self.duration,
+            frame=self.frame,
+            options=IKOptions(**self.ik),
+            home=home,
+            control_dt=self.dt,
+        )
 
     def make_disturbance(self, nv: int) -> Disturbance | None:
         """The disturbance this case describes on ``nv`` joints, or None."""

@@ -61,7 +61,7 @@ def build_case(case: Case) -> tuple[RobotModel, Controller, Reference, Disturban
     nominal = nominal_robot(case)
     plant = perturb(nominal, **case.perturbation) if case.perturbation else nominal.copy()
     controller = get_controller(case.controller).build(nominal, case.dt, **case.params)  # checks the names
-    reference = case.make_reference(nominal.nv)
+    reference = case.make_task_reference(nominal) if case.path is not None else case.make_reference(nominal.nv)
     disturbance = case.make_disturbance(nominal.nv)
     return plant, controller, reference, disturbance
 
@@ -101,6 +101,10 @@ def run_case(case: Case, *, keep_result: bool = False) -> dict[str, Any]:
             divergence = {"time_s": exc.time, "check": exc.check}
             result = exc.result
         summary = metrics.summary(result, case.metric_tol, case.metric_t0) if divergence is None else None
+        if summary is not None and case.path is not None:
+            from fnftsm.task.metrics import task_summary
+
+            summary.update(task_summary(result, plant, case.metric_t0))
     messages = list(dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught))
     record: dict[str, Any] = {
         "label": case.label,

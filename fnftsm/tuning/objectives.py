@@ -56,6 +56,8 @@ OBJECTIVES: dict[str, Objective] = {
         Objective("effort", "torque_rms_Nm", "N m", 1e6, "RMS applied torque, worst joint"),
         Objective("peak_torque", "torque_peak_Nm", "N m", 1e6, "peak applied torque, worst joint"),
         Objective("saturation", "saturation_fraction", "-", 1.0, "fraction of samples saturated, worst joint"),
+        Objective("task_rmse", "task_rmse_after_{t0}s_mm", "mm", 1e4, "tool position RMSE after t0 (needs a path)"),
+        Objective("task_max", "task_max_after_{t0}s_mm", "mm", 1e4, "largest tool position error after t0 (path)"),
     )
 }
 
@@ -139,7 +141,13 @@ def case_values(record: Mapping[str, Any], names: Sequence[str], t0: float) -> d
     m = record["metrics"]
     out = {}
     for n in names:
-        vals = m[OBJECTIVES[n].key.format(t0=f"{float(t0):g}")]
+        key = OBJECTIVES[n].key.format(t0=f"{float(t0):g}")
+        if key not in m:
+            raise ParameterError(
+                f"objective {n!r} needs the metric {key!r}, which this run does not have"
+                + ("; task objectives need a tool path (--path)" if n.startswith("task_") else "")
+            )
+        vals = m[key] if isinstance(m[key], list) else [m[key]]  # task metrics are one number per run
         finite = [float(v) for v in vals if v is not None and math.isfinite(v)]
         out[n] = max(finite) if len(finite) == len(vals) else OBJECTIVES[n].penalty
     return out

@@ -60,6 +60,7 @@ SCORE_FIELDS = (
     "effort_rms_median",
     "peak_torque_median",
     "saturation_median",
+    "task_rmse_median_mm",
 )
 
 
@@ -97,7 +98,10 @@ def case_summary(record: Mapping[str, Any], t0: float) -> dict[str, Any]:
         "peak_torque": "torque_peak_Nm",
         "saturation": "saturation_fraction",
     }
-    return {k: (None if m is None else _worst(m[key])) for k, key in keys.items()}
+    out = {k: (None if m is None else _worst(m[key])) for k, key in keys.items()}
+    task = None if m is None else m.get(f"task_rmse_after_{tag}s_mm")  # runs that follow a tool path
+    out["task_rmse"] = float(task) if isinstance(task, int | float) and math.isfinite(task) else None
+    return out
 
 
 def heldout_score(records: Sequence[Mapping[str, Any]], t0: float) -> dict[str, Any]:
@@ -122,6 +126,7 @@ def heldout_score(records: Sequence[Mapping[str, Any]], t0: float) -> dict[str, 
         "effort_rms_median": stat("effort_rms", 50),
         "peak_torque_median": stat("peak_torque", 50),
         "saturation_median": stat("saturation", 50),
+        "task_rmse_median_mm": stat("task_rmse", 50),
     }
 
 
