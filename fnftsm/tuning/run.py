@@ -136,14 +136,15 @@ def compare_markdown(table: Mapping[str, Any]) -> str:
         "Held-out cases (seeds never used in tuning); per case the worst joint, then the median (p95) over cases.",
     ]
     robots = list(dict.fromkeys(r["robot"] for r in table["rows"]))
+    task = any(r.get("task_rmse_median_mm") is not None for r in table["rows"])  # a tool path was followed
     for robot in robots:
         lines += [
             "",
             f"## {robot}",
             "",
             "| method | gains | RMSE median [rad] | RMSE p95 [rad] | chattering [N m/s] | effort RMS [N m] "
-            "| peak torque [N m] | saturated | diverged |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "| peak torque [N m] | saturated | diverged |" + (" tool RMSE median [mm] |" if task else ""),
+            "|---|---|---|---|---|---|---|---|---|" + ("---|" if task else ""),
         ]
         for r in table["rows"]:
             if r["robot"] != robot:
@@ -152,6 +153,7 @@ def compare_markdown(table: Mapping[str, Any]) -> str:
                 f"| {r['method']} | {r['gains']} | {_fmt(r['rmse_median_rad'])} | {_fmt(r['rmse_p95_rad'])} | "
                 f"{_fmt(r['chattering_median'])} | {_fmt(r['effort_rms_median'])} | {_fmt(r['peak_torque_median'])} "
                 f"| {_fmt(r['saturation_median'])} | {r['diverged']}/{r['n']} |"
+                + (f" {_fmt(r.get('task_rmse_median_mm'))} |" if task else "")
             )
     return "\n".join(lines) + "\n"
 
