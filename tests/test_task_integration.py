@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import fnftsm
-from fnftsm.errors import ParameterError
+from fnftsm.errors import InputFileError, ParameterError
 from fnftsm.result import Result
 from fnftsm.scenarios import load_scenario
 from fnftsm.studies import Case
@@ -72,10 +72,13 @@ def test_path_specifications_and_files(tmp_path: Path) -> None:
     assert parse_path(str(tmp_path / "p.json")).to_dict()["positions"][0] == [0.4, 0, 0.3]
     with pytest.raises(ParameterError, match="unknown key 'radus'"):
         parse_path("circle:radus=0.1,period=4")
-    with pytest.raises(ParameterError, match="no such file, and not a specification"):
+    with pytest.raises(ParameterError, match="not a specification"):
         parse_path("spiral:radius=1")
-    with pytest.raises(ParameterError, match="not a regular file"):
-        parse_path(tmp_path)
+    with pytest.raises(ParameterError, match="no such file"):
+        parse_path(tmp_path / "missing.csv")
+    (tmp_path / "dir.csv").mkdir()
+    with pytest.raises(InputFileError, match="a directory"):
+        parse_path(tmp_path / "dir.csv")
     (tmp_path / "big.csv").write_text("\n".join(f"{i},0,0,0" for i in range(MAX_PATH_ROWS + 1)))
     with pytest.raises(ParameterError, match="over the 100000"):
         parse_path(tmp_path / "big.csv")

@@ -10,8 +10,9 @@ Used by ``--path`` on the command line, by scenario files and by :class:`~fnftsm
   ``*.json`` (``{"t": [...], "position": [[x, y, z], ...], "quaternion": [[qx, qy, qz, qw], ...]}``, the
   quaternions optional, or a path description ``{"type": "circle", ...}``).
 
-Vectors inside a specification are separated by ``/`` (a comma separates the keys). Files are read only
-when they are regular files of at most :data:`MAX_PATH_FILE_BYTES` with at most :data:`MAX_PATH_ROWS` rows.
+Vectors inside a specification are separated by ``/`` (a comma separates the keys). Files are read through
+:func:`fnftsm._io.read_input` (regular files only, at most :data:`MAX_PATH_FILE_BYTES`), with at most
+:data:`MAX_PATH_ROWS` rows.
 """
 
 from __future__ import annotations
@@ -21,13 +22,13 @@ import io
 import json
 import math
 import os
-import stat
 from pathlib import Path as FilePath
 from typing import Any
 
 import numpy as np
 
-from fnftsm.errors import ParameterError
+from fnftsm._io import read_input
+from fnftsm.errors import InputFileError, ParameterError
 from fnftsm.task.paths import PATH_KINDS, CirclePath, LinePath, LissajousPath, Path, SampledPath, path_from_dict
 
 __all__ = ["MAX_PATH_FILE_BYTES", "MAX_PATH_ROWS", "SPEC_KINDS", "parse_path", "path_description", "read_path_file"]
@@ -103,25 +104,6 @@ def _spec(text: str) -> Path:
     return LinePath([np.zeros(3), offset, np.zeros(3)], [0.0, d / 2, d], relative=True)
 
 
-def _check_file(p: FilePath) -> None:
-    try:
-        st = p.stat()
-    except FileNotFoundError:
-        raise ParameterError(
-            f"--path {os.fspath(p)!r}: no such file, and not a specification; kinds are "
-            f"{', '.join(SPEC_KINDS)} (e.g. circle:radius=0.1,period=4,plane=xy) or a .csv/.json file"
-        ) from None
-    except OSError as exc:
-        raise ParameterError(f"--path {os.fspath(p)!r}: cannot read it ({exc.strerror})") from None
-    if not stat.S_ISREG(st.st_mode):
-        raise ParameterError(f"--path {os.fspath(p)!r} is not a regular file; pass a .csv or .json file")
-    if st.st_size > MAX_PATH_FILE_BYTES:
-        raise ParameterError(
-            f"--path {os.fspath(p)!r} is {st.st_size / 2**20:.1f} MiB, over the {MAX_PATH_FILE_BYTES / 2**20:.0f} MiB "
-            "a path file may have; resample it (a few samples per centimetre are enough)"
-        )
-
-
 def _rows_checked(p: FilePath, n: int) -> None:
     if n > MAX_PATH_ROWS:
         raise ParameterError(
@@ -188,23 +170,30 @@ def read_path_file(path: str | os.PathLike[str]) -> Path:
     """Read a path from a CSV or JSON file (see the module docstring); bounded, regular files only.
 
     Raises:
-        ParameterError: a missing, special, oversized or malformed file (the message names the rule).
+        ParameterError: a missing or malformed file (the message names the rule).
+        InputFileError: a FIFO, a device or a directory, or a file over :data:`MAX_PATH_FILE_BYTES`.
     """
     p = FilePath(path)
-    _check_file(p)
-    with open(p, "rb") as fh:
-        raw = fh.read(MAX_PATH_FILE_BYTES + 1)
-    if len(raw) > MAX_PATH_FILE_BYTES:  # grew since stat
-        raise ParameterError(f"--path {os.fspath(p)!r} is over {MAX_PATH_FILE_BYTES / 2**20:.0f} MiB; resample it")
+    if p.suffix.lower() not in {".csv", ".json"}:
+        raise ParameterError(
+            f"--path {os.fspath(p)!r} is not a specification (kinds: {', '.join(SPEC_KINDS)}, e.g. "
+            "circle:radius=0.1,period=4,plane=xy) nor a .csv/.json file"
+        )
+    try:
+        raw = read_input(p, "path file", limit=MAX_PATH_FILE_BYTES, too_large="resample it (a few samples per cm)")
+    except FileNotFoundError:
+        raise ParameterError(f"--path {os.fspath(p)!r}: no such file") from None
+    except InputFileError:
+        raise
+    except OSError as exc:
+        raise ParameterError(f"--path {os.fspath(p)!r}: cannot read it ({exc.strerror})") from None
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise ParameterError(f"--path {os.fspath(p)!r} is not UTF-8 text; pass a .csv or .json file") from None
     if p.suffix.lower() == ".json":
         return _from_json(p, text)
-    if p.suffix.lower() == ".csv":
-        return _from_csv(p, text)
-    raise ParameterError(f"--path {os.fspath(p)!r}: the file must end in .csv or .json")
+    return _from_csv(p, text)
 
 
 def parse_path(value: str | os.PathLike[str] | dict[str, Any] | Path) -> Path:
