@@ -191,17 +191,22 @@ def test_interrupt_between_ask_and_submit_leaves_no_running_trial(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
-def test_signal_to_a_pool_tune_exits_with_its_status_and_no_worker(tmp_path, sig):
-    """SIGINT to the process group (Ctrl-C) or SIGTERM to the driver alone, during a 2-worker tune.
+@pytest.mark.parametrize(
+    ("executor", "sig"),
+    [("process", signal.SIGINT), ("process", signal.SIGTERM), ("serial", signal.SIGINT), ("serial", signal.SIGTERM)],
+    ids=lambda x: getattr(x, "name", x),
+)
+def test_signal_to_a_pool_tune_exits_with_its_status_and_no_worker(tmp_path, executor, sig):
+    """SIGINT to the process group (Ctrl-C) or SIGTERM to the driver alone, during a 2-worker or a serial tune.
 
     The driver exits 130 / 143 with one line naming the signal; its workers, which leave Ctrl-C to the
-    driver, are gone with it (killed, not awaited); no trial stays RUNNING.
+    driver, are gone with it (killed, not awaited); no trial stays RUNNING. Serially the case running in
+    the driver stops at its current step (it was recorded as a lost worker and the study went on).
     """
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "fnftsm", "tune", "--robot", "two_link", "--method", "ctc_pd", "--trials", "40"]
     cmd += ["--plants", "2", "--heldout", "1", "--scenario", str(_short_file(tmp_path, 3.0)), "--out", str(out)]
-    cmd += ["--executor", "process", "--workers", "2", "--no-progress"]
+    cmd += ["--executor", executor, *(["--workers", "2"] if executor == "process" else []), "--no-progress"]
     proc = subprocess.Popen(cmd, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     url, name = storage_url(None, out), "two_link-ctc_pd-short"
     deadline = time.monotonic() + 240
@@ -217,7 +222,11 @@ def test_signal_to_a_pool_tune_exits_with_its_status_and_no_worker(tmp_path, sig
         os.killpg(proc.pid, sig)
     else:
         os.kill(proc.pid, sig)
-    code = proc.wait(timeout=120)
+    try:
+        code = proc.wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        raise
     stderr = proc.stderr.read().decode()
     assert code == {signal.SIGINT: 130, signal.SIGTERM: 143}[sig], stderr
     assert f"interrupted by {sig.name}: finished trials are stored" in stderr and "Traceback" not in stderr, stderr

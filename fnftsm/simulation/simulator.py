@@ -6,6 +6,7 @@ admissible region raises :class:`~fnftsm.errors.SimulationDiverged` carrying the
 
 from __future__ import annotations
 
+import contextlib
 import warnings
 from collections.abc import Callable
 from typing import Any
@@ -145,6 +146,7 @@ def simulate(
     if lim is None:
         lim = controller.torque_limit
     previous_limit = controller.torque_limit
+    stop = contextlib.ExitStack()  # holds the stop request while the loop runs (installs nest: see StopRequest)
     try:
         meta = run_metadata(plant, controller, reference, dist, mode, duration, t0, q_init, v_init, lim)
         run = Run(plant, controller, reference, duration, t0, q_init, v_init, dist, lim, max_speed, progress, meta)
@@ -172,7 +174,7 @@ def simulate(
                 **plant_step.metadata(),
                 **(metadata or {}),
             )
-            STOP.install()  # SIGINT/SIGTERM stop the loop at the current step (restored below)
+            stop.callback(STOP.install().restore)  # SIGINT/SIGTERM stop the loop at the current step
             return simulate_sampled(run, h, int(substeps), noise, int(delay), plant_step)
         if mode == "continuous":
             if noise is not None or delay:
@@ -180,9 +182,9 @@ def simulate(
             ld = 1e-3 if log_dt is None else positive_scalar("log_dt", log_dt, "[s]")
             controller.torque_limit = lim  # continuous time saturates to the controller's own limit
             meta.update(log_dt_s=ld, integrator=method, rtol=rtol, atol=atol, **(metadata or {}))
-            STOP.install()  # SIGINT/SIGTERM end the integration at the current step (restored below)
+            stop.callback(STOP.install().restore)  # SIGINT/SIGTERM end the integration at the current step
             return simulate_continuous(run, ld, method, rtol, atol)
         raise ParameterError(f"mode = {mode!r} must be 'sampled' or 'continuous'")
     finally:
-        STOP.restore()
+        stop.close()
         controller.torque_limit = previous_limit

@@ -75,10 +75,13 @@ def error_record(index: int, case: Case, exc: BaseException, tb: str) -> dict[st
 def run_indexed(index: int, case: Case, keep_result: bool) -> dict[str, Any]:
     """The task a worker runs, here and in :mod:`fnftsm.tuning.evaluator`: errors become records.
 
-    Every exception becomes an :func:`error_record`, which pickles whatever raised.
+    Every exception becomes an :func:`error_record`, which pickles whatever raised; an interrupt
+    (SIGINT/SIGTERM stopped the run) propagates, so that a serial study stops rather than counting it.
     """
     try:
         record = run_case(case, keep_result=keep_result)
+    except KeyboardInterrupt:  # SimulationInterrupted too (also an FnftsmError): a signal stops the caller
+        raise
     except Exception as exc:
         return error_record(index, case, exc, traceback.format_exc())
     record["index"] = index

@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from fnftsm._interrupts import die_with_parent
+from fnftsm._interrupts import STOP, die_with_parent
 from fnftsm.errors import ParameterError, require
 from fnftsm.studies.case import Case
 from fnftsm.studies.executor import (
@@ -204,7 +204,8 @@ class Evaluator:
             if task.future is None:
                 return run_timed(task.index, task.case, task.keep)
             try:
-                return dict(task.future.result())
+                with STOP.waiting():  # SIGINT/SIGTERM end the wait at once (see StopRequest)
+                    return dict(task.future.result())
             except Exception as exc:  # the worker died (BrokenProcessPool, KilledWorker) or the task did not pickle
                 if type(exc).__name__ in LOST_WORKER and self.kind == "process" and task.tries < 2:
                     self._restart(task)

@@ -14,6 +14,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from fnftsm._interrupts import STOP
 from fnftsm._io import atomic_path, atomic_write, atomic_write_json, check_writable
 from fnftsm.errors import ParameterError
 from fnftsm.scenarios import Scenario, get_scenario
@@ -52,6 +53,13 @@ def tune(
     if int(heldout) != heldout or heldout < 1:
         raise ParameterError(f"heldout = {heldout!r} must be a positive integer number of cases")
     out = check_writable(out)
+    with STOP:  # SIGINT/SIGTERM stop at a check point, never inside a storage call or between the files
+        return _tune(tuner, trials, evaluator, out, int(heldout), progress, figures)
+
+
+def _tune(
+    tuner: Tuner, trials: int, evaluator: Evaluator, out: Path, heldout: int, progress: bool, figures: bool
+) -> tuple[dict[str, Any], dict[str, list[dict[str, Any]]]]:
     start = time.perf_counter()
     study = tuner.optimize(trials, evaluator, progress=progress)
     best = tuner.best_trial(study)
@@ -96,6 +104,7 @@ def tune(
         },
         "heldout": {"default": default_score, "tuned": tuned_score},
     }
+    STOP.check()  # a signal during the held-out runs: no file is written from an incomplete evaluation
     param_names = tuner.space.names if tuner.space is not None else []
     write_trials_csv(out / "trials.csv", all_trials, tuner.objective_spec, param_names)
     if figures:

@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from fnftsm._interrupts import STOP
 from fnftsm._io import pid_alive
 from fnftsm._progress import Progress
 from fnftsm.control.registry import ControllerSpec, ParameterSpace, get_controller
@@ -403,46 +404,52 @@ class Tuner:
         owner = {"host": socket.gethostname(), "pid": os.getpid()}
         flight: deque[tuple[Any, Batch]] = deque()  # asked, not yet told; in number order
         asked: Any = None  # asked, not yet in flight (an interrupt there must not leave it RUNNING)
-        try:
-            while done < trials:
-                while len(flight) < evaluator.window and done + len(flight) < trials:
-                    trial = asked = study.ask()
-                    trial.set_user_attr("owner", owner)
-                    params = jsonable(self.space.kwargs(self.space.suggest(trial)))
-                    trial.set_user_attr("params", {**self.fixed, **params})
-                    try:
-                        cases = self.cases(params, self.seeds)
-                    except FnftsmError as exc:  # refused before any case runs: infeasible at once
-                        trial.set_user_attr("infeasible", f"{type(exc).__name__}: {exc}")
-                        study.tell(trial, state=optuna.trial.TrialState.FAIL)
+        # A signal stops the study at a check point, never inside a storage call (see StopRequest).
+        with STOP as stop:
+            try:
+                while done < trials:
+                    while len(flight) < evaluator.window and done + len(flight) < trials:
+                        stop.check()
+                        trial = asked = study.ask()
+                        trial.set_user_attr("owner", owner)
+                        params = jsonable(self.space.kwargs(self.space.suggest(trial)))
+                        trial.set_user_attr("params", {**self.fixed, **params})
+                        try:
+                            cases = self.cases(params, self.seeds)
+                        except FnftsmError as exc:  # refused before any case runs: infeasible at once
+                            trial.set_user_attr("infeasible", f"{type(exc).__name__}: {exc}")
+                            study.tell(trial, state=optuna.trial.TrialState.FAIL)
+                            asked = None
+                            done += 1
+                            bar.update(1)
+                            continue
+                        # what the controller refuses (the sampled-data check) raises in the worker building it
+                        stop.check()
+                        flight.append((trial, evaluator.submit(cases)))
                         asked = None
+                    if not flight:
+                        continue
+                    trial, batch = flight[0]
+                    records = evaluator.gather(batch)  # a signal ends the wait at once
+                    stop.check()  # a case stopped by the signal (serially, in this process) is not told
+                    if trial.user_attrs.get("default_gains") and _lost(records):
+                        # the reference of 'objective<=default' constraints: evaluated once more before later trials
+                        records = evaluator.run([task.case for task in batch.tasks])
+                        stop.check()
+                    counted = self._tell(study, trial, records)
+                    flight.popleft()
+                    if counted:
                         done += 1
                         bar.update(1)
-                        continue
-                    # what the controller refuses (the sampled-data check) raises in the worker building it
-                    flight.append((trial, evaluator.submit(cases)))
-                    asked = None
-                if not flight:
-                    continue
-                trial, batch = flight[0]
-                records = evaluator.gather(batch)
-                if trial.user_attrs.get("default_gains") and _lost(records):
-                    # the reference of 'objective<=default' constraints: evaluated once more before later trials
-                    records = evaluator.run([task.case for task in batch.tasks])
-                counted = self._tell(study, trial, records)
-                flight.popleft()
-                if counted:
-                    done += 1
-                    bar.update(1)
-                if on_trial is not None:
-                    on_trial(done, int(trials))
-        except BaseException:
-            for _, batch in flight:
-                evaluator.cancel(batch)
-            _abandon(study, [t for t in (asked, *(t for t, _ in flight)) if t is not None])
-            raise
-        finally:
-            bar.close()
+                    if on_trial is not None:
+                        on_trial(done, int(trials))
+            except BaseException:
+                for _, batch in flight:
+                    evaluator.cancel(batch)
+                _abandon(study, [t for t in (asked, *(t for t, _ in flight)) if t is not None])
+                raise
+            finally:
+                bar.close()
         return study
 
     # -- results -------------------------------------------------------------------------------------------
