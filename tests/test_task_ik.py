@@ -145,3 +145,22 @@ def test_perfect_model_run_tracks_the_path(mode: str, ur5: fnftsm.RobotModel, tw
     assert out["task_max_after_1s_mm"] < 0.1, out
     err_p, _ = task_errors(res, robot)
     assert err_p.shape == res.t.shape
+
+
+def test_orientation_from_samples_is_followed(ur5: fnftsm.RobotModel) -> None:
+    """A sampled path with quaternions (a 0.3 rad turn of the tool about z while it moves 5 cm) is followed in pose."""
+    from fnftsm.task import SampledPath
+    from fnftsm.task.ik import task_home
+    from fnftsm.task.paths import rotation_from_quaternion, rotation_to_quaternion
+
+    home = ur5.configuration(task_home(ur5, "tool0"))
+    pos, rot = ur5.frame_placements(home[None, :], "tool0")
+    t = np.linspace(0.0, 2.0, 21)
+    turn = 0.3 * (1 - np.cos(np.pi * t / 2.0)) / 2  # [rad], at rest at both ends
+    rz = np.array([[[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]] for a in turn])
+    quat = rotation_to_quaternion(rz @ rot[0])
+    positions = pos[0] + np.outer(turn / 0.3, [0.0, 0.05, 0.0])
+    ref = solve_path(ur5, SampledPath(t, positions, quat), duration=2.0, use_cache=False)
+    err_p, err_o = _fk_error(ur5, ref, np.linspace(0.0, 2.0, 301))
+    assert err_p.max() < TOL_MM and err_o.max() < TOL_DEG
+    np.testing.assert_allclose(ref.path.rotations([2.0])[0], rotation_from_quaternion(quat[-1]), atol=1e-9)
