@@ -451,19 +451,33 @@ class UnreachablePathError(FnftsmError, ValueError):
     Attributes:
         time: the first time the IK misses the path [s].
         position: the target position there [m], (x, y, z).
+        orientation: the target orientation there, quaternion (x, y, z, w), when tracked, else None.
         distance_mm: the position missed [mm].
         angle_deg: the orientation missed [deg] (0 when orientation is not tracked).
         reason: what stops the IK (a joint at a limit, or the workspace's edge).
     """
 
-    def __init__(self, time: float, position: Any, distance_mm: float, angle_deg: float, reason: str, fix: str) -> None:
+    def __init__(
+        self,
+        time: float,
+        position: Any,
+        distance_mm: float,
+        angle_deg: float,
+        reason: str,
+        fix: str,
+        orientation: Any = None,
+    ) -> None:
         self.time = float(time)
         self.position = [float(x) for x in position]
+        self.orientation = None if orientation is None else [float(x) for x in orientation]
         self.distance_mm = float(distance_mm)
         self.angle_deg = float(angle_deg)
         self.reason = reason
         xyz = ", ".join(f"{x:.4g}" for x in self.position)
+        pose = f"({xyz}) m"
+        if self.orientation is not None:
+            pose += ", quaternion (" + ", ".join(f"{x:.4g}" for x in self.orientation) + ")"
         super().__init__(
-            f"the tool path is unreachable at t = {self.time:.4g} s: the target ({xyz}) m is missed by "
+            f"the tool path is unreachable at t = {self.time:.4g} s: the target {pose} is missed by "
             f"{self.distance_mm:.3g} mm and {self.angle_deg:.3g} deg ({reason}); nothing was run. {fix}"
         )

@@ -69,6 +69,7 @@ def test_unreachable_circle_is_refused_with_time_and_distance(ur5: fnftsm.RobotM
     assert 0.0 < err.time < 8.0
     assert err.distance_mm > TOL_MM
     assert f"t = {err.time:.4g} s" in str(err) and "mm" in str(err) and "nothing was run" in str(err)
+    assert err.orientation is not None and "quaternion (" in str(err)  # the whole target pose is named
 
 
 def test_too_fast_circle_names_the_velocity_limit(ur5: fnftsm.RobotModel) -> None:

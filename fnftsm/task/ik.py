@@ -37,7 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fnftsm.dynamics import RobotModel
 from fnftsm.errors import MissingDependencyError, ParameterError, UnreachablePathError
-from fnftsm.task.paths import PLANES, Path, ToolPose
+from fnftsm.task.paths import PLANES, Path, ToolPose, rotation_to_quaternion
 from fnftsm.task.reference import TaskReference
 
 __all__ = [
@@ -385,6 +385,7 @@ def _solve(
                 "Move the path within reach (a centre nearer the base, a smaller radius), slow it down "
                 f"(a longer period), or relax the IK tolerance ({opts.position_tolerance_mm:g} mm, "
                 f"{opts.orientation_tolerance_deg:g} deg)",
+                rotation_to_quaternion(targets_r[k]) if orient else None,
             )
         coords[k], res_p[k], res_o[k] = x, pe, oe
         q_prev, x_prev = q, x
