@@ -163,15 +163,37 @@ def tune_dir(work: Path) -> Path:
 
 @pytest.fixture(scope="module")
 def compare_dir(work: Path) -> Path:
-    """A ``compare`` directory in the layout of the tuning issue (two robots, two methods, default and tuned)."""
+    """A ``compare`` directory in the layout of the comparison issue: 2 robots, 2 methods, default and 1 budget."""
     out = work / "compare"
-    rows = []
+    rows, cells = [], []
     for robot, scale in (("ur5", 1.0), ("two_link", 0.1)):
         for method, m in (("method1", 1.0), ("bl_smc", 0.3)):
-            rows.append({"robot": robot, "method": method, "gains": "default", **_score(2e-3 * scale * m, 800.0 * m)})
-            rows.append({"robot": robot, "method": method, "gains": "tuned", **_score(2e-4 * scale * m, 500.0 * m)})
+            for gains, rmse, chat in (("default", 2e-3, 800.0), ("tuned", 2e-4, 500.0)):
+                score = _score(rmse * scale * m, chat * m)
+                rows.append(
+                    {
+                        "robot": robot,
+                        "method": method,
+                        "gains": gains,
+                        **score,
+                        "feasible": True,
+                        "budget": None if gains == "default" else {"metric": "chattering", "value": 600.0},
+                        "objective_median": score["rmse_median_rad"],
+                        "metric_median": score["chattering_median"],
+                        "rank": 1 if method == "bl_smc" else 2,
+                        "verdict": "best" if method == "bl_smc" else "worse",
+                        "ci95_ratio_to_best": [1.0, 1.0] if method == "bl_smc" else [2.5, 4.1],
+                        "p_value": None if method == "bl_smc" else 0.008,
+                    }
+                )
+        for budget in (None, {"metric": "chattering", "value": 600.0}):
+            cells.append({"robot": robot, "budget": budget, "summary": "bl_smc best", "best": ["bl_smc"]})
     rows[-1]["diverged"] = 2
-    atomic_write_json(out / "compare.json", {"scenario": "realistic", "trials": 4, "rows": rows})
+    atomic_write_json(
+        out / "compare.json",
+        {"scenario": "realistic", "trials": 4, "rows": rows, "cells": cells,
+         "budgets": {"ur5": [600.0], "two_link": [600.0]}, "settings": {"budget": "chattering=auto"}},
+    )  # fmt: skip
     return out
 
 

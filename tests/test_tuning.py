@@ -303,15 +303,13 @@ def test_cli_tune_simulate_compare_end_to_end(tmp_path):
     assert proc.returncode == 0, proc.stderr
     table = json.loads((cmp_out / "compare.json").read_text())
     assert (table["scenario"], table["trials"]) == ("short", 2)
+    n_budgets = len(table["budgets"]["two_link"])
     assert [(r["method"], r["gains"]) for r in table["rows"]] == [
-        ("method1", "default"),
-        ("method1", "tuned"),
-        ("ctc_pd", "default"),
-        ("ctc_pd", "tuned"),
+        (m, g) for m in ("method1", "ctc_pd") for g in ("default", *["tuned"] * n_budgets)
     ]
-    assert all(set(SCORE_FIELDS) | {"robot", "method", "gains"} == set(r) for r in table["rows"])
+    assert all(set(SCORE_FIELDS) | {"robot", "method", "gains", "budget", "verdict"} <= set(r) for r in table["rows"])
     assert "## two_link" in (cmp_out / "compare.md").read_text()
-    assert (cmp_out / "two_link_tracking_vs_chattering.png").stat().st_size > 1000
+    assert (cmp_out / "two_link_fronts.png").stat().st_size > 1000
     assert "<html" in (cmp_out / "two_link_median_runs.html").read_text().lower()
     assert (cmp_out / "report.html").exists() and "report.html not written" not in proc.stderr
 

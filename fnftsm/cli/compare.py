@@ -1,4 +1,4 @@
-"""``python -m fnftsm compare``: every (robot, method) tuned with the same budget, compared held out."""
+"""``python -m fnftsm compare``: every method at the same effort budgets on every robot, paired held-out verdicts."""
 
 from __future__ import annotations
 
@@ -24,15 +24,36 @@ def add_compare_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentP
         default=["method1", "method3", "bl_smc", "ctc_pd"],
         help="comma-separated controller names",
     )
-    add_study_options(parser)
+    from fnftsm.tuning.budgets import BUDGET_METRICS
+    from fnftsm.tuning.comparison import DEFAULT_SEARCH, SEARCHES
+
+    add_study_options(parser, compare=True)
+    parser.add_argument(
+        "--budget",
+        default="chattering=auto",
+        metavar="METRIC=auto|V1,V2,...",
+        help=f"the effort budgets every method is compared at; METRIC one of {', '.join(BUDGET_METRICS)}; 'auto' "
+        "(3 levels from the methods' default gains on the tuning plants; auto:N for N) or the levels "
+        "(default chattering=auto)",
+    )
+    parser.add_argument(
+        "--search",
+        choices=SEARCHES,
+        default=DEFAULT_SEARCH,
+        help=f"front: one two-objective study per method read at every budget; constrained: one study per "
+        f"(method, budget) with trials/B trials each (default {DEFAULT_SEARCH}, chosen by measurement)",
+    )
+    parser.add_argument(
+        "--confidence", type=float, default=0.95, help="level of the bootstrap intervals (default 0.95)"
+    )
     parser.add_argument("--no-replays", action="store_true", help="skip the replays of the median held-out runs")
     return parser
 
 
 def run_compare(args: argparse.Namespace) -> int:
-    """Run ``compare``: tune every (robot, method), write compare.json, compare.md, figures and replays."""
+    """Run ``compare``: every (robot, method) at the same budgets, held out; compare.json, compare.md, figures."""
+    from fnftsm.tuning.comparison import compare, compare_markdown
     from fnftsm.tuning.evaluator import Evaluator
-    from fnftsm.tuning.run import compare, compare_markdown
 
     try:
         with Evaluator(args.executor, args.workers, args.scheduler) as ev:
@@ -47,6 +68,9 @@ def run_compare(args: argparse.Namespace) -> int:
                 storage=args.storage,
                 progress=args.progress,
                 replays=not args.no_replays,
+                budget=args.budget,
+                search=args.search,
+                confidence=args.confidence,
                 **tuner_args(args),
             )
     except KeyboardInterrupt as exc:

@@ -27,14 +27,29 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def add_study_options(parser: argparse.ArgumentParser) -> None:
-    """The options of ``tune`` and ``compare``: budget, scenario, objective, storage, executor, output."""
+def add_study_options(parser: argparse.ArgumentParser, compare: bool = False) -> None:
+    """The options of ``tune`` and ``compare``: budget, scenario, objective, storage, executor, output.
+
+    With ``compare``, ``--trials`` has the measured default, ``--objective`` is one tracking objective,
+    ``--heldout`` defaults to 16 and there is no ``--constraint`` (the budgets replace it).
+    """
     from fnftsm.scenarios import SCENARIOS
     from fnftsm.tuning.objectives import AGGREGATES, OBJECTIVES
 
-    parser.add_argument(
-        "--trials", type=_positive_int, required=True, help="finished trials per study (complete or infeasible)"
-    )
+    if compare:
+        from fnftsm.tuning.comparison import DEFAULT_TRIALS
+
+        parser.add_argument(
+            "--trials",
+            type=_positive_int,
+            default=DEFAULT_TRIALS,
+            help=f"finished trials per (robot, method), whatever the search (default {DEFAULT_TRIALS}: the count at "
+            "which two seeds name the same winner in >= 80 %% of the cells, docs/compare.md)",
+        )
+    else:
+        parser.add_argument(
+            "--trials", type=_positive_int, required=True, help="finished trials per study (complete or infeasible)"
+        )
     parser.add_argument(
         "--scenario",
         default="realistic",
@@ -51,7 +66,9 @@ def add_study_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--objective",
         default="rmse",
-        help=f"objective(s) to minimise: one of {', '.join(OBJECTIVES)}; 'rmse,chattering' for a Pareto front; "
+        help=f"the tracking objective the methods are ranked by: one of {', '.join(OBJECTIVES)} (default rmse)"
+        if compare
+        else f"objective(s) to minimise: one of {', '.join(OBJECTIVES)}; 'rmse,chattering' for a Pareto front; "
         "'rmse=1,chattering=1e-6' for a weighted sum (default rmse)",
     )
     parser.add_argument(
@@ -61,8 +78,12 @@ def add_study_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--plants", type=_positive_int, default=3, help="K: sampled plants and noise seeds per trial (default 3)"
     )
+    held = 16 if compare else 8
     parser.add_argument(
-        "--heldout", type=_positive_int, default=8, help="held-out cases (seeds never used in tuning; default 8)"
+        "--heldout",
+        type=_positive_int,
+        default=held,
+        help=f"held-out cases (seeds never used in tuning; the same for every method; default {held})",
     )
     parser.add_argument("--seed", type=int, default=0, help="master seed of the sampler and the case seeds")
     parser.add_argument(
@@ -78,13 +99,21 @@ def add_study_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--scheduler", default=None, metavar="ADDRESS", help="address of a running Dask scheduler (implies dask)"
     )
+    if not compare:
+        parser.add_argument(
+            "--constraint",
+            action="append",
+            default=[],
+            metavar="NAME<=BOUND",
+            help="keep an objective under a bound: a number or 'default' (the default gains' value), e.g. "
+            "'chattering<=default'; a trial that breaks it is never the best; repeatable",
+        )
     parser.add_argument(
-        "--constraint",
-        action="append",
-        default=[],
-        metavar="NAME<=BOUND",
-        help="keep an objective under a bound: a number or 'default' (the default gains' value), e.g. "
-        "'chattering<=default'; a trial that breaks it is never the best; repeatable",
+        "--prune",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="run a trial's plants one after the other and stop it early: at a diverged case, and (one objective) "
+        "when Optuna's median pruner finds it worse than the earlier trials (default off)",
     )
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     add_progress_option(parser, "a progress bar (tqdm)")
@@ -161,7 +190,7 @@ def tuner_args(args: argparse.Namespace) -> dict[str, Any]:
         "cvar_level": args.cvar_level,
         "plants": args.plants,
         "seed": args.seed,
-        "constraints": tuple(args.constraint),
+        "prune": args.prune,
     }
 
 
@@ -202,6 +231,7 @@ def run_tune(args: argparse.Namespace) -> int:
         space=space,
         storage=storage_url(args.storage, args.out),
         study_name=args.study_name,
+        constraints=tuple(args.constraint),
         **tuner_args(args),
     )
     try:

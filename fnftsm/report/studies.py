@@ -329,6 +329,23 @@ def _tune_section(ctx: _Context, src: TuneSource) -> Section:
 # ----------------------------------------------------------------------------- compare
 
 
+def _cell_label(budget: dict[str, Any] | None) -> str:
+    return "default gains" if not budget else f"{budget['metric']} ≤ {fmt(budget['value'])}"
+
+
+def _verdict_text(row: dict[str, Any]) -> str:
+    """A row's verdict: ``best``, ``tied x[0.8, 1.3]``, ``worse x[1.5, 2.2]`` or why it has none."""
+    if row.get("feasible") is False:
+        return str(row.get("reason") or "no feasible trial")
+    verdict = row.get("verdict")
+    if verdict is None:
+        return "–"
+    ci = row.get("ci95_ratio_to_best")
+    if row.get("rank") == 1 or not ci:
+        return str(verdict)
+    return f"{verdict} ×[{fmt(ci[0])}, {fmt(ci[1])}], p = {fmt(row.get('p_value'))}"
+
+
 def _compare_section(ctx: _Context, src: CompareSource) -> Section:
     data = src.data
     cf = str(src.path / "compare.json")
@@ -337,10 +354,13 @@ def _compare_section(ctx: _Context, src: CompareSource) -> Section:
     rows_all: list[dict[str, Any]] = data["rows"]
     for r in rows_all:
         ctx.color(str(r["method"]))
+    settings = data.get("settings") or {}
     body = (
-        f"<p>Every (robot, method) tuned with the same budget of {fmt(data.get('trials'))} trials in scenario "
-        f"{esc(data.get('scenario', '–'))}, then evaluated held out with the default and the tuned gains; "
-        f"from <code>{esc(cf)}</code>.</p>"
+        f"<p>Every (robot, method) tuned with {fmt(data.get('trials'))} trials in scenario "
+        f"{esc(data.get('scenario', '–'))} and read at the same effort budgets "
+        f"(<code>{esc(settings.get('budget', '–'))}</code>), then the default gains and the gains of every budget "
+        "evaluated on the same held-out cases; in each (robot, budget) cell a method is best only where the "
+        f"bootstrap interval of every other's ratio of medians to it excludes 1; from <code>{esc(cf)}</code>.</p>"
     )
     n_div = sum(1 for r in rows_all if isinstance(r.get("diverged"), (int, float)) and r["diverged"] > 0)
     if n_div:
@@ -352,12 +372,15 @@ def _compare_section(ctx: _Context, src: CompareSource) -> Section:
         for i, r in enumerate(rows_all):
             if str(r["robot"]) != robot:
                 continue
-            cells: list[Cell | str] = [_swatch(ctx.color(str(r["method"])), str(r["method"])), text(r["gains"])]
+            budget = r.get("budget")
+            label = "default" if not budget else f"{budget['metric']} ≤ {fmt(budget['value'])}"
+            cells: list[Cell | str] = [_swatch(ctx.color(str(r["method"])), str(r["method"])), text(label)]
+            cells.append(text(_verdict_text(r)))
             for f in fields:
                 bad = f == "diverged" and isinstance(r.get(f), (int, float)) and r[f] > 0
                 cells.append(num(r.get(f), cf, json_key(["rows", i, f]), cls="num bad" if bad else "num"))
             rows.append(cells)
-        header = ["method", "gains"] + [
+        header = ["method", "gains", "verdict"] + [
             Cell(
                 esc(_SCORE_FIELDS[f][0]).replace(", ", ",<br>")
                 + (f" [{esc(_SCORE_FIELDS[f][1])}]" if _SCORE_FIELDS[f][1] != "–" else ""),
@@ -365,8 +388,14 @@ def _compare_section(ctx: _Context, src: CompareSource) -> Section:
             )
             for f in fields
         ]
-        children.append(Section(ctx.anchor(f"{title} {robot}"), robot, table(header, rows), 3))
-    plots = [SF.compare_tradeoff(ctx.key("compare"), rows_all, ctx.colors)]
+        summaries = [c for c in data.get("cells", []) if str(c.get("robot")) == robot]
+        verdicts = "".join(
+            f"<li>{esc(_cell_label(c.get('budget')))}: {esc(str(c.get('summary')))}</li>" for c in summaries
+        )
+        intro = f"<ul>{verdicts}</ul>" if verdicts else ""
+        children.append(Section(ctx.anchor(f"{title} {robot}"), robot, intro + table(header, rows), 3))
+    plots = [SF.compare_tradeoff(ctx.key("compare"), rows_all, ctx.colors, data.get("budgets") or {},
+                                 str(settings.get("budget", "chattering=auto")).partition("=")[0])]  # fmt: skip
     children.append(Section(ctx.anchor(title + " figures"), "Figures", _figures(plots), 3))
     for file in src.replays:
         rp = ctx.replay(_Replay(f"Replay {file.name}", file=file))

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from fnftsm.report.analysis import Trials, as_float, pareto_mask, running_best
+from fnftsm.report.analysis import Trials, pareto_mask, running_best
 from fnftsm.report.figures import FloatArray, Plot, _figure, _hide_unused, _legend, _log, _plot
 
 __all__ = ["compare_tradeoff", "history", "importances", "study_distributions", "tradeoff", "trial_front"]
@@ -214,58 +214,32 @@ def trial_front(key: str, trials: Trials) -> Plot | None:
 # ----------------------------------------------------------------------------- compare
 
 
-def compare_tradeoff(key: str, rows: list[dict[str, Any]], colors: dict[str, str]) -> Plot | None:
-    """Per robot: held-out median RMSE against chattering for every method, default (hollow) and tuned (filled)."""
+def compare_tradeoff(
+    key: str, rows: list[dict[str, Any]], colors: dict[str, str], budgets: dict[str, Any], metric: str
+) -> Plot | None:
+    """Per robot: every method's held-out front, the default gains hollow, the budgets dashed.
+
+    Drawn by :func:`fnftsm.tuning.comparison.draw_fronts`, which also draws ``compare``'s ``<robot>_fronts.png``.
+    """
+    from fnftsm.tuning.comparison import draw_fronts
+
     robots = list(dict.fromkeys(str(r["robot"]) for r in rows))
-    if not robots:
+    if not robots or metric not in {"chattering", "effort", "peak_torque", "saturation"}:
         return None
     ncols = min(2, len(robots))
     nrows = math.ceil(len(robots) / ncols)
     with _figure(key, nrows, ncols, 0.8 + 3.4 * nrows) as (fig, axes):
         for k, robot in enumerate(robots):
             ax = axes.flat[k]
-            mine = [r for r in rows if str(r["robot"]) == robot]
-            xs, ys = [], []
-            for method in dict.fromkeys(str(r["method"]) for r in mine):
-                color = colors.get(method, "#7f7f7f")
-                pts = {}
-                for r in mine:
-                    if str(r["method"]) != method:
-                        continue
-                    x, y = as_float(r.get("chattering_median")), as_float(r.get("rmse_median_rad"))
-                    pts[r["gains"]] = (x, y)
-                    xs.append(x)
-                    ys.append(y)
-                    filled = r["gains"] == "tuned"
-                    ax.plot(
-                        [x],
-                        [y],
-                        "o",
-                        ms=7,
-                        color=color,
-                        mfc=color if filled else "white",
-                        mew=1.5,
-                        label=f"{method}" if filled or "tuned" not in pts else None,
-                    )
-                if "default" in pts and "tuned" in pts:
-                    (x0, y0), (x1, y1) = pts["default"], pts["tuned"]
-                    if all(math.isfinite(v) for v in (x0, y0, x1, y1)):
-                        ax.annotate(
-                            "", xy=(x1, y1), xytext=(x0, y0), arrowprops={"arrowstyle": "->", "color": color, "lw": 0.9}
-                        )
-            xa, ya = np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)
-            if np.all(xa[np.isfinite(xa)] > 0) and np.all(ya[np.isfinite(ya)] > 0) and np.any(np.isfinite(xa)):
-                _log(ax, "x")
-                _log(ax, "y")
+            mine = [r for r in rows if str(r["robot"]) == robot and "feasible" in r]
+            draw_fronts(ax, mine, [float(b) for b in budgets.get(robot, [])], metric, colors)
             ax.set_title(robot)
-            ax.set_xlabel("chattering, held-out median [N m/s]")
-            ax.set_ylabel("RMSE, held-out median [rad]")
         _hide_unused(axes, len(robots))
         _legend(fig, axes)
         return _plot(
             key,
-            "Tracking against chattering, default and tuned gains",
-            "Held-out medians per robot: hollow markers are the factory's default gains, filled ones the "
-            "tuned gains; arrows go from default to tuned.",
+            f"Held-out fronts: tracking against {metric}",
+            "Held-out medians per robot: hollow markers are the factory's default gains, filled ones the gains "
+            "tuned at each budget (dashed lines), the step line each method's front (its non-dominated points).",
             fig,
         )

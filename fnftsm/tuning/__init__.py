@@ -12,9 +12,10 @@
 ``import fnftsm`` does not import this package; Optuna is imported when a study is opened.
 """
 
+from fnftsm.tuning.comparison import compare
 from fnftsm.tuning.evaluator import Evaluator
 from fnftsm.tuning.objectives import AGGREGATES, OBJECTIVES, Objective, ObjectiveSpec, aggregate, parse_objective
-from fnftsm.tuning.run import compare, tune
+from fnftsm.tuning.run import tune
 from fnftsm.tuning.study import SCORE_FIELDS, Tuner, heldout_score, storage_url
 
 __all__ = [

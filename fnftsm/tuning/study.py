@@ -170,6 +170,12 @@ class Tuner:
         constraints: ``"NAME<=BOUND"`` with an objective name and a number or ``default`` (the aggregated
             value of the default gains, trial 0), e.g. ``("chattering<=default",)``; a trial that breaks one
             is kept but never chosen as the best (Optuna's constrained optimisation).
+        prune: run a trial's K cases one after the other and stop it early (state ``pruned``, counted as a
+            finished trial): at once when a case diverges, and, in a single-objective study, when Optuna's
+            median pruner finds the objective aggregated over the cases run so far worse than the median of
+            the earlier trials at that case (while a numeric constraint is broken on those cases, the value
+            compared is the objective's penalty times the ratio of the constrained value to its bound).
+            The default gains' trial is never stopped early.
     """
 
     robot: str
@@ -185,6 +191,7 @@ class Tuner:
     storage: str = ""
     study_name: str | None = None
     constraints: tuple[str, ...] = ()
+    prune: bool = False
 
     def __post_init__(self) -> None:
         self.spec = get_controller(self.method)
@@ -227,6 +234,7 @@ class Tuner:
                 "space": self.space.to_dict(),
                 "fixed": self.fixed,
                 "constraints": list(self.constraints),
+                **({"prune": True} if self.prune else {}),
             }
         )
 
@@ -278,13 +286,13 @@ class Tuner:
         return self.scenario.cases(self.robot, self.method, {**self.fixed, **params}, list(seeds))
 
     def finished(self, study: Any) -> list[Any]:
-        """The trials that count: complete ones and infeasible ones (recorded with their reason)."""
+        """The trials that count: complete, pruned and infeasible ones (the last two with their reason)."""
         optuna = _optuna()
         ts = optuna.trial.TrialState
         return [
             t
             for t in study.get_trials(deepcopy=False)
-            if t.state == ts.COMPLETE or (t.state == ts.FAIL and "infeasible" in t.user_attrs)
+            if t.state in (ts.COMPLETE, ts.PRUNED) or (t.state == ts.FAIL and "infeasible" in t.user_attrs)
         ]
 
     @staticmethod
@@ -315,12 +323,19 @@ class Tuner:
                 trial.set_user_attr("infeasible", f"{err['type']}: {err['message']}")
             study.tell(trial, state=optuna.trial.TrialState.FAIL)
             return not lost
-        names = list(dict.fromkeys([*self.objective_spec.names, *(c[0] for c in self._constraints)]))
-        per_case = [case_values(r, names, self.scenario.metric_t0) for r in records]
-        agg = {n: aggregate([v[n] for v in per_case], self.aggregate, self.cvar_level) for n in names}
+        agg = self._record_cases(trial, records)
         for (name, bound), text in zip(self._constraints, self.constraints, strict=True):
             limit = self._default_value(study, name, trial, agg) if bound is None else bound
             trial.set_constraint(text, agg[name] - limit)
+        study.tell(trial, self.objective_spec.combine(agg))
+        return True
+
+    def _record_cases(self, trial: Any, records: Sequence[Mapping[str, Any]]) -> dict[str, float]:
+        """Store what the trial's cases did (values, divergences, workers); return the aggregated objectives."""
+        assert isinstance(self.scenario, Scenario)
+        names = list(dict.fromkeys([*self.objective_spec.names, *(c[0] for c in self._constraints)]))
+        per_case = [case_values(r, names, self.scenario.metric_t0) for r in records]
+        agg = {n: aggregate([v[n] for v in per_case], self.aggregate, self.cvar_level) for n in names}
         diverged = [
             {"case": i, "time_s": r["divergence"]["time_s"], "reason": r["divergence"]["check"]}
             for i, r in enumerate(records)
@@ -345,8 +360,47 @@ class Tuner:
             trial.set_user_attr(
                 "penalty", "a diverged case counts as each objective's penalty (fnftsm.tuning.OBJECTIVES)"
             )
-        study.tell(trial, self.objective_spec.combine(agg))
-        return True
+        return agg
+
+    def _stop_early(self, study: Any, trial: Any, records: Sequence[Mapping[str, Any]]) -> str | None:
+        """Why a trial whose first cases ran should stop now (``prune``), or None to run its next case."""
+        from fnftsm.tuning.objectives import OBJECTIVES
+
+        last = records[-1]
+        if last.get("status") == "diverged":
+            div = last["divergence"]
+            return f"case {len(records) - 1} diverged at {div['time_s']:.3g} s ({div['check']}): stopped at once"
+        if self.objective_spec.multi:
+            return None  # Optuna's pruners take one objective; a multi-objective trial stops only at a divergence
+        assert isinstance(self.scenario, Scenario)
+        names = list(dict.fromkeys([*self.objective_spec.names, *(c[0] for c in self._constraints)]))
+        per_case = [case_values(r, names, self.scenario.metric_t0) for r in records]
+        agg = {n: aggregate([v[n] for v in per_case], self.aggregate, self.cvar_level) for n in names}
+        value = self.objective_spec.combine(agg)[0]
+        over = {
+            text: (agg[n] / b if b > 0 else 1.0 + agg[n])
+            for (n, b), text in zip(self._constraints, self.constraints, strict=True)
+            if b is not None and agg[n] > b
+        }
+        if over:  # over a budget on the cases so far: the penalty times how far over (most samples may be over)
+            value = max(value, OBJECTIVES[self.objective_spec.names[0]].penalty * max(over.values()))
+        step = len(records) - 1
+        trial.report(value, step)
+        if trial.should_prune():
+            what = f" ({', '.join(over)} broken)" if over else ""
+            return f"pruned after case {step}: value {value:.4g}{what} worse than the median of earlier trials"
+        return None
+
+    def _prune(self, study: Any, trial: Any, records: Sequence[Mapping[str, Any]], reason: str) -> None:
+        """Tell the study that a trial stopped early (state ``pruned``), with its cases and the reason."""
+        optuna = _optuna()
+        if not self.objective_spec.multi and records[-1].get("status") == "diverged":
+            # what a pruned trial's last value says: the penalty (TPE ranks pruned trials by it)
+            names = self.objective_spec.names
+            trial.report(self.objective_spec.combine(case_values(records[-1], names, 0.0))[0], len(records) - 1)
+        self._record_cases(trial, records)
+        trial.set_user_attr("pruned", reason)
+        study.tell(trial, state=optuna.trial.TrialState.PRUNED)
 
     def _default_value(self, study: Any, name: str, trial: Any, agg: Mapping[str, float]) -> float:
         if trial.user_attrs.get("default_gains"):
@@ -394,6 +448,8 @@ class Tuner:
         study.sampler = optuna.samplers.TPESampler(
             seed=int(ss.generate_state(1)[0] % 2**31), n_startup_trials=startup, multivariate=True
         )
+        if self.prune:  # compares a trial's first cases with the earlier trials' once the random start-up is over
+            study.pruner = optuna.pruners.MedianPruner(n_startup_trials=startup, n_warmup_steps=0)
         assert self.space is not None
         if not any(self._default_pending_or_done(t) for t in study.get_trials(deepcopy=False)):
             # first run, or the default gains' trial was interrupted: they are trial 0's or the next trial's
@@ -402,7 +458,8 @@ class Tuner:
                 study.enqueue_trial(point, user_attrs={"default_gains": True})
         bar = Progress(int(trials), progress, f"{self.robot} {self.method}", "trial", initial=done)
         owner = {"host": socket.gethostname(), "pid": os.getpid()}
-        flight: deque[tuple[Any, Batch]] = deque()  # asked, not yet told; in number order
+        # asked, not yet told: (trial, its cases, the records gathered, the batch running); gathered in this order
+        flight: deque[_InFlight] = deque()
         asked: Any = None  # asked, not yet in flight (an interrupt there must not leave it RUNNING)
         # A signal stops the study at a check point, never inside a storage call (see StopRequest).
         with STOP as stop:
@@ -423,20 +480,34 @@ class Tuner:
                             done += 1
                             bar.update(1)
                             continue
-                        # what the controller refuses (the sampled-data check) raises in the worker building it
+                        # what the controller refuses (the sampled-data check) raises in the worker building it;
+                        # pruned, a trial's cases run one at a time (the default gains' all at once: never stopped)
                         stop.check()
-                        flight.append((trial, evaluator.submit(cases)))
+                        whole = not self.prune or bool(trial.user_attrs.get("default_gains"))
+                        flight.append(_InFlight(trial, cases, [], evaluator.submit(cases if whole else cases[:1])))
                         asked = None
                     if not flight:
                         continue
-                    trial, batch = flight[0]
-                    records = evaluator.gather(batch)  # a signal ends the wait at once
+                    entry = flight[0]
+                    trial = entry.trial
+                    records = evaluator.gather(entry.batch)  # a signal ends the wait at once
                     stop.check()  # a case stopped by the signal (serially, in this process) is not told
                     if trial.user_attrs.get("default_gains") and _lost(records):
                         # the reference of 'objective<=default' constraints: evaluated once more before later trials
-                        records = evaluator.run([task.case for task in batch.tasks])
+                        records = evaluator.run([task.case for task in entry.batch.tasks])
                         stop.check()
-                    counted = self._tell(study, trial, records)
+                    entry.records.extend(records)
+                    if len(entry.records) < len(entry.cases) and not _lost(records):
+                        reason = self._stop_early(study, trial, entry.records)
+                        if reason is None:  # its next case, queued behind the other trials' cases
+                            stop.check()
+                            entry.batch = evaluator.submit(entry.cases[len(entry.records) : len(entry.records) + 1])
+                            flight.rotate(-1)
+                            continue
+                        self._prune(study, trial, entry.records, reason)
+                        counted = True
+                    else:
+                        counted = self._tell(study, trial, entry.records)
                     flight.popleft()
                     if counted:
                         done += 1
@@ -444,9 +515,9 @@ class Tuner:
                     if on_trial is not None:
                         on_trial(done, int(trials))
             except BaseException:
-                for _, batch in flight:
-                    evaluator.cancel(batch)
-                _abandon(study, [t for t in (asked, *(t for t, _ in flight)) if t is not None])
+                for entry in flight:
+                    evaluator.cancel(entry.batch)
+                _abandon(study, [t for t in (asked, *(e.trial for e in flight)) if t is not None])
                 raise
             finally:
                 bar.close()
@@ -484,6 +555,16 @@ class Tuner:
         assert isinstance(self.scenario, Scenario)
         records = evaluator.run(self.cases(params, self.heldout_seeds(n)), keep_results=keep_results)
         return heldout_score(records, self.scenario.metric_t0), records
+
+
+@dataclass(eq=False)
+class _InFlight:
+    """A trial on the executor: its cases, the records gathered so far and the batch still running."""
+
+    trial: Any
+    cases: list[Case]
+    records: list[dict[str, Any]]
+    batch: Batch
 
 
 def _parse_constraint(text: str) -> tuple[str, float | None]:
