@@ -15,13 +15,25 @@ process): the times printed are the best round's, the ratio to the floor the med
 ratios (a step and its floor measured side by side share the machine's speed of that minute, which
 drifts by up to 2x here).
 
+Paired against another version of fnftsm (``--vs REF``, a git ref such as ``main``): the per-step
+cost of methods 1 and 2, computed torque and the boundary-layer SMC on every robot, for this
+checkout and for ``git archive REF`` unpacked in a temporary folder, each in its own process, in
+alternating rounds (A B A B ...); the ratio A / B is the median of the rounds' ratios (a pair shares
+its minute of the machine).
+
 Usage: ``python benchmarks/bench_simulation.py [--duration 10] [--repeat 3] [--out benchmarks/results/simulation.json]``
+``[--vs main]``
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import os
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -29,12 +41,20 @@ import numpy as np
 import pinocchio as pin
 
 import fnftsm
-from fnftsm._io import atomic_write_json
-from fnftsm.control import method1, method2
+from fnftsm.control import ComputedTorque, boundary_layer_smc, method1, method2
 from fnftsm.disturbance import SinusoidalDisturbance
-from fnftsm.paper import INITIAL_STATE_READINGS, paper_case
-from fnftsm.reference import SinusoidReference
+from fnftsm.reference import PaperReference, SinusoidReference
 from fnftsm.simulation import simulate
+
+ROBOTS = [
+    ("two_link", None),
+    ("ur5", None),
+    ("kinova", None),
+    ("panda", ["panda_finger_joint1", "panda_finger_joint2"]),
+]
+ROBOTS.append(("z1", None))
+#: The controllers the paired comparison (--vs) times, by the factories both versions have.
+PAIRED = {"method1": method1, "method2": method2, "ctc_pd": ComputedTorque, "bl_smc": boundary_layer_smc}
 
 
 def best_of(fn, repeat: int) -> float:
@@ -86,6 +106,8 @@ def numpy_paper_loop(duration: float, h: float = 1e-3) -> int:
     fa, fb = OustaloupFilter(0.1, (1e-3, 1e3)), OustaloupFilter(0.9, (1e-3, w_h))
     ea, eb = np.exp(-fa.rates * h), np.exp(-fb.rates * h)
     xa, xb = np.zeros((2, fa.n_states)), np.zeros((2, fb.n_states))
+    from fnftsm.paper import INITIAL_STATE_READINGS
+
     q0, v0 = INITIAL_STATE_READINGS["q1_dq1_q2_dq2"]  # the paper's initial state, as paper_case reads it
     q, dq = np.array(q0), np.array(v0)
     integral, tau_hat, prev = np.zeros(2), np.zeros(2), None
@@ -121,16 +143,76 @@ def numpy_paper_loop(duration: float, h: float = 1e-3) -> int:
     return n
 
 
+def paired_worker(duration: float) -> None:
+    """Print {robot: {controller: seconds per step}} for the fnftsm on the path (one process of a --vs round)."""
+    h, out = 1e-3, {}
+    for name, lock in ROBOTS:
+        robot = fnftsm.load_robot(name, lock=lock, geometry=False)
+        if (
+            name == "two_link"
+        ):  # the paper's case: reference, initial state [q1, q1', q2, q2'] = [0, 3, 1, 0], 3 sin(2 pi t)
+            ref, q0, v0, dist = PaperReference(), [0.0, 1.0], [3.0, 0.0], SinusoidalDisturbance(2, 3.0, 1.0)
+        else:
+            ref, q0, v0 = SinusoidReference(np.zeros(robot.nv), 0.3, 0.25), None, None
+            dist = SinusoidalDisturbance(robot.nv, 0.0, 1.0)
+        out[name] = {}
+        for key, make in PAIRED.items():
+
+            def run(make=make, robot=robot, ref=ref, q0=q0, v0=v0, dist=dist) -> None:
+                simulate(robot, make(robot, h), ref, duration=duration, q0=q0, v0=v0, disturbance=dist)
+
+            run()  # compile or load the numba functions
+            out[name][key] = best_of(run, 1) / (round(duration / h) + 1)
+    print(json.dumps(out))
+
+
+def paired(ref: str, duration: float, repeat: int) -> dict[str, dict[str, float]]:
+    """Median ratio (this checkout / ``ref``) of the seconds per step, robot by robot and controller by controller."""
+    here = Path(__file__).resolve().parents[1]
+    with tempfile.TemporaryDirectory(prefix="fnftsm-bench-") as tmp:
+        archive = subprocess.run(["git", "-C", str(here), "archive", ref], capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        ratios: dict[str, dict[str, list[float]]] = {}
+        script = [sys.executable, str(Path(__file__).resolve()), "--worker", "--duration", str(duration)]
+        for _ in range(repeat):
+            times = []
+            for root in (here, Path(tmp)):  # A then B, in turn
+                env = dict(os.environ, PYTHONPATH=str(root))
+                res = subprocess.run(script, env=env, cwd=tmp, capture_output=True, text=True, check=True)
+                times.append(json.loads(res.stdout.strip().splitlines()[-1]))
+            for robot, row in times[0].items():
+                for key, t in row.items():
+                    ratios.setdefault(robot, {}).setdefault(key, []).append(t / times[1][robot][key])
+    print(f"per-step cost, this checkout / {ref} (median of {repeat} paired rounds, {duration:g} s at 1 kHz)")
+    print(f"{'robot':10s} " + " ".join(f"{k:>9s}" for k in PAIRED))
+    for robot, row in ratios.items():
+        print(f"{robot:10s} " + " ".join(f"{float(np.median(v)):9.3f}" for v in row.values()))
+    return {robot: {k: float(np.median(v)) for k, v in row.items()} for robot, row in ratios.items()}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
     p.add_argument("--repeat", type=int, default=3, help="repetitions (best is kept)")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "simulation.json")
+    p.add_argument("--vs", metavar="REF", help="time this checkout against git ref REF, paired (see the module doc)")
+    p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args()
+    if args.worker:
+        paired_worker(args.duration)
+        return
+    from fnftsm._io import atomic_write_json
+    from fnftsm.paper import paper_case
+
+    if args.vs:
+        result = paired(args.vs, args.duration, args.repeat)
+        out = args.out.with_name(f"{args.out.stem}_vs_{args.vs.replace('/', '_')}.json")
+        atomic_write_json(out, {"duration_s": args.duration, "vs": args.vs, "ratio": result})
+        print(f"wrote {out}")
+        return
     h = 1e-3
     rows = []
-    fingers = ["panda_finger_joint1", "panda_finger_joint2"]
-    cases = [("two_link", None), ("ur5", None), ("kinova", None), ("panda", fingers), ("z1", None)]
+    cases = ROBOTS
     targets = {"two_link": 15.0, "ur5": 24.0, "panda": 28.0}  # issue 12, us per control step on an idle machine
     for name, lock in cases:
         robot = fnftsm.load_robot(name, lock=lock, geometry=False)

@@ -1,18 +1,24 @@
 """What a part hands to the compiled control step (no numba here: parts import this module freely).
 
 A part (surface, reaching law, observer, fractional operator) that can run compiled returns a
-:class:`CompiledPart` from its ``compiled_form()``: a kind code naming the compiled function of
-:mod:`fnftsm.control._kernels` that implements exactly its Python methods, its parameters packed as
-float rows, and the size of its state. A part returns None (and the controller runs the composed
+:class:`CompiledPart` from its ``compiled_form()``: the class whose compiled functions (defined next
+to it) implement exactly its Python methods, its parameters packed as float rows, and the size of
+its state. A part returns None (and the controller runs the composed
 Python parts) when it has no compiled form, or when its class overrides one of the methods the
 compiled function replaces (:func:`behaviour_unchanged`): a subclass can never take a path that
 ignores what it changed. See ``docs/develop.md``, "Add a part and keep it fast".
+
+The compiled functions themselves are marked :func:`kernel` next to their classes: plain Python
+until :func:`compile_kernels` makes them numba functions (cached on disk), so that
+``import fnftsm`` does not import numba.
 """
 
 from __future__ import annotations
 
+import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,13 +31,13 @@ class CompiledPart:
     """A part's compiled form.
 
     Attributes:
-        kind: the kind code of the part's compiled function (constants in :mod:`fnftsm.control._kernels`).
+        owner: the class whose compiled functions run the part (its kind code is derived from it).
         params: parameters, float rows of shape (rows, nv) (scalars broadcast to a row).
         state_rows: number of state rows (each of shape (nv,)) the compiled function keeps.
         arrays: further arrays the compiled function reads or updates in place (an operator's own state).
     """
 
-    kind: int
+    owner: type
     params: FloatArray
     state_rows: int = 0
     arrays: tuple[Any, ...] = field(default=())
@@ -55,13 +61,37 @@ def behaviour_unchanged(obj: Any, owner: type, methods: tuple[str, ...]) -> bool
     return isinstance(obj, owner) and all(getattr(cls, m) is getattr(owner, m) for m in methods)
 
 
-# Kind codes of the compiled functions in fnftsm.control._kernels (0: none).
-SURFACE_LINEAR = 1
-SURFACE_NFTSM = 2
-SURFACE_FRACTIONAL = 3
-REACHING_SUPER_TWISTING = 1
-REACHING_BOUNDARY_LAYER = 2
-REACHING_POWER_RATE = 3
-OBSERVER_NONE = 1
-OBSERVER_MOMENTUM = 2
-OPERATOR_OUSTALOUP = 1
+F = TypeVar("F", bound=Callable[..., Any])
+_pending: list[Callable[..., Any]] = []
+_njit: Any = None  # numba.njit(cache=True), once compile_kernels() ran
+
+
+def kernel(fn: F) -> F:
+    """Mark ``fn`` (module level, in numba's subset of Python) as compiled: see :func:`compile_kernels`."""
+    if _njit is not None:
+        return _njit(fn)
+    _pending.append(fn)
+    return fn
+
+
+def compile_kernels() -> None:
+    """Import numba and make every :func:`kernel` a numba function, in every fnftsm module that names it.
+
+    Called when a controller is built or a plant step is set up; later kernels compile at definition.
+    Each is compiled on its first call, or loaded from numba's on-disk cache (``cache=True``).
+    """
+    global _njit
+    if _njit is not None:
+        return
+    import numba
+
+    _njit = numba.njit(cache=True)
+    compiled = {id(fn): (fn, _njit(fn)) for fn in _pending}
+    _pending.clear()
+    for name, module in list(sys.modules.items()):
+        if name == "fnftsm" or name.startswith("fnftsm."):
+            names = vars(module)
+            for key, value in list(names.items()):
+                hit = compiled.get(id(value))
+                if hit is not None and hit[0] is value:
+                    names[key] = hit[1]

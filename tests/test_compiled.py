@@ -115,6 +115,23 @@ def test_compiled_equals_composed(two_link, surface, reaching, observer, semanti
         np.testing.assert_allclose(a.signals[name], y, rtol=1e-12, atol=1e-12 * max(1.0, float(np.max(np.abs(y)))))
 
 
+@pytest.mark.parametrize(("ki", "observer"), [(0.0, "none"), (0.0, "momentum"), (300.0, "momentum")])
+def test_computed_torque_compiled_equals_composed(two_link, ki, observer):
+    """Computed torque (a PD surface, no reaching law) runs compiled and gives the composed parts' numbers."""
+    from fnftsm.control import ComputedTorque
+
+    runs = []
+    for fast in (True, False):
+        ctrl = ComputedTorque(two_link, DT, kp=[400.0, 250.0], kd=40.0, ki=ki, observer=observer, fast=fast)
+        assert ctrl.describe()["path"] == ("compiled" if fast else "composed"), ctrl.path_reason
+        runs.append(_run(two_link, ctrl))
+    a, b = runs
+    for name in ("q", "v", "tau", "tau_cmd", "tau_hat", "s"):
+        x, y = getattr(a, name), getattr(b, name)
+        np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12 * max(1.0, float(np.max(np.abs(y)))), err_msg=name)
+    np.testing.assert_allclose(a.signals["u"], b.signals["u"], rtol=1e-12, atol=1e-9)
+
+
 @pytest.mark.filterwarnings("ignore::fnftsm.errors.StabilityOverrideWarning")
 @pytest.mark.parametrize("scheme", ["gl", "l1", "soe"])
 def test_operator_without_compiled_form_runs_composed(two_link, scheme):
@@ -205,11 +222,11 @@ def test_develop_recipe_example_runs():
     assert namespace["fast"].path == "compiled"  # type: ignore[attr-defined]
 
 
-def test_paper_methods_and_boundary_layer_run_compiled(two_link):
-    """Methods 1, 2, 3 and the boundary-layer SMC run compiled by default; fast=False runs the parts."""
-    from fnftsm.control import boundary_layer_smc, method2, method3
+def test_paper_methods_and_baselines_run_compiled(two_link):
+    """The paper's methods, the boundary-layer SMC and computed torque run compiled; fast=False runs the parts."""
+    from fnftsm.control import ComputedTorque, boundary_layer_smc, method2, method3
 
-    for make in (method1, method2, method3, boundary_layer_smc):
+    for make in (method1, method2, method3, boundary_layer_smc, ComputedTorque):
         assert make(two_link, DT).path == "compiled", make.__name__
         assert make(two_link, DT, fast=False).describe()["path"] == "composed"
     # the inverse-inertia observer has no compiled form: composed, and describe() names it
@@ -221,20 +238,20 @@ def test_paper_methods_and_boundary_layer_run_compiled(two_link):
 def test_compiled_known_friction_equals_composed(robot_name):
     """With the URDF friction compensated, the compiled step (known terms in the kernel) equals the composed parts.
 
-    The Panda (viscous + Coulomb on every joint) and the Z1 (stiff friction on light joints) under method 1
-    and the boundary-layer SMC, 0.2 s at 1 kHz; turning the compensation off on the built controller
+    The Panda (viscous + Coulomb on every joint) and the Z1 (stiff friction on light joints) under method 1,
+    the boundary-layer SMC and computed torque, 0.2 s at 1 kHz; turning the compensation off on the built controller
     is seen by both paths alike. On the Panda (explicit RK4 plant step) to 1e-12; on the Z1 the plant's
     stiff friction is solved by Newton's method in each RK4 stage, whose stopping test turns the paths'
     1e-16 differences into up to ~5e-11 relative ones (different iteration counts: 1604 against 1611
     for method 1), so 1e-9 there: a property of the plant step, not of the law.
     """
     import fnftsm
-    from fnftsm.control import boundary_layer_smc
+    from fnftsm.control import ComputedTorque, boundary_layer_smc
 
     robot = fnftsm.load_robot(robot_name, geometry=False)
     assert robot.has_friction
     ref = SinusoidReference(np.zeros(robot.nv), 0.2, 0.5)
-    for make in (method1, boundary_layer_smc):
+    for make in (method1, boundary_layer_smc, ComputedTorque):
         for on in (True, False) if robot_name == "panda" else (True,):  # Z1 uncompensated: 1e-7 (Newton)
             runs = []
             for fast in (True, False):

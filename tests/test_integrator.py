@@ -71,7 +71,7 @@ def test_implicit_stage_acceleration_solves_its_equation(z1, rng):
         u = rng.normal(0.0, 5.0, z1.nv)
         b = z1.nonlinear_effects(q, v)
         a = np.empty_like(v)
-        _implicit_acceleration(M, b, v, u, DT, fr, 2, vc, a)
+        _implicit_acceleration(M, b, v, u, DT, fr, vc, a)
         w = v + DT * a
         residual = M @ a + b + damping * w + coulomb * np.tanh(w / vc) - u
         np.testing.assert_allclose(residual, 0.0, atol=1e-9 * (np.max(np.abs(u)) + np.max(np.abs(b)) + 1.0))

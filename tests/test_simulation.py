@@ -276,19 +276,23 @@ def test_keyboard_interrupt_keeps_partial_result(two_link):
 
 
 class _Logged(ComputedTorque):
-    """A controller that declares one more signal."""
+    """A controller that declares one more signal (its own sampled step: it runs the composed parts)."""
 
-    signal_names = (*ComputedTorque.signal_names, "kp_e")
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.signal_names = (*self.signal_names, "kp_e")
 
     def _step(self, t, q, v, ref, lim):
         tau = super()._step(t, q, v, ref, lim)
-        self.signals["kp_e"] = self.kp * (ref[0] - q)
+        self.signals["kp_e"] = self.surface.kp * (ref[0] - q)
         return tau
 
 
 def test_declared_signals_reach_the_result(two_link):
     """Every signal a controller declares in signal_names is logged: fields by name, the rest in signals."""
-    res = simulate(two_link, _Logged(two_link, 1e-3), SinusoidReference(np.zeros(2), 0.2, 0.5), duration=0.05)
+    ctrl = _Logged(two_link, 1e-3)
+    assert ctrl.path == "composed" and "_step" in ctrl.path_reason
+    res = simulate(two_link, ctrl, SinusoidReference(np.zeros(2), 0.2, 0.5), duration=0.05)
     np.testing.assert_allclose(res.signals["kp_e"], 400.0 * res.e, rtol=1e-12, atol=1e-12)
     assert set(res.signals) == {"kp_e", "u"}
 

@@ -2,10 +2,16 @@
 
 from fnftsm.control.baselines import ComputedTorque, boundary_layer_smc
 from fnftsm.control.controller import Controller, SlidingModeController
-from fnftsm.control.methods import FOMCON_BAND, make_observer, method1, method2, method3, stable_upper_corner
-from fnftsm.control.observers import DisturbanceObserver, InverseInertiaObserver, MomentumObserver, NullObserver
-from fnftsm.control.reaching import BoundaryLayer, PowerRate, ReachingLaw, SuperTwisting
-from fnftsm.control.surfaces import FractionalNFTSMSurface, LinearSurface, NFTSMSurface, SlidingSurface
+from fnftsm.control.methods import FOMCON_BAND, method1, method2, method3, stable_upper_corner
+from fnftsm.control.observers import (
+    DisturbanceObserver,
+    InverseInertiaObserver,
+    MomentumObserver,
+    NullObserver,
+    make_observer,
+)
+from fnftsm.control.reaching import BoundaryLayer, NullReaching, PowerRate, ReachingLaw, SuperTwisting
+from fnftsm.control.surfaces import FractionalNFTSMSurface, LinearSurface, NFTSMSurface, PDSurface, SlidingSurface
 
 __all__ = [
     "FOMCON_BAND",
@@ -19,6 +25,8 @@ __all__ = [
     "MomentumObserver",
     "NFTSMSurface",
     "NullObserver",
+    "NullReaching",
+    "PDSurface",
     "PowerRate",
     "ReachingLaw",
     "SlidingModeController",

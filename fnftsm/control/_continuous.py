@@ -11,8 +11,8 @@ one numpy call per operation instead of k, and the same code computes one state 
 This module holds the small pieces both need: matrix-vector products that keep the 1-D expression
 of the reference (``M @ v``) and broadcast over batches otherwise, the de-duplication of states that
 share (q, v) (in a Jacobian only the 2 nv columns that perturb q or v need new Pinocchio calls), and
-the check that a controller's parts are the batch-capable classes of fnftsm and override none of
-their methods (a subclass that changes behaviour takes the state-by-state path, which calls it).
+the check that a controller and its parts are of classes declaring ``batch_capable = True`` and
+override none of their methods (a subclass that changes behaviour takes the state-by-state path).
 """
 
 from __future__ import annotations
@@ -91,50 +91,27 @@ def _overrides_nothing(obj: Any, base: type) -> bool:
     return True
 
 
-def _batch_class(obj: Any, classes: tuple[type, ...]) -> type | None:
+def batch_class(obj: Any) -> type | None:
+    """The most derived class of ``obj`` that declares ``batch_capable = True`` in its own body, or None."""
     for base in type(obj).__mro__:
-        if base in classes:
-            return base
+        if "batch_capable" in base.__dict__:
+            return base if base.__dict__["batch_capable"] else None
     return None
 
 
-def batch_ready(ctrl: Any) -> str | None:
+def batch_ready(ctrl: Any, parts: list[tuple[str, Any]]) -> str | None:
     """Why ``ctrl`` cannot evaluate batches of states, or None when it can.
 
-    The controller must be a :class:`SlidingModeController` or a :class:`ComputedTorque` (or a
-    subclass overriding none of their methods); every part must be one of fnftsm's batch-capable
-    classes (or such a subclass), and so must the fractional surface's continuous-time filters.
+    The controller and each of its ``parts`` (``(what, part)`` pairs) must be an instance of a class
+    that declares ``batch_capable = True`` (its continuous-time methods take leading batch axes), or
+    of a subclass overriding none of that class's methods (a subclass that changes behaviour takes
+    the state-by-state path, which calls it).
     """
-    from fnftsm.control.baselines import ComputedTorque
-    from fnftsm.control.controller import SlidingModeController
-    from fnftsm.control.observers import InverseInertiaObserver, MomentumObserver, NullObserver
-    from fnftsm.control.reaching import BoundaryLayer, SuperTwisting
-    from fnftsm.control.surfaces import FractionalNFTSMSurface, LinearSurface, NFTSMSurface
-    from fnftsm.fractional.oustaloup import OustaloupFilter
-
-    base = _batch_class(ctrl, (SlidingModeController, ComputedTorque))
-    if base is None:
-        return f"{type(ctrl).__name__} has no batch-capable continuous-time law"
-    if not _overrides_nothing(ctrl, base):
-        return f"{type(ctrl).__name__} overrides methods of {base.__name__}"
-    observers = (MomentumObserver, InverseInertiaObserver, NullObserver)
-    if base is ComputedTorque:
-        parts: list[tuple[str, Any, tuple[type, ...]]] = [("observer", ctrl.observer, observers)]
-    else:
-        parts = [
-            ("surface", ctrl.surface, (FractionalNFTSMSurface, LinearSurface, NFTSMSurface)),
-            ("reaching law", ctrl.reaching, (SuperTwisting, BoundaryLayer)),
-            ("observer", ctrl.observer, observers),
-        ]
-    if isinstance(getattr(ctrl, "surface", None), FractionalNFTSMSurface):
-        parts += [
-            ("D^alpha filter", ctrl.surface.cont_alpha, (OustaloupFilter,)),
-            ("D^(1-alpha) filter", ctrl.surface.cont_1ma, (OustaloupFilter,)),
-        ]
-    for what, part, classes in parts:
-        cls = _batch_class(part, classes)
+    for what, part in (("controller", ctrl), *parts):
+        cls = batch_class(part)
+        name = type(part).__name__
         if cls is None:
-            return f"the {what} ({type(part).__name__}) has no batch-capable continuous-time form"
+            return f"the {what} ({name}) has no batch-capable continuous-time form"
         if not _overrides_nothing(part, cls):
-            return f"the {what} ({type(part).__name__}) overrides methods of {cls.__name__}"
+            return f"the {what} ({name}) overrides methods of {cls.__name__}"
     return None

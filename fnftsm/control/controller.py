@@ -24,11 +24,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fnftsm._compiled import behaviour_unchanged, compile_kernels
 from fnftsm._validation import as_vector, per_joint
-from fnftsm.control._continuous import batch_ready, matvec, nominal_dynamics
+from fnftsm.control._continuous import batch_ready, nominal_dynamics
+from fnftsm.control.law import known_friction_terms, torque_law
 from fnftsm.control.observers import DisturbanceObserver, NullObserver
 from fnftsm.control.reaching import ReachingLaw
-from fnftsm.control.surfaces import FractionalNFTSMSurface, LinearSurface, SlidingSurface
+from fnftsm.control.surfaces import FractionalNFTSMSurface, SlidingSurface
 from fnftsm.dynamics import RobotModel
 from fnftsm.errors import ParameterError, StabilityError, StabilityOverrideWarning
 
@@ -40,8 +42,7 @@ STABILITY_LIMIT = 2.0
 
 
 #: Default share beta of the nominal friction fed back from the measured velocity in the sampled step
-#: (:meth:`Controller.known_terms`): with beta = 1 and a nominal friction 20 % above the true one,
-#: computed-torque PD diverged on the Unitree Z1 (docs/simulation.md, "Known friction").
+#: (:meth:`Controller.known_terms`; docs/simulation.md, "Known friction").
 FRICTION_FEEDBACK = 0.8
 
 
@@ -75,6 +76,7 @@ class Controller(ABC):
     ) -> None:
         if not isinstance(robot, RobotModel):
             raise ParameterError(f"robot must be a fnftsm.RobotModel (from fnftsm.load_robot), got {type(robot)!r}")
+        compile_kernels()  # the law and the parts run compiled functions on every path
         self.robot = robot
         self.nv = robot.nv
         if dt is not None:
@@ -191,24 +193,10 @@ class Controller(ABC):
     ) -> tuple[FloatArray, FloatArray]:
         """The nominal friction in the sampled law and observer: ``(M0 + beta dt diag(S), G0 + F_k)`` [kg m^2, N m].
 
-        ``F_k = F0(v_ref) + beta (F0(v) - F0(v_ref))`` and ``beta`` = :attr:`friction_feedback`.
-        With the torque held over a period, the plant's friction (integrated implicitly, as physics
-        does) settles at ``F(v + dt a)``, not at ``F(v)``. On a joint where ``dt J / M`` is large
-        (``J = dF0/dv``; a light joint with URDF Coulomb friction: 1e3 to 1e5 at 1 kHz) the torque
-        buys velocity rather than acceleration: with the friction at ``v_ref`` alone, the friction on
-        ``v - v_ref`` damps the error at the rate ``J / M``, the error pole drops to about
-        ``kp M / J`` and the law loses its authority. Adding ``beta dt S a`` to the commanded
-        acceleration's torque (the effective inertia ``M0 + beta dt S``) inverts that implicit step
-        to first order, so the joint does what the law commands; the observer's momentum uses the same
-        inertia, which is the one the sampled plant shows. ``S`` is the secant slope of F0 from ``v``
-        to ``v_ref + dt a_ref`` (the velocity the law steers to; the tangent J when they coincide):
-        the tangent would overstate the friction rise thirty-fold when a velocity error of 0.6 rad/s
-        is closed across the Coulomb step (``coulomb_velocity`` = 0.01 rad/s). ``beta < 1`` keeps the
-        loop stable when the true friction is smaller than the nominal one: on a friction-dominated
-        joint the velocity error is multiplied per period by about ``beta J_nominal / J_true``.
+        ``F_k = F0(v_ref) + beta (F0(v) - F0(v_ref))``, ``beta`` = :attr:`friction_feedback`, S the
+        secant slope of F0 from ``v`` to ``v_ref + dt a_ref``
+        (:func:`~fnftsm.control.law.known_friction_terms`; why: docs/simulation.md, "Known friction").
         """
-        from fnftsm.control._kernels import known_friction_terms  # compiled: ~20 small numpy calls in one
-
         damping, coulomb, vc = self._friction_parameters
         M = np.empty_like(M0)
         known = np.empty_like(G0)
@@ -392,6 +380,8 @@ class SlidingModeController(Controller):
     continuous, ``G0 <- G0 + F0(v_ref)``.
     """
 
+    batch_capable = True
+
     def __init__(
         self,
         robot: RobotModel,
@@ -428,8 +418,10 @@ class SlidingModeController(Controller):
         self._compiled: Any = None
         self._zero = np.zeros(robot.nv)  # read-only: the "x" of the compiled step on non-euclidean robots
         self.path_reason = "fast=False"
-        if fast:
-            from fnftsm.control._kernels import compiled_law_for
+        if fast and not behaviour_unchanged(self, SlidingModeController, ("_step", "_reset", "signal_values")):
+            self.path_reason = f"{type(self).__name__} overrides the sampled step (_step, _reset or signal_values)"
+        elif fast:
+            from fnftsm.control._kernels import compiled_law_for  # imports numba
 
             self._compiled, self.path_reason = compiled_law_for(self)
         self.cont_fast = bool(fast)  # continuous time: batched evaluations (False: state by state, the reference)
@@ -452,18 +444,8 @@ class SlidingModeController(Controller):
 
     # -- stability
     def velocity_gain(self) -> float:
-        """Linear gain from the velocity error to u at the sliding manifold [1/s].
-
-        Fractional surface: ``max(a) * g`` (g weights the newest sample of D^(1-alpha));
-        linear surface: ``Lambda + dR/ds``; the NFTSM surface has no linear gain (0).
-        """
-        s = self.surface
-        if isinstance(s, FractionalNFTSMSurface):
-            return float(np.max(s.a) * s.d_1ma.gain) if self.dt is not None else 0.0
-        if isinstance(s, LinearSurface):
-            slope = self.reaching.slope()
-            return float(np.max(s.lam + slope)) if np.all(np.isfinite(slope)) else 0.0
-        return 0.0
+        """Linear gain from the velocity error to u at the sliding manifold [1/s] (the surface's, see its docs)."""
+        return self.surface.velocity_gain(self.reaching, self.dt)
 
     def check_stability(self) -> None:
         """Raise :class:`StabilityError` when the sampled loop cannot be stable (docs/theory.md)."""
@@ -548,10 +530,11 @@ class SlidingModeController(Controller):
         u = surface.control(e, de, reach)
         dt: float = self.dt  # type: ignore[assignment]  # step() checked it
         tau_hat = self.observer.estimate(M0, C0, G0, v, dt)
-        tau_cmd = M0 @ (a_ref + u) + (C0 @ v + G0 - tau_hat)
+        tau_cmd = torque_law(M0, C0, G0, v, a_ref, u, tau_hat)
         tau = tau_cmd if lim is None else np.clip(tau_cmd, -lim, lim)
         self.observer.applied(tau)
         self.reaching.advance(s, dt)
+        surface.advance(e, de, dt)
         self.signals = {"tau_cmd": tau_cmd, "tau_hat": tau_hat, "s": s, "u": u, **surface.extra_signals()}
         return tau
 
@@ -615,7 +598,7 @@ class SlidingModeController(Controller):
         reach = self.reaching.cont_value(xr, s)
         u = self.surface.cont_control(xs, e, de, reach)
         tau_hat = self.observer.cont_estimate(xo, M0, v)
-        tau_cmd = matvec(M0, a_ref + u) + matvec(C0, v) + G0 - tau_hat
+        tau_cmd = torque_law(M0, C0, G0, v, a_ref, u, tau_hat)
         tau = self._saturate(tau_cmd)
         dx = np.concatenate(
             [
@@ -630,7 +613,8 @@ class SlidingModeController(Controller):
 
     def cont_batch_reason(self) -> str | None:
         """None when every part is batch-capable and overrides none of its class's methods, else why not."""
-        return batch_ready(self)
+        parts = [("surface", self.surface), ("reaching law", self.reaching), ("observer", self.observer)]
+        return batch_ready(self, parts + self.surface.cont_parts())
 
     def params(self) -> dict[str, Any]:
         """Surface, reaching-law and observer parameters, period, limit."""

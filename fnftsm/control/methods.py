@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike
 
 from fnftsm._validation import per_joint, positive_scalar
 from fnftsm.control.controller import FRICTION_FEEDBACK, SlidingModeController
-from fnftsm.control.observers import DisturbanceObserver, InverseInertiaObserver, MomentumObserver, NullObserver
+from fnftsm.control.observers import DisturbanceObserver, make_observer
 from fnftsm.control.reaching import SuperTwisting
 from fnftsm.control.surfaces import FractionalNFTSMSurface, NFTSMSurface
 from fnftsm.dynamics import RobotModel
@@ -34,19 +34,6 @@ from fnftsm.errors import ParameterError
 
 #: FOMCON's default Oustaloup band [rad/s].
 FOMCON_BAND = (1e-3, 1e3)
-
-
-def make_observer(kind: str | DisturbanceObserver, nv: int, c: ArrayLike) -> DisturbanceObserver:
-    """Observer by name: ``"momentum"`` (exact, default), ``"inverse_inertia"`` (L = c M0^-1), ``"none"``."""
-    if isinstance(kind, DisturbanceObserver):
-        return kind
-    if kind == "momentum":
-        return MomentumObserver(nv, c)
-    if kind == "inverse_inertia":
-        return InverseInertiaObserver(nv, c)
-    if kind == "none":
-        return NullObserver(nv)
-    raise ParameterError(f"observer = {kind!r} is unknown; use 'momentum', 'inverse_inertia' or 'none'")
 
 
 def stable_upper_corner(dt: float, a: float, alpha: float, factor: float = 1.0) -> float:

@@ -23,8 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fnftsm import _compiled
-from fnftsm._compiled import CompiledPart, behaviour_unchanged
+from fnftsm._compiled import CompiledPart, behaviour_unchanged, kernel, rows
 from fnftsm._validation import per_joint
 from fnftsm.control._continuous import matvec, solve, tmatvec
 from fnftsm.errors import ParameterError
@@ -82,6 +81,8 @@ class DisturbanceObserver(ABC):
 class NullObserver(DisturbanceObserver):
     """No observer: tau_hat = 0."""
 
+    batch_capable = True
+
     def reset(self, M0: FloatArray, v0: FloatArray) -> None:
         """Nothing to reset."""
 
@@ -94,10 +95,10 @@ class NullObserver(DisturbanceObserver):
         return {"observer": "none"}
 
     def compiled_form(self, dt: float) -> CompiledPart | None:
-        """Kind OBSERVER_NONE (tau_hat = 0)."""
+        """No rows, no state (tau_hat = 0)."""
         if not behaviour_unchanged(self, NullObserver, ("estimate", "applied", "reset")):
             return None
-        return CompiledPart(_compiled.OBSERVER_NONE, _compiled.rows(self.nv))
+        return CompiledPart(NullObserver, rows(self.nv))
 
 
 class MomentumObserver(DisturbanceObserver):
@@ -118,6 +119,8 @@ class MomentumObserver(DisturbanceObserver):
         nv: number of joints.
         c: observer gain c [1/s], scalar or per joint, > 0. The paper gives no value.
     """
+
+    batch_capable = True
 
     def __init__(self, nv: int, c: ArrayLike = 50.0) -> None:
         super().__init__(nv)
@@ -176,12 +179,52 @@ class MomentumObserver(DisturbanceObserver):
         return {"observer": "momentum", "c": self.c.tolist()}
 
     def compiled_form(self, dt: float) -> CompiledPart | None:
-        """Kind OBSERVER_MOMENTUM, rows e^(-c dt), (1 - e^(-c dt)) / dt, (1 - e^(-c dt)) / 2; seven state rows."""
+        """Rows e^(-c dt), (1 - e^(-c dt)) / dt, (1 - e^(-c dt)) / 2 and the state of the ``momentum_*`` kernels.
+
+        State rows: tau_hat, p and C0^T v - G0 of the last applied sample, its torque, a flag (a sample
+        was applied), p and C0^T v - G0 of this sample (pending until applied).
+        """
         if not behaviour_unchanged(self, MomentumObserver, ("estimate", "applied", "reset")):
             return None
         ed = np.exp(-self.c * dt)
-        params = _compiled.rows(self.nv, ed, (1.0 - ed) / dt, 0.5 * (1.0 - ed))
-        return CompiledPart(_compiled.OBSERVER_MOMENTUM, params, state_rows=7)
+        return CompiledPart(MomentumObserver, rows(self.nv, ed, (1.0 - ed) / dt, 0.5 * (1.0 - ed)), state_rows=7)
+
+
+@kernel
+def momentum_estimate(P: Any, S: Any, M0: Any, C0: Any, G0: Any, v: Any, tau_hat: Any) -> None:  # pragma: no cover
+    """:meth:`MomentumObserver.estimate` compiled (P: its rows; S: its state rows)."""
+    n = v.shape[0]
+    p, ctvg = S[5], S[6]
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += M0[i, j] * v[j]
+        p[i] = acc
+    for j in range(n):
+        acc = 0.0
+        for i in range(n):
+            acc += v[i] * C0[i, j]
+        ctvg[j] = acc - G0[j]
+    if S[4, 0] != 0.0:
+        for j in range(n):
+            S[0, j] = (
+                P[0, j] * S[0, j]
+                + P[1, j] * (p[j] - S[1, j])
+                - P[2, j] * (ctvg[j] + S[2, j])
+                - ((1.0 - P[0, j]) * S[3, j])
+            )
+    for j in range(n):
+        tau_hat[j] = S[0, j]
+
+
+@kernel
+def momentum_applied(S: Any, tau: Any) -> None:  # pragma: no cover
+    """:meth:`MomentumObserver.applied` compiled: this sample's terms and torque become the last ones."""
+    for j in range(tau.shape[0]):
+        S[1, j] = S[5, j]
+        S[2, j] = S[6, j]
+        S[3, j] = tau[j]
+        S[4, j] = 1.0
 
 
 class InverseInertiaObserver(DisturbanceObserver):
@@ -199,6 +242,8 @@ class InverseInertiaObserver(DisturbanceObserver):
         c: observer gain c [kg m^2 / s], a positive scalar: with per-joint gains L = M0^-1 diag(c)
             no longer satisfies eq. (19) (dp/dt = diag(c) q'' != L M0 q''), so they are refused.
     """
+
+    batch_capable = True
 
     def __init__(self, nv: int, c: ArrayLike = 50.0) -> None:
         super().__init__(nv)
@@ -260,3 +305,19 @@ class InverseInertiaObserver(DisturbanceObserver):
     def params(self) -> dict[str, Any]:
         """Parameters."""
         return {"observer": "inverse_inertia", "c": self._c}
+
+
+def make_observer(kind: str | DisturbanceObserver | None, nv: int, c: ArrayLike = 50.0) -> DisturbanceObserver:
+    """Observer by name: ``"momentum"`` (exact, default), ``"inverse_inertia"`` (L = c M0^-1), ``"none"``.
+
+    An observer object is returned as it is; None means no observer.
+    """
+    if isinstance(kind, DisturbanceObserver):
+        return kind
+    if kind == "momentum":
+        return MomentumObserver(nv, c)
+    if kind == "inverse_inertia":
+        return InverseInertiaObserver(nv, c)
+    if kind == "none" or kind is None:
+        return NullObserver(nv)
+    raise ParameterError(f"observer = {kind!r} is unknown; use 'momentum', 'inverse_inertia' or 'none'")

@@ -14,8 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fnftsm import _compiled
-from fnftsm._compiled import CompiledPart, behaviour_unchanged
+from fnftsm._compiled import CompiledPart, behaviour_unchanged, kernel, rows
 from fnftsm._validation import per_joint, positive_scalar
 from fnftsm.errors import ParameterError
 
@@ -82,6 +81,8 @@ class SuperTwisting(ReachingLaw):
         smooth: True for tanh (eq. 16), False for sign (eq. 14).
     """
 
+    batch_capable = True
+
     def __init__(
         self,
         nv: int,
@@ -101,16 +102,21 @@ class SuperTwisting(ReachingLaw):
         self.n_states = 1
         self._integral = np.zeros(nv)
         self._phi_s: FloatArray | None = None
-        self._phi_v = np.zeros(nv)
-        self._k2dt: tuple[float, FloatArray] = (0.0, self.k2)
+        self._phi_v: FloatArray = np.zeros(nv)
+
+    def _term(self, s: FloatArray, integral: FloatArray) -> FloatArray:
+        # R and phi(s) from the compiled term (s, integral: (..., nv)); phi kept for advance() at the same s
+        s2 = np.ascontiguousarray(s, dtype=np.float64).reshape(-1, self.nv)
+        i2 = np.ascontiguousarray(np.broadcast_to(integral, np.shape(s)), dtype=np.float64).reshape(-1, self.nv)
+        R, phi = np.empty_like(s2), np.empty_like(s2)
+        _super_twisting_rows(self.k1, self.k3, self.eps, self.smooth, s2, i2, R, phi)
+        self._phi_s, self._phi_v = s, phi.reshape(np.shape(s))
+        return R.reshape(np.shape(s))
 
     def _phi(self, s: FloatArray) -> FloatArray:
-        # cached for advance() at the same s (hot path)
-        if s is self._phi_s:
-            return self._phi_v
-        phi = (np.tanh(s) if self.eps == 1.0 else np.tanh(s / self.eps)) if self.smooth else np.sign(s)
-        self._phi_s, self._phi_v = s, phi
-        return phi
+        if s is not self._phi_s:
+            self._term(s, np.zeros_like(s))
+        return self._phi_v
 
     def reset(self) -> None:
         """Zero the integral (``∫_0^0 = 0``)."""
@@ -118,13 +124,11 @@ class SuperTwisting(ReachingLaw):
 
     def value(self, s: FloatArray) -> FloatArray:
         """R = k1 |s|^(1/2) phi(s) + ∫ k2 phi(s) dt + k3 s."""
-        return (self.k1 * np.sqrt(np.abs(s))) * self._phi(s) + (self._integral + self.k3 * s)
+        return self._term(s, self._integral)
 
     def advance(self, s: FloatArray, dt: float) -> None:
         """Accumulate the integral over one period (rectangle rule, s held by the zero-order hold)."""
-        if self._k2dt[0] != dt:
-            self._k2dt = (dt, dt * self.k2)
-        self._integral = self._integral + self._k2dt[1] * self._phi(s)
+        self._integral = self._integral + (dt * self.k2) * self._phi(s)
 
     @property
     def integral(self) -> FloatArray:
@@ -136,20 +140,20 @@ class SuperTwisting(ReachingLaw):
         return self.k3.copy() if self.smooth else np.full(self.nv, np.inf)
 
     def cont_value(self, x: FloatArray, s: FloatArray) -> FloatArray:
-        """R with the integral taken from the state x (shape (nv,))."""
+        """R with the integral taken from the state x."""
         self._integral = x
-        return self.k1 * np.sqrt(np.abs(s)) * self._phi(s) + x + self.k3 * s
+        return self._term(s, x)
 
     def cont_derivative(self, x: FloatArray, s: FloatArray) -> FloatArray:
         """d/dt ∫ k2 phi(s) dt = k2 phi(s)."""
         return self.k2 * self._phi(s)
 
     def compiled_form(self, dt: float) -> CompiledPart | None:
-        """Kind REACHING_SUPER_TWISTING, rows k1, k2, k3, eps, smooth; one state row (the integral)."""
-        if not behaviour_unchanged(self, SuperTwisting, ("value", "advance", "reset", "_phi")):
+        """Rows k1, k2, k3, eps, smooth; two state rows (the integral, phi(s)) for the ``super_twisting_*`` kernels."""
+        if not behaviour_unchanged(self, SuperTwisting, ("value", "advance", "reset", "_phi", "_term")):
             return None
-        params = _compiled.rows(self.nv, self.k1, self.k2, self.k3, self.eps, float(self.smooth))
-        return CompiledPart(_compiled.REACHING_SUPER_TWISTING, params, state_rows=1)
+        params = rows(self.nv, self.k1, self.k2, self.k3, self.eps, float(self.smooth))
+        return CompiledPart(SuperTwisting, params, state_rows=2)
 
     def params(self) -> dict[str, Any]:
         """Parameters."""
@@ -162,6 +166,41 @@ class SuperTwisting(ReachingLaw):
         }
 
 
+@kernel
+def super_twisting_term(
+    k1: float, k3: float, eps: float, smooth: bool, s: float, integral: float
+) -> Any:  # pragma: no cover
+    """One joint's super-twisting term ``R = k1 |s|^(1/2) phi(s) + (∫ + k3 s)`` and ``phi(s)`` (eqs. 14, 16)."""
+    if smooth:
+        phi = np.tanh(s) if eps == 1.0 else np.tanh(s / eps)
+    else:
+        phi = np.sign(s)
+    return (k1 * np.sqrt(abs(s))) * phi + (integral + k3 * s), phi
+
+
+@kernel
+def _super_twisting_rows(
+    k1: Any, k3: Any, eps: float, smooth: bool, s: Any, i: Any, R: Any, phi: Any
+) -> None:  # pragma: no cover
+    for m in range(s.shape[0]):
+        for j in range(s.shape[1]):
+            R[m, j], phi[m, j] = super_twisting_term(k1[j], k3[j], eps, smooth, s[m, j], i[m, j])
+
+
+@kernel
+def super_twisting_value(P: Any, S: Any, s: Any, R: Any) -> None:  # pragma: no cover
+    """:meth:`SuperTwisting.value` compiled (P: its rows; S rows: the integral, phi(s) kept for the advance)."""
+    for j in range(s.shape[0]):
+        R[j], S[1, j] = super_twisting_term(P[0, j], P[2, j], P[3, j], P[4, j] != 0.0, s[j], S[0, j])
+
+
+@kernel
+def super_twisting_advance(P: Any, S: Any, dt: float) -> None:  # pragma: no cover
+    """:meth:`SuperTwisting.advance` compiled."""
+    for j in range(S.shape[1]):
+        S[0, j] = S[0, j] + (dt * P[1, j]) * S[1, j]
+
+
 class BoundaryLayer(ReachingLaw):
     """Classic boundary-layer switching law ``R = k sat(s / phi) + eta s``.
 
@@ -171,6 +210,8 @@ class BoundaryLayer(ReachingLaw):
         phi: boundary-layer width [unit of s], > 0.
         eta: proportional gain [1/s], >= 0.
     """
+
+    batch_capable = True
 
     def __init__(self, nv: int, k: ArrayLike = 5.0, phi: ArrayLike = 0.05, eta: ArrayLike = 10.0) -> None:
         super().__init__(nv)
@@ -191,10 +232,17 @@ class BoundaryLayer(ReachingLaw):
         return {"reaching": "boundary_layer", "k": self.k.tolist(), "phi": self.phi.tolist(), "eta": self.eta.tolist()}
 
     def compiled_form(self, dt: float) -> CompiledPart | None:
-        """Kind REACHING_BOUNDARY_LAYER, rows k, phi, eta; stateless."""
+        """Rows k, phi, eta for :func:`boundary_layer_value`; stateless."""
         if not behaviour_unchanged(self, BoundaryLayer, ("value", "advance", "reset")):
             return None
-        return CompiledPart(_compiled.REACHING_BOUNDARY_LAYER, _compiled.rows(self.nv, self.k, self.phi, self.eta))
+        return CompiledPart(BoundaryLayer, rows(self.nv, self.k, self.phi, self.eta))
+
+
+@kernel
+def boundary_layer_value(P: Any, s: Any, R: Any) -> None:  # pragma: no cover
+    """:meth:`BoundaryLayer.value` compiled."""
+    for j in range(s.shape[0]):
+        R[j] = P[0, j] * min(max(s[j] / P[1, j], -1.0), 1.0) + P[2, j] * s[j]
 
 
 class PowerRate(ReachingLaw):
@@ -210,6 +258,8 @@ class PowerRate(ReachingLaw):
         rho: exponent, 0 < rho < 1.
         eta: linear gain [1/s], >= 0.
     """
+
+    batch_capable = True
 
     def __init__(self, nv: int, k: ArrayLike = 5.0, rho: float = 0.5, eta: ArrayLike = 10.0) -> None:
         super().__init__(nv)
@@ -233,7 +283,34 @@ class PowerRate(ReachingLaw):
         return {"reaching": "power_rate", "k": self.k.tolist(), "rho": self.rho, "eta": self.eta.tolist()}
 
     def compiled_form(self, dt: float) -> CompiledPart | None:
-        """Kind REACHING_POWER_RATE, rows k, rho, eta; stateless."""
+        """Rows k, rho, eta for :func:`power_rate_value`; stateless."""
         if not behaviour_unchanged(self, PowerRate, ("value", "advance", "reset")):
             return None
-        return CompiledPart(_compiled.REACHING_POWER_RATE, _compiled.rows(self.nv, self.k, self.rho, self.eta))
+        return CompiledPart(PowerRate, rows(self.nv, self.k, self.rho, self.eta))
+
+
+@kernel
+def power_rate_value(P: Any, s: Any, R: Any) -> None:  # pragma: no cover
+    """:meth:`PowerRate.value` compiled."""
+    for j in range(s.shape[0]):
+        R[j] = P[0, j] * abs(s[j]) ** P[1, j] * np.sign(s[j]) + P[2, j] * s[j]
+
+
+class NullReaching(ReachingLaw):
+    """No reaching law: ``R = 0`` (computed torque, whose surface is the whole correction)."""
+
+    batch_capable = True
+
+    def value(self, s: FloatArray) -> FloatArray:
+        """R = 0."""
+        return np.zeros_like(s)
+
+    def params(self) -> dict[str, Any]:
+        """Parameters."""
+        return {"reaching": "none"}
+
+    def compiled_form(self, dt: float) -> CompiledPart | None:
+        """No rows, no state."""
+        if not behaviour_unchanged(self, NullReaching, ("value", "advance", "reset")):
+            return None
+        return CompiledPart(NullReaching, rows(self.nv))

@@ -24,7 +24,8 @@ from numpy.typing import ArrayLike
 
 from fnftsm.control.baselines import ComputedTorque, boundary_layer_smc
 from fnftsm.control.controller import FRICTION_FEEDBACK, Controller
-from fnftsm.control.methods import make_observer, method1, method2, method3
+from fnftsm.control.methods import method1, method2, method3
+from fnftsm.control.observers import make_observer
 from fnftsm.control.spaces import Param, ParameterSpace, odd_pairs, split_pq
 from fnftsm.dynamics import RobotModel
 from fnftsm.errors import InputFileError, ParameterError

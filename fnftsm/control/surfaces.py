@@ -20,10 +20,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fnftsm import _compiled
-from fnftsm._compiled import CompiledPart, behaviour_unchanged
+from fnftsm._compiled import CompiledPart, behaviour_unchanged, kernel, rows
 from fnftsm._validation import per_joint
 from fnftsm.errors import ParameterError
+from fnftsm.fractional.oustaloup import oustaloup_step
 
 FloatArray = NDArray[np.float64]
 
@@ -49,6 +49,13 @@ class SlidingSurface(ABC):
     @abstractmethod
     def control(self, e: FloatArray, de: FloatArray, reach: FloatArray) -> FloatArray:
         """Acceleration correction u given the reaching-law output R at this control step."""
+
+    def advance(self, e: FloatArray, de: FloatArray, dt: float) -> None:  # noqa: B027 - stateless surfaces
+        """Advance the internal state over one control period, after the torque was applied."""
+
+    def velocity_gain(self, reaching: Any, dt: float | None) -> float:
+        """Linear gain from the velocity error to u at the sliding manifold [1/s] (0: none)."""
+        return 0.0
 
     @abstractmethod
     def params(self) -> dict[str, Any]:
@@ -79,6 +86,10 @@ class SlidingSurface(ABC):
         """Time derivative of the continuous-time state (same shape as x)."""
         return np.zeros_like(x)
 
+    def cont_parts(self) -> list[tuple[str, Any]]:
+        """The objects the continuous-time form calls besides the surface (``(what, object)`` pairs)."""
+        return []
+
 
 def _odd_positive_int(name: str, value: Any) -> int:
     if isinstance(value, bool) or not float(value).is_integer() or int(value) <= 0 or int(value) % 2 == 0:
@@ -99,6 +110,8 @@ class LinearSurface(SlidingSurface):
         lam: slope Lambda [1/s], scalar or per joint, > 0.
     """
 
+    batch_capable = True
+
     def __init__(self, nv: int, lam: ArrayLike = 10.0) -> None:
         super().__init__(nv)
         self.lam = per_joint("lam", lam, nv, positive=True, rule="a Hurwitz sliding surface needs Lambda > 0")
@@ -111,15 +124,34 @@ class LinearSurface(SlidingSurface):
         """U = R + Lambda de."""
         return reach + self.lam * de
 
+    def velocity_gain(self, reaching: Any, dt: float | None) -> float:
+        """Lambda + dR/ds (0 when the reaching law has no finite slope)."""
+        slope = reaching.slope()
+        return float(np.max(self.lam + slope)) if np.all(np.isfinite(slope)) else 0.0
+
     def params(self) -> dict[str, Any]:
         """Parameters."""
         return {"surface": "linear", "lam": self.lam.tolist()}
 
     def compiled_form(self, dt: float) -> CompiledPart | None:
-        """Kind SURFACE_LINEAR, rows lam (None when a subclass changes value, control or reset)."""
-        if not behaviour_unchanged(self, LinearSurface, ("value", "control", "reset")):
+        """Rows lam for :func:`linear_surface_value` and :func:`linear_surface_control`."""
+        if not behaviour_unchanged(self, LinearSurface, ("value", "control", "reset", "advance")):
             return None
-        return CompiledPart(_compiled.SURFACE_LINEAR, _compiled.rows(self.nv, self.lam))
+        return CompiledPart(LinearSurface, rows(self.nv, self.lam))
+
+
+@kernel
+def linear_surface_value(P: Any, e: Any, de: Any, s: Any) -> None:  # pragma: no cover
+    """:meth:`LinearSurface.value` compiled (P: its rows)."""
+    for j in range(e.shape[0]):
+        s[j] = de[j] + P[0, j] * e[j]
+
+
+@kernel
+def linear_surface_control(P: Any, de: Any, R: Any, u: Any) -> None:  # pragma: no cover
+    """:meth:`LinearSurface.control` compiled."""
+    for j in range(de.shape[0]):
+        u[j] = R[j] + P[0, j] * de[j]
 
 
 class NFTSMSurface(SlidingSurface):
@@ -133,6 +165,8 @@ class NFTSMSurface(SlidingSurface):
         lam: lambda [s^gamma], scalar or per joint, > 0 (paper: 0.8).
         gamma: exponent, 1 < gamma < 2 (paper: 1.5).
     """
+
+    batch_capable = True
 
     def __init__(self, nv: int, lam: ArrayLike = 0.8, gamma: float = 1.5) -> None:
         super().__init__(nv)
@@ -158,10 +192,24 @@ class NFTSMSurface(SlidingSurface):
         return {"surface": "nftsm", "lam": self.lam.tolist(), "gamma": self.gamma}
 
     def compiled_form(self, dt: float) -> CompiledPart | None:
-        """Kind SURFACE_NFTSM, rows lam, gamma (None when a subclass changes value, control or reset)."""
-        if not behaviour_unchanged(self, NFTSMSurface, ("value", "control", "reset")):
+        """Rows lam, gamma for :func:`nftsm_surface_value` and :func:`nftsm_surface_control`."""
+        if not behaviour_unchanged(self, NFTSMSurface, ("value", "control", "reset", "advance")):
             return None
-        return CompiledPart(_compiled.SURFACE_NFTSM, _compiled.rows(self.nv, self.lam, self.gamma))
+        return CompiledPart(NFTSMSurface, rows(self.nv, self.lam, self.gamma))
+
+
+@kernel
+def nftsm_surface_value(P: Any, e: Any, de: Any, s: Any) -> None:  # pragma: no cover
+    """:meth:`NFTSMSurface.value` compiled (P: rows lam, gamma)."""
+    for j in range(e.shape[0]):
+        s[j] = e[j] + P[0, j] * abs(de[j]) ** P[1, j] * np.sign(de[j])
+
+
+@kernel
+def nftsm_surface_control(P: Any, de: Any, R: Any, u: Any) -> None:  # pragma: no cover
+    """:meth:`NFTSMSurface.control` compiled."""
+    for j in range(de.shape[0]):
+        u[j] = abs(de[j]) ** (2.0 - P[1, j]) * np.sign(de[j]) / (P[0, j] * P[1, j]) + R[j]
 
 
 class FractionalNFTSMSurface(SlidingSurface):
@@ -190,6 +238,8 @@ class FractionalNFTSMSurface(SlidingSurface):
         caputo: in the continuous-time form, feed the filters ``x - x(0)`` (Caputo semantics)
             instead of ``x`` (Riemann–Liouville, what filters started at rest compute).
     """
+
+    batch_capable = True
 
     def __init__(
         self,
@@ -278,18 +328,23 @@ class FractionalNFTSMSurface(SlidingSurface):
         """D^alpha e and the bracket under D^(1-alpha) of the last step."""
         return {"dalpha_e": self._dalpha_e, "bracket": self._bracket}
 
-    def compiled_form(self, dt: float) -> CompiledPart | None:
-        """Kind SURFACE_FRACTIONAL, rows a, b, q/p, paper_literal; ``arrays`` = both operators' compiled forms.
+    def velocity_gain(self, reaching: Any, dt: float | None) -> float:
+        """``max(a) g`` sampled (g weighs the newest sample of D^(1-alpha)); 0 in continuous time."""
+        return float(np.max(self.a) * self.d_1ma.gain) if dt is not None else 0.0
 
-        None when a subclass changes how s, u or the bracket are computed; an operator without a
-        compiled form appears as None in ``arrays`` (the controller then runs the composed parts).
+    def compiled_form(self, dt: float) -> CompiledPart | None:
+        """Rows a, b, q/p, paper_literal, one scratch state row; ``arrays`` = both operators' compiled forms.
+
+        For :func:`fractional_surface_value` and :func:`fractional_surface_control`. None when a
+        subclass changes how s, u or the bracket are computed; an operator without a compiled form
+        appears as None in ``arrays`` (the controller then runs the composed parts).
         """
-        methods = ("value", "control", "reset", "_power", "_bracket_of", "_terminal")
+        methods = ("value", "control", "reset", "advance", "_power", "_bracket_of", "_terminal")
         if not behaviour_unchanged(self, FractionalNFTSMSurface, methods):
             return None
         forms = tuple(getattr(op, "compiled_form", lambda: None)() for op in (self.d_alpha, self.d_1ma))
-        params = _compiled.rows(self.nv, self.a, self.b, self.ratio, float(self.paper_literal))
-        return CompiledPart(_compiled.SURFACE_FRACTIONAL, params, arrays=forms)
+        params = rows(self.nv, self.a, self.b, self.ratio, float(self.paper_literal))
+        return CompiledPart(FractionalNFTSMSurface, params, state_rows=1, arrays=forms)
 
     # -- sampled data
     def reset(self, e0: FloatArray, de0: FloatArray) -> None:
@@ -328,6 +383,10 @@ class FractionalNFTSMSurface(SlidingSurface):
         xa = x[..., : self.nv * self._na].reshape(*lead, self.nv, self._na)
         xb = x[..., self.nv * self._na :].reshape(*lead, self.nv, self._nb)
         return xa, xb
+
+    def cont_parts(self) -> list[tuple[str, Any]]:
+        """The two continuous-time filters."""
+        return [("D^alpha filter", self.cont_alpha), ("D^(1-alpha) filter", self.cont_1ma)]
 
     def _alpha_input(self, e: FloatArray) -> FloatArray:
         return e - self._e0 if self.caputo else e
@@ -370,3 +429,118 @@ class FractionalNFTSMSurface(SlidingSurface):
             "alpha": self.alpha,
             "paper_literal": self.paper_literal,
         }
+
+
+@kernel
+def fractional_surface_value(P: Any, S: Any, e: Any, s: Any, dalpha_e: Any, op_alpha: Any) -> None:  # pragma: no cover
+    """:meth:`FractionalNFTSMSurface.value` compiled: steps D^alpha (``op_alpha``) into dalpha_e.
+
+    P: rows a, b, q/p, paper_literal; S row 0 keeps ``b |e|^(q/p - 1)`` for the control.
+    """
+    oustaloup_step(op_alpha, e, dalpha_e)
+    for j in range(e.shape[0]):
+        pw = P[1, j] * abs(e[j]) ** (P[2, j] - 1.0)
+        S[0, j] = pw
+        s[j] = dalpha_e[j] + (P[0, j] + pw) * e[j]
+
+
+@kernel
+def fractional_surface_control(
+    P: Any, S: Any, e: Any, de: Any, R: Any, u: Any, bracket: Any, op_1ma: Any
+) -> None:  # pragma: no cover
+    """:meth:`FractionalNFTSMSurface.control` compiled: the bracket, then D^(1-alpha) (``op_1ma``) of it into u."""
+    for j in range(e.shape[0]):
+        if P[3, j] != 0.0:
+            bracket[j] = R[j] + (P[0, j] + P[2, j] * S[0, j] * np.sign(e[j])) * de[j]
+        else:
+            bracket[j] = R[j] + (P[0, j] + P[2, j] * S[0, j]) * de[j]
+    oustaloup_step(op_1ma, bracket, u)
+
+
+class PDSurface(SlidingSurface):
+    """Computed torque's PD / PID term as a surface: ``s = Kp e + Kd de + Ki ∫e dt``, ``u = s + R``.
+
+    With no reaching law (``R = 0``) the control law becomes computed torque,
+    ``tau = M0 (a_ref + Kp e + Kd de + Ki ∫e) + C0 v + G0 - tau_hat``, whose exact-model error
+    dynamics are ``e'' = -s``. Its state is the error integral (sampled: rectangle rule).
+
+    Args:
+        nv: number of joints.
+        kp: proportional gain [1/s^2], > 0.
+        kd: derivative gain [1/s], > 0.
+        ki: integral gain [1/s^3], >= 0 (PID when > 0).
+    """
+
+    batch_capable = True
+
+    n_states = 1
+
+    def __init__(self, nv: int, kp: ArrayLike = 400.0, kd: ArrayLike = 40.0, ki: ArrayLike = 0.0) -> None:
+        super().__init__(nv)
+        self.kp = per_joint("kp", kp, nv, positive=True)
+        self.kd = per_joint("kd", kd, nv, positive=True)
+        self.ki = per_joint("ki", ki, nv, nonnegative=True)
+        self._integral = np.zeros(nv)
+
+    def reset(self, e0: FloatArray, de0: FloatArray) -> None:
+        """Zero the error integral."""
+        self._integral = np.zeros(self.nv)
+
+    def value(self, e: FloatArray, de: FloatArray) -> FloatArray:
+        """S = Kp e + Kd de + Ki ∫e."""
+        return self.kp * e + self.kd * de + self.ki * self._integral
+
+    def control(self, e: FloatArray, de: FloatArray, reach: FloatArray) -> FloatArray:
+        """U = s + R."""
+        return self.value(e, de) + reach
+
+    def advance(self, e: FloatArray, de: FloatArray, dt: float) -> None:
+        """Accumulate the error integral over one period."""
+        self._integral = self._integral + dt * e
+
+    def velocity_gain(self, reaching: Any, dt: float | None) -> float:
+        """Kd: the sampled loop needs dt * Kd < 2."""
+        return float(np.max(self.kd))
+
+    def cont_value(self, x: FloatArray, e: FloatArray, de: FloatArray) -> FloatArray:
+        """S with the integral taken from the state x."""
+        return self.kp * e + self.kd * de + self.ki * x
+
+    def cont_control(self, x: FloatArray, e: FloatArray, de: FloatArray, reach: FloatArray) -> FloatArray:
+        """U = s + R."""
+        return self.cont_value(x, e, de) + reach
+
+    def cont_derivative(self, x: FloatArray, e: FloatArray, de: FloatArray, reach: FloatArray) -> FloatArray:
+        """d/dt ∫e = e."""
+        return np.array(np.broadcast_to(e, x.shape))
+
+    def params(self) -> dict[str, Any]:
+        """Parameters."""
+        return {"surface": "pd", "kp": self.kp.tolist(), "kd": self.kd.tolist(), "ki": self.ki.tolist()}
+
+    def compiled_form(self, dt: float) -> CompiledPart | None:
+        """Rows kp, kd, ki and one state row (the integral) for the ``pd_surface_*`` kernels."""
+        if not behaviour_unchanged(self, PDSurface, ("value", "control", "reset", "advance")):
+            return None
+        return CompiledPart(PDSurface, rows(self.nv, self.kp, self.kd, self.ki), state_rows=1)
+
+
+@kernel
+def pd_surface_value(P: Any, S: Any, e: Any, de: Any, s: Any) -> None:  # pragma: no cover
+    """:meth:`PDSurface.value` compiled (P: rows kp, kd, ki; S row 0: the integral)."""
+    for j in range(e.shape[0]):
+        s[j] = P[0, j] * e[j] + P[1, j] * de[j] + P[2, j] * S[0, j]
+
+
+@kernel
+def pd_surface_control(P: Any, S: Any, e: Any, de: Any, R: Any, u: Any) -> None:  # pragma: no cover
+    """:meth:`PDSurface.control` compiled."""
+    for j in range(e.shape[0]):
+        u[j] = (P[0, j] * e[j] + P[1, j] * de[j] + P[2, j] * S[0, j]) + R[j]
+
+
+@kernel
+def pd_surface_advance(S: Any, e: Any, dt: float) -> None:  # pragma: no cover
+    """:meth:`PDSurface.advance` compiled."""
+    for j in range(e.shape[0]):
+        S[0, j] = S[0, j] + dt * e[j]

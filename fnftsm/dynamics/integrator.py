@@ -1,33 +1,21 @@
 """Plant integration over one control period with the torque held (sampled-data simulation).
 
-The plant is ``M(q) a + C(q, v) v + g(q) + F(v) = tau + tau_d`` with the joint friction
-``F(v) = damping * v + coulomb * tanh(v / coulomb_velocity)`` of :class:`~fnftsm.dynamics.RobotModel`
-(rotor armature is part of M). Two schemes (see ``docs/simulation.md``, "Plant integration"):
+The plant is ``M(q) a + C(q, v) v + g(q) + F(v) = tau + tau_d`` with the joint friction F of
+:mod:`fnftsm.dynamics.friction` (rotor armature is part of M). Two schemes (``docs/simulation.md``,
+"Plant integration", has the why and the measurements):
 
 - ``"rk4"``: the classic fourth-order Runge–Kutta step of the whole right-hand side, friction
   included (ABA at four stages, the disturbance at the stage times).
 - ``"rk4_implicit_friction"``: the same RK4 stages, but each stage acceleration solves the friction
   implicitly over the step, ``M(q_i) a_i = tau + tau_d - (C v_i + g)(q_i) - F(v_i + h a_i)``
-  (MuJoCo's implicit damping, per stage, with Coulomb friction included). For a decaying mode of
-  rate r this replaces r by ``r / (1 + h r)``, so ``h r_eff < 1`` and RK4 is stable however stiff
-  the friction; the balance ``F(v) = applied torque`` of a joint held by friction is exact. The
-  equation is the minimum of the strictly convex ``1/2 (w - v)^T M (w - v) / h - f^T w + sum_i
-  Phi_i(w_i)`` (``w = v + h a``, ``Phi_i' = F_i``), found by Newton's method with a line search.
-  The friction term is then first-order accurate (the rigid-body terms keep RK4's order). A
-  Strang splitting (implicit friction half steps around a friction-free RK4 step) was tried and
-  rejected: with friction stiff against the applied torque its fixed point is wrong (a Z1 finger
-  slid at twice the speed the friction balance gives).
+  (MuJoCo's implicit damping, per stage, with Coulomb friction included): a decaying mode of rate r
+  becomes ``r / (1 + h r)``, stable however stiff the friction. The equation is the minimum of the
+  strictly convex ``1/2 (w - v)^T M (w - v) / h - f^T w + sum_i Phi_i(w_i)`` (``w = v + h a``,
+  ``Phi_i' = F_i``), found by Newton's method with a line search.
 
-Explicit RK4 is stable on a decaying mode only while ``h * rate < 2.79``. URDFs often declare joint
-damping and Coulomb friction that are stiff against small link inertias: ``h`` times the largest
-eigenvalue of ``M^-1 dF/dv`` at 1 ms is 346 for the Unitree Z1 and 745 for the xArm7 (the smoothed
-Coulomb term ``coulomb / coulomb_velocity`` dominates). ``"auto"`` picks ``"rk4"`` when that
-product is at most :data:`EXPLICIT_LIMIT` (a margin of 5 on RK4's limit, for M(q) changing along
-the run) and the implicit scheme otherwise, so friction-free and mildly damped plants run exactly
-as before.
-
-The stage arithmetic runs in small compiled helpers (numba, cached on disk) writing into
-preallocated rows: in numpy it costs ~10 us per step for ~0.1 us of work.
+``"auto"`` picks ``"rk4"`` while ``h`` times the largest eigenvalue of ``M^-1 dF/dv`` is at most
+:data:`EXPLICIT_LIMIT` (a margin of 5 on RK4's limit 2.79), the implicit scheme otherwise. The stage
+arithmetic runs in small compiled helpers writing into preallocated rows.
 """
 
 from __future__ import annotations
@@ -40,9 +28,12 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from fnftsm._compiled import compile_kernels
+from fnftsm.dynamics.friction import joint_friction
 from fnftsm.errors import ParameterError
 
 FloatArray = NDArray[np.float64]
+compile_kernels()  # joint_friction, called from the stage helpers below
 
 SCHEMES = ("auto", "rk4", "rk4_implicit_friction")
 #: "auto" integrates friction explicitly while h * (largest rate of M^-1 dF/dv) is at most this.
@@ -53,24 +44,20 @@ _LOG2 = math.log(2.0)
 # ---------------------------------------------------------------- compiled helpers (module level: cached)
 # One work array W (20, max(nq, nv, 6)), so that each helper call passes few arguments (a numba call
 # costs mostly its arguments): rows q, q2, q3, q4 (first nq columns), then velocity-sized rows (first nv
-# columns), then the configuration row [friction kind, coulomb velocity, euclidean, hs, nv, nq].
-# Friction kind 0: none in the stages, 1: viscous, 2: viscous + Coulomb.
+# columns), then the configuration row [friction in the stages (0/1), coulomb velocity, euclidean, hs, nv, nq].
 _Q, _Q2, _Q3, _Q4 = range(4)
 _V, _TAU, _D1, _DM, _D4, _U, _V2, _V3, _V4, _A1, _A2, _A3, _TAN, _DAMP, _COUL, _CFG = range(4, 20)
 
 
 @numba.njit(cache=True)
 def _torque(W: Any, vrow: int, drow: int) -> None:  # pragma: no cover
-    # u = (tau + d) - F(v), in the order numpy evaluates tau + d - (damping * v + coulomb * tanh(v / vc))
-    fk = W[_CFG, 0]
+    # u = (tau + d) - F(v), the joint friction F of fnftsm.dynamics.friction (row _CFG[0] = 0: none in the stages)
+    with_friction = W[_CFG, 0] != 0.0
     vc = W[_CFG, 1]
     for i in range(int(W[_CFG, 4])):
         x = W[_TAU, i] + W[drow, i]
-        vi = W[vrow, i]
-        if fk == 1.0:
-            x = x - W[_DAMP, i] * vi
-        elif fk == 2.0:
-            x = x - (W[_DAMP, i] * vi + W[_COUL, i] * np.tanh(vi / vc))
+        if with_friction:
+            x = x - joint_friction(W[_DAMP, i], W[_COUL, i], vc, W[vrow, i])[0]
         W[_U, i] = x
 
 
@@ -138,7 +125,7 @@ def _final(W: Any, a4: Any, qn: Any, vn: Any) -> None:  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def _friction_potential(w: Any, v: Any, A: Any, f: Any, fr: Any, fk: int, vc: float) -> float:  # pragma: no cover
+def _friction_potential(w: Any, v: Any, A: Any, f: Any, fr: Any, vc: float) -> float:  # pragma: no cover
     # 1/2 (w - v)^T A (w - v) - f^T w + sum_i Phi_i(w_i), Phi_i' = damping_i w + coulomb_i tanh(w / vc)
     n = w.shape[0]
     acc = 0.0
@@ -148,7 +135,7 @@ def _friction_potential(w: Any, v: Any, A: Any, f: Any, fr: Any, fk: int, vc: fl
         for j in range(n):
             row += A[i, j] * (w[j] - v[j])
         acc += 0.5 * di * row - f[i] * w[i] + 0.5 * fr[0, i] * w[i] * w[i]
-        if fk == 2:
+        if fr[1, i] != 0.0:
             x = abs(w[i] / vc)
             acc += fr[1, i] * vc * (x + math.log1p(math.exp(-2.0 * x)) - _LOG2)
     return acc
@@ -182,9 +169,7 @@ def _spd_solve(H: Any, g: Any) -> Any:  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def _implicit_friction(
-    M: Any, v: Any, f: Any, c: float, fr: Any, fk: int, vc: float, out: Any
-) -> int:  # pragma: no cover
+def _implicit_friction(M: Any, v: Any, f: Any, c: float, fr: Any, vc: float, out: Any) -> int:  # pragma: no cover
     """Solve ``M (w - v) / c + F(w) = f`` for w (into out); returns the Newton iterations.
 
     The solution minimises a strictly convex potential (M symmetric positive definite, F monotone),
@@ -204,13 +189,13 @@ def _implicit_friction(
     while it < 100:
         it += 1
         for i in range(n):
-            th = np.tanh(w[i] / vc) if fk == 2 else 0.0
-            gi = fr[0, i] * w[i] + fr[1, i] * th - f[i]
+            fw, slope = joint_friction(fr[0, i], fr[1, i], vc, w[i])
+            gi = fw - f[i]
             for j in range(n):
                 gi += A[i, j] * (w[j] - v[j])
                 H[i, j] = A[i, j]
             g[i] = gi
-            H[i, i] += fr[0, i] + (fr[1, i] / vc * (1.0 - th * th) if fk == 2 else 0.0)
+            H[i, i] += slope
         dw = _spd_solve(H, g)
         for i in range(n):
             dw[i] = -dw[i]
@@ -220,11 +205,11 @@ def _implicit_friction(
             w += dw
             break
         # backtracking (Armijo) on the potential: Newton with a line search converges from any start
-        phi0 = _friction_potential(w, v, A, f, fr, fk, vc)
+        phi0 = _friction_potential(w, v, A, f, fr, vc)
         slope = g @ dw
         s = 1.0
         wn = w + dw
-        while _friction_potential(wn, v, A, f, fr, fk, vc) > phi0 + 1e-4 * s * slope and s > 1e-10:
+        while _friction_potential(wn, v, A, f, fr, vc) > phi0 + 1e-4 * s * slope and s > 1e-10:
             s *= 0.5
             wn = w + s * dw
         w = wn
@@ -236,7 +221,7 @@ def _implicit_friction(
 
 @numba.njit(cache=True)
 def _implicit_acceleration(
-    M: Any, b: Any, v: Any, u: Any, gh: float, fr: Any, fk: int, vc: float, a: Any
+    M: Any, b: Any, v: Any, u: Any, gh: float, fr: Any, vc: float, a: Any
 ) -> int:  # pragma: no cover
     """Stage acceleration with the friction implicit over gh: ``M a = u - b - F(v + gh a)``; returns iterations."""
     n = v.shape[0]
@@ -244,7 +229,7 @@ def _implicit_acceleration(
     for i in range(n):
         f[i] = u[i] - b[i]
     w = np.empty(n)
-    it = _implicit_friction(M, v, f, gh, fr, fk, vc, w)
+    it = _implicit_friction(M, v, f, gh, fr, vc, w)
     for i in range(n):
         a[i] = (w[i] - v[i]) / gh
     return it
@@ -317,14 +302,19 @@ class PlantIntegrator:
         damping, coulomb, vc = plant.friction_parameters()
         self.fr = np.vstack([damping, coulomb])
         self.vc = float(vc)
-        fk = 0 if not plant.has_friction else (2 if np.any(coulomb != 0) else 1)
-        self.implicit = scheme == "rk4_implicit_friction" and fk > 0
-        self.fk = fk
+        self.implicit = scheme == "rk4_implicit_friction" and plant.has_friction
         self.euclid = bool(plant.is_euclidean)
         # the implicit scheme solves friction inside each stage's acceleration, not in the stage torque
         nq, nv = plant.nq, plant.nv
         self.W = np.zeros((20, max(nq, nv, 6)))
-        self.W[_CFG, :6] = [0.0 if self.implicit else float(fk), self.vc, float(self.euclid), self.hs, nv, nq]
+        self.W[_CFG, :6] = [
+            float(plant.has_friction and not self.implicit),
+            self.vc,
+            float(self.euclid),
+            self.hs,
+            nv,
+            nq,
+        ]
         self.W[_DAMP, :nv], self.W[_COUL, :nv] = damping, coulomb
         self.integ = plant.integrate_unchecked
         self.dist = disturbance
@@ -363,7 +353,7 @@ class PlantIntegrator:
         # M(q) a = u - (C v + g) - F(v + hs a): friction implicit over the step (the stage's ABA replacement)
         M = self._crba(model, data, q)
         b = self._nle(model, data, q, v)
-        self.newton_iterations += _implicit_acceleration(M, b, v, u, self.hs, self.fr, self.fk, self.vc, self._a)
+        self.newton_iterations += _implicit_acceleration(M, b, v, u, self.hs, self.fr, self.vc, self._a)
         return self._a
 
     def step(self, q: FloatArray, v: FloatArray, tau: FloatArray, t: float, k: int) -> tuple[FloatArray, FloatArray]:

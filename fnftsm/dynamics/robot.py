@@ -22,6 +22,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from fnftsm._validation import as_vector
+from fnftsm.dynamics.friction import friction_torque
 from fnftsm.dynamics.validity import check_model_physics
 from fnftsm.errors import ModelTooLargeError, ParameterError, UnsupportedModelError
 
@@ -141,8 +142,7 @@ class RobotModel:
         self._euclidean = self._model.nq == self._model.nv
         # Cached for the hot path; a RobotModel's friction is fixed at construction.
         self._damping = np.array(self._model.damping, dtype=float)
-        self._has_coulomb = bool(np.any(self.coulomb != 0))
-        self._has_friction = bool(np.any(self._damping != 0) or self._has_coulomb)
+        self._has_friction = bool(np.any(self._damping != 0) or np.any(self.coulomb != 0))
         # Recent Pinocchio bindings return CRBA's matrix symmetrized; older ones only its upper triangle.
         try:
             probe = np.array(pin.crba(self._model, self._data, pin.randomConfiguration(self._model)))
@@ -400,10 +400,8 @@ class RobotModel:
         return pin.nonLinearEffects(self._model, self._data, q, v)
 
     def friction_unchecked(self, v: FloatArray) -> FloatArray:
-        """Joint friction without input checks (hot path); the Coulomb term is skipped when it is zero."""
-        if self._has_coulomb:
-            return self._damping * v + self.coulomb * np.tanh(v / self.coulomb_velocity)
-        return self._damping * v
+        """Joint friction without input checks (hot path); v of shape (..., nv)."""
+        return friction_torque(self._damping, self.coulomb, self.coulomb_velocity, v)
 
     def friction_parameters(self) -> tuple[FloatArray, FloatArray, float]:
         """``(damping [N m s/rad], coulomb [N m], coulomb_velocity [rad/s])`` as used by :meth:`friction` (copies)."""

@@ -29,8 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fnftsm import _compiled
-from fnftsm._compiled import CompiledPart, behaviour_unchanged
+from fnftsm._compiled import CompiledPart, behaviour_unchanged, kernel
 from fnftsm.errors import ParameterError
 from fnftsm.fractional.base import FloatArray, FractionalOperator, check_order
 
@@ -137,6 +136,8 @@ class OustaloupFilter:
         >>> x = f.initial_state(channels=2)
         >>> xdot = f.derivative(x, np.array([1.0, -1.0]))  # shape (2, f.n_states)
     """
+
+    batch_capable = True
 
     def __init__(
         self, order: float, band: tuple[float, float] = DEFAULT_BAND, N: int = DEFAULT_N, refined: bool = False
@@ -348,20 +349,17 @@ class OustaloupOperator(FractionalOperator):
         return self._weights.dot(self._buf)
 
     def compiled_form(self) -> CompiledPart | None:
-        """What a compiled step needs to run this operator exactly as :meth:`step_unchecked` does.
+        """What :func:`oustaloup_step` needs to run this operator exactly as :meth:`step_unchecked` does.
 
-        Kind OPERATOR_OUSTALOUP; ``arrays`` = (coefficients (3, n_states + 1): decay rates e (padded),
-        output weights, Riemann–Liouville flag; the operator's own buffer (n_states + 1, channels),
-        updated in place; its Caputo offset x0 (channels,); its sample count (1,), advanced in place). None for a
+        ``arrays`` = (coefficients (3, n_states + 1): decay rates e (padded), output weights,
+        Riemann–Liouville flag; the operator's own buffer (n_states + 1, channels), updated in place;
+        its Caputo offset x0 (channels,); its sample count (1,), advanced in place). None for a
         subclass that changes :meth:`step_unchecked` or :meth:`reset`.
         """
         if not behaviour_unchanged(self, OustaloupOperator, ("step_unchecked", "reset")):
             return None
-        return CompiledPart(
-            _compiled.OPERATOR_OUSTALOUP,
-            np.zeros((0, self._channels)),
-            arrays=(self._coef, self._buf, self._x0, self._count),
-        )
+        arrays = (self._coef, self._buf, self._x0, self._count)
+        return CompiledPart(OustaloupOperator, np.zeros((0, self._channels)), arrays=arrays)
 
     # The sample count lives in a one-element array that a compiled step advances in place.
     @property
@@ -387,3 +385,39 @@ class OustaloupOperator(FractionalOperator):
     def _set_state(self, state: dict[str, Any]) -> None:
         self._buf[:] = state["buffer"]
         self._x0[:] = state["x0"]
+
+
+@kernel
+def oustaloup_step(op: Any, x: Any, y: Any) -> None:  # pragma: no cover
+    """:meth:`OustaloupOperator.step_unchecked` compiled: ``op`` is its ``compiled_form().arrays``; y = D^r x.
+
+    z <- e z + u_(n-1), then the new input row u_n (x, or x - x_0 for Caputo), y = weights . buffer.
+    """
+    coef, buf, x0, count = op
+    n = count[0]
+    ns = buf.shape[0] - 1
+    ch = buf.shape[1]
+    if n > 0:
+        for i in range(ns):
+            d = coef[0, i]
+            for j in range(ch):
+                buf[i, j] = buf[i, j] * d + buf[ns, j]
+        if n % _FLUSH_EVERY == 0:
+            for i in range(ns):
+                for j in range(ch):
+                    if abs(buf[i, j]) < _TINY:
+                        buf[i, j] = 0.0
+    rl = coef[2, 0] != 0.0
+    for j in range(ch):
+        if rl:
+            buf[ns, j] = x[j]
+        else:
+            if n == 0:
+                x0[j] = x[j]
+            buf[ns, j] = x[j] - x0[j]
+    for j in range(ch):
+        acc = 0.0
+        for i in range(ns + 1):
+            acc += coef[1, i] * buf[i, j]
+        y[j] = acc
+    count[0] = n + 1
