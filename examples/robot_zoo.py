@@ -22,7 +22,7 @@ import fnftsm
 from fnftsm import metrics
 from fnftsm._io import atomic_write, atomic_write_json
 from fnftsm.control import ComputedTorque, MomentumObserver, method1
-from fnftsm.control.defaults import default_params
+from fnftsm.control.registry import default_params
 from fnftsm.dynamics.loading import robot_catalog
 from fnftsm.errors import FnftsmError, SimulationDiverged
 from fnftsm.reference import SinusoidReference

@@ -11,19 +11,21 @@ import pytest
 import fnftsm
 from fnftsm import metrics
 from fnftsm.control import ComputedTorque, MomentumObserver, boundary_layer_smc, method1, method2, method3
-from fnftsm.control.defaults import (
-    FASTEST_RATE,
-    METHODS,
-    PAPER_GAINS,
-    PERIOD_FRACTION,
-    REFERENCE_BANDWIDTH,
-    TOLERANCE,
-    default_params,
-    gain_scale,
-)
+from fnftsm.control.defaults import PERIOD_FRACTION, REFERENCE_BANDWIDTH, TOLERANCE, gain_scale
+from fnftsm.control.registry import CONTROLLER_SPECS, default_params, get_controller
 from fnftsm.reference import SinusoidReference
 from fnftsm.simulation import simulate
 
+METHODS = list(CONTROLLER_SPECS)
+#: The paper's gains (eqs. 31-33; c: the project's observer default) and the baselines' reference designs.
+PAPER_GAINS = {
+    "method1": {"a": 60.0, "b": 5.0, "k1": 15.0, "k2": 30.0, "k3": 3.0, "eps": 1.0, "c": 50.0},
+    "method2": {"lam": 0.8, "k1": 15.0, "k2": 30.0, "k3": 3.0, "eps": 1.0, "c": 50.0},
+    "method3": {"a": 60.0, "b": 5.0, "k1": 15.0, "k2": 30.0, "eps": 1.0, "c": 50.0},
+    "ctc_pd": {"kp": 400.0, "kd": 40.0, "c": 50.0},
+    "ctc_pid": {"kp": 400.0, "kd": 40.0, "ki": 2000.0, "c": 50.0},
+    "bl_smc": {"lam": 20.0, "k": 5.0, "phi": 0.05, "eta": 20.0, "c": 50.0},
+}
 FACTORIES = {
     "method1": method1,
     "method2": method2,
@@ -38,7 +40,7 @@ FACTORIES = {
 def test_paper_arm_gets_the_paper_gains_exactly(two_link, method):
     """On the paper's arm at 1 kHz (and in continuous time) every method keeps the paper's gains bit for bit."""
     for dt in (1e-3, None):
-        assert default_params(two_link, method, dt) == PAPER_GAINS[method]
+        assert default_params(two_link, method, dt) == get_controller(method).gains == PAPER_GAINS[method]
 
 
 def test_paper_arm_limits(two_link):
@@ -55,7 +57,7 @@ def test_paper_arm_limits(two_link):
 def test_slow_period_scales_by_the_time_scaling_law(ur5, method):
     """At 25 Hz the gains follow e(t) -> e(sigma t); every factory accepts them and passes its stability check."""
     dt = 0.04
-    fastest = FASTEST_RATE.get(method, REFERENCE_BANDWIDTH)
+    fastest = 120.0 if method == "bl_smc" else 20.0  # eta + k / phi at the reference gains; else the bandwidth
     sigma = PERIOD_FRACTION / dt / fastest
     assert sigma < 1
     p = default_params(ur5, method, dt)

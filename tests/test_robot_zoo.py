@@ -8,7 +8,7 @@ import pytest
 import fnftsm
 from fnftsm import metrics
 from fnftsm.control import ComputedTorque, MomentumObserver, method1
-from fnftsm.control.defaults import default_params
+from fnftsm.control.registry import default_params
 from fnftsm.dynamics.loading import robot_catalog
 from fnftsm.reference import SinusoidReference
 from fnftsm.simulation import simulate

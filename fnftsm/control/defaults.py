@@ -1,5 +1,8 @@
 """Default gains that fit the robot: the paper's gains, slowed down where the robot or the period requires.
 
+The rule is here; each controller's reference gains and exponents are on its entry of
+:mod:`fnftsm.control.registry` (:func:`~fnftsm.control.registry.default_params` applies it).
+
 The paper's gains were set for one two-joint arm. Every controller here works in acceleration units
 (``tau = M0 (a_ref + u) + ...``), so the gains do not depend on the inertia as such; what a robot and a
 control period limit is how *fast* the closed loop may be. The rule (documented in docs/robots.md,
@@ -37,7 +40,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 from fnftsm.dynamics import RobotModel
 from fnftsm.dynamics.validity import velocity_joint_names
@@ -51,37 +53,6 @@ PERIOD_FRACTION = 0.4
 
 #: Tracking tolerance at which the proportional action must fit in the effort left after gravity [rad].
 TOLERANCE = 0.01
-
-#: The paper's gains (eqs. 31-33, c: this project's observer default) and the baselines' defaults.
-PAPER_GAINS: dict[str, dict[str, float]] = {
-    "method1": {"a": 60.0, "b": 5.0, "k1": 15.0, "k2": 30.0, "k3": 3.0, "eps": 1.0, "c": 50.0},
-    "method3": {"a": 60.0, "b": 5.0, "k1": 15.0, "k2": 30.0, "eps": 1.0, "c": 50.0},
-    "method2": {"lam": 0.8, "k1": 15.0, "k2": 30.0, "k3": 3.0, "eps": 1.0, "c": 50.0},
-    "ctc_pd": {"kp": 400.0, "kd": 40.0},
-    "ctc_pid": {"kp": 400.0, "kd": 40.0, "ki": 2000.0},
-    "bl_smc": {"lam": 20.0, "k": 5.0, "phi": 0.05, "eta": 20.0},
-}
-
-#: Fixed exponents of the surfaces (the paper's alpha = 0.1 of eq. 12 and gamma = 1.5 of eq. 11).
-_ALPHA = 0.1
-_GAMMA = 1.5
-
-#: Exponent of sigma for each gain (from the time-scaling law in the module docstring).
-_EXPONENTS: dict[str, dict[str, float]] = {
-    "method1": {"a": _ALPHA, "b": _ALPHA, "k1": 1 + _ALPHA / 2, "k2": 2 + _ALPHA, "k3": 1.0, "eps": _ALPHA, "c": 1.0},
-    "method3": {"a": _ALPHA, "b": _ALPHA, "k1": 1 + _ALPHA / 2, "k2": 2 + _ALPHA, "eps": _ALPHA, "c": 1.0},
-    "method2": {"lam": -_GAMMA, "k1": 1.0, "k2": 2.0, "k3": 1.0, "eps": 0.0, "c": 1.0},
-    "ctc_pd": {"kp": 2.0, "kd": 1.0},
-    "ctc_pid": {"kp": 2.0, "kd": 1.0, "ki": 3.0},
-    "bl_smc": {"lam": 1.0, "k": 2.0, "phi": 1.0, "eta": 1.0},
-}
-
-#: Fastest closed-loop rate of each reference design [rad/s] (default: REFERENCE_BANDWIDTH).
-FASTEST_RATE: dict[str, float] = {"bl_smc": 20.0 + 5.0 / 0.05}
-
-#: Names accepted by :func:`default_params` (aliases of the same design map to one entry).
-METHODS: tuple[str, ...] = tuple(PAPER_GAINS)
-_ALIASES = {"computed_torque": "ctc_pd", "ctc": "ctc_pd", "boundary_layer_smc": "bl_smc"}
 
 
 @dataclass(frozen=True)
@@ -111,7 +82,7 @@ def gain_scale(robot: RobotModel, dt: float | None, fastest: float = REFERENCE_B
     Args:
         robot: the nominal model.
         dt: control period [s] or None.
-        fastest: the design's fastest closed-loop rate at ``sigma = 1`` [rad/s] (:data:`FASTEST_RATE`).
+        fastest: the design's fastest closed-loop rate at ``sigma = 1`` [rad/s] (its registry entry's).
     """
     if not isinstance(robot, RobotModel):
         raise ParameterError(f"robot must be a fnftsm.RobotModel (from fnftsm.load_robot), got {type(robot)!r}")
@@ -153,30 +124,4 @@ def gain_scale(robot: RobotModel, dt: float | None, fastest: float = REFERENCE_B
     return GainScale(sigma, sigma * REFERENCE_BANDWIDTH, w_dt, w_eff, joint, reason)
 
 
-def default_params(robot: RobotModel, method: str, dt: float | None) -> dict[str, Any]:
-    """Default gains of ``method`` for ``robot`` at control period ``dt`` [s], as factory keyword arguments.
-
-    ``fnftsm.control.method1(robot, dt, **default_params(robot, "method1", dt))`` (likewise
-    ``method2``, ``method3``, ``ComputedTorque`` for ``"ctc_pd"`` / ``"ctc_pid"`` and
-    ``boundary_layer_smc`` for ``"bl_smc"``). The rule is in the module docstring; for the paper's
-    arm at 1 kHz it returns the paper's gains exactly.
-
-    Args:
-        robot: the nominal model.
-        method: one of :data:`METHODS` (or ``"computed_torque"``, ``"boundary_layer_smc"``).
-        dt: control period [s], or None for continuous time.
-
-    Returns:
-        A dict of floats, e.g. ``{"a": 60.0, "b": 5.0, ...}`` for method 1.
-    """
-    key = _ALIASES.get(method, method) if isinstance(method, str) else method
-    if key not in PAPER_GAINS:
-        raise ParameterError(
-            f"method = {method!r} has no default gains; valid: {', '.join(map(repr, [*METHODS, *_ALIASES]))}"
-        )
-    sigma = gain_scale(robot, dt, FASTEST_RATE.get(key, REFERENCE_BANDWIDTH)).sigma
-    exps = _EXPONENTS[key]
-    return {name: value * sigma ** exps[name] for name, value in PAPER_GAINS[key].items()}
-
-
-__all__ = ["FASTEST_RATE", "METHODS", "PAPER_GAINS", "GainScale", "default_params", "gain_scale"]
+__all__ = ["PERIOD_FRACTION", "REFERENCE_BANDWIDTH", "TOLERANCE", "GainScale", "gain_scale"]

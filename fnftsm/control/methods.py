@@ -36,6 +36,13 @@ from fnftsm.errors import ParameterError
 FOMCON_BAND = (1e-3, 1e3)
 
 
+def method_scheme_options(scheme: str) -> list[str]:
+    """The options of fractional scheme ``scheme`` that :func:`method1` takes as keywords (besides band, N, refined)."""
+    from fnftsm.fractional.factory import SCHEMES
+
+    return [o for o in SCHEMES[scheme][1] if o not in {"band", "N", "refined"}] if scheme in SCHEMES else []
+
+
 def stable_upper_corner(dt: float, a: float, alpha: float, factor: float = 1.0) -> float:
     """Upper corner w_h [rad/s] at which the per-step factor ``dt a w_h^(1-alpha)`` equals ``factor``."""
     try:

@@ -11,21 +11,21 @@ Every part of fnftsm that takes a controller by name (the CLI's ``--method``, :c
 Each entry declares the parameters a tuner may vary: a range (linear or logarithmic, real or
 integer) or a categorical choice, e.g. the odd pair ``p/q`` of eq. (12) as one of the pairs with
 ``1 < q/p < 2``. Every sampled gain is the same on all joints (a scalar), which keeps the space's
-size independent of the robot.
+size independent of the robot. Each entry also carries how its gains scale with a robot's time
+scale (:mod:`fnftsm.control.defaults`): the reference gains are the factory's defaults.
 """
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
-from numpy.typing import ArrayLike
-
 from fnftsm.control.baselines import ComputedTorque, boundary_layer_smc
-from fnftsm.control.controller import FRICTION_FEEDBACK, Controller
-from fnftsm.control.methods import method1, method2, method3
-from fnftsm.control.observers import make_observer
+from fnftsm.control.controller import Controller
+from fnftsm.control.defaults import REFERENCE_BANDWIDTH, gain_scale
+from fnftsm.control.methods import method1, method2, method_scheme_options
 from fnftsm.control.spaces import Param, ParameterSpace, odd_pairs, split_pq
 from fnftsm.dynamics import RobotModel
 from fnftsm.errors import InputFileError, ParameterError
@@ -36,145 +36,16 @@ __all__ = [
     "ControllerSpec",
     "Param",
     "ParameterSpace",
-    "bl_smc",
     "controller_names",
-    "ctc_pd",
-    "ctc_pid",
+    "default_params",
     "describe",
     "get_controller",
     "load_params",
+    "paper_methods",
     "register",
     "resolve_name",
-    "robot_defaults",
     "split_pq",
 ]
-
-
-# --- baselines with an observer chosen by name (so that a Case stays names and numbers) -----------------
-
-
-def ctc_pd(
-    robot: RobotModel,
-    dt: float | None = None,
-    *,
-    kp: ArrayLike = 400.0,
-    kd: ArrayLike = 40.0,
-    c: ArrayLike = 50.0,
-    observer: str = "momentum",
-    torque_limit: ArrayLike | None = None,
-    allow_unstable: bool = False,
-    name: str = "ctc_pd",
-    friction_compensation: bool | None = None,
-    friction_feedback: float = FRICTION_FEEDBACK,
-) -> ComputedTorque:
-    """Computed-torque PD with the paper's disturbance observer (eq. 18, momentum form, gain ``c`` [1/s]).
-
-    Args:
-        robot: nominal model.
-        dt: control period [s] or None (continuous time).
-        kp: proportional gain [1/s^2].
-        kd: derivative gain [1/s].
-        c: observer gain [1/s].
-        observer: ``"momentum"``, ``"inverse_inertia"`` or ``"none"``.
-        torque_limit: effort limit [N m] or None.
-        allow_unstable: run even if dt * kd >= 2.
-        name: display name.
-        friction_compensation: compensate the nominal joint friction (None: when the model declares it).
-        friction_feedback: share in [0, 1] of the nominal friction fed back from the measured velocity.
-    """
-    return ctc_pid(
-        robot,
-        dt,
-        kp=kp,
-        kd=kd,
-        ki=0.0,
-        c=c,
-        observer=observer,
-        torque_limit=torque_limit,
-        allow_unstable=allow_unstable,
-        name=name,
-        friction_compensation=friction_compensation,
-        friction_feedback=friction_feedback,
-    )
-
-
-def ctc_pid(
-    robot: RobotModel,
-    dt: float | None = None,
-    *,
-    kp: ArrayLike = 400.0,
-    kd: ArrayLike = 40.0,
-    ki: ArrayLike = 2000.0,
-    c: ArrayLike = 50.0,
-    observer: str = "momentum",
-    torque_limit: ArrayLike | None = None,
-    allow_unstable: bool = False,
-    name: str = "ctc_pid",
-    friction_compensation: bool | None = None,
-    friction_feedback: float = FRICTION_FEEDBACK,
-) -> ComputedTorque:
-    """Computed-torque PID with the paper's disturbance observer; ``ki`` [1/s^3], the rest as :func:`ctc_pd`."""
-    obs = make_observer(observer, robot.nv, c)
-    return ComputedTorque(
-        robot,
-        dt,
-        kp=kp,
-        kd=kd,
-        ki=ki,
-        observer=obs,
-        torque_limit=torque_limit,
-        allow_unstable=allow_unstable,
-        name=name,
-        friction_compensation=friction_compensation,
-        friction_feedback=friction_feedback,
-    )
-
-
-def bl_smc(
-    robot: RobotModel,
-    dt: float | None = None,
-    *,
-    lam: ArrayLike = 20.0,
-    k: ArrayLike = 5.0,
-    phi: ArrayLike = 0.05,
-    eta: ArrayLike = 20.0,
-    c: ArrayLike = 50.0,
-    observer: str = "momentum",
-    torque_limit: ArrayLike | None = None,
-    allow_unstable: bool = False,
-    friction_compensation: bool | None = None,
-    friction_feedback: float = FRICTION_FEEDBACK,
-) -> Controller:
-    """Boundary-layer SMC (:func:`fnftsm.control.boundary_layer_smc`) with the observer of eq. (18).
-
-    Args:
-        robot: nominal model.
-        dt: control period [s] or None.
-        lam: surface slope [1/s].
-        k: switching gain [rad/s^2].
-        phi: boundary-layer width [rad/s].
-        eta: linear reaching gain [1/s].
-        c: observer gain [1/s].
-        observer: ``"momentum"``, ``"inverse_inertia"`` or ``"none"``.
-        torque_limit: effort limit [N m] or None.
-        allow_unstable: run a configuration that fails the sampled-data check.
-        friction_compensation: compensate the nominal joint friction (None: when the model declares it).
-        friction_feedback: share in [0, 1] of the nominal friction fed back from the measured velocity.
-    """
-    obs = make_observer(observer, robot.nv, c)
-    return boundary_layer_smc(
-        robot,
-        dt,
-        lam=lam,
-        k=k,
-        phi=phi,
-        eta=eta,
-        observer=obs,
-        torque_limit=torque_limit,
-        allow_unstable=allow_unstable,
-        friction_compensation=friction_compensation,
-        friction_feedback=friction_feedback,
-    )
 
 
 _C = Param("c", 5.0, 500.0, log=True)  # observer gain [1/s]
@@ -195,61 +66,76 @@ _FRACTIONAL = (
 # --- the registry -----------------------------------------------------------------------------------------
 
 
-def robot_defaults(robot: RobotModel, method: str, dt: float | None) -> dict[str, Any]:
-    """The robot-derived default gains of :func:`fnftsm.control.defaults.default_params` as factory keywords.
+def default_params(robot: RobotModel, method: str, dt: float | None) -> dict[str, Any]:
+    """Default gains of controller ``method`` (a name or alias) for ``robot`` at period ``dt`` [s], as keywords.
 
-    The baselines' factories here also carry the observer gain ``c``; it is time-scaled like the
-    loop (``c ~ sigma``, docs/robots.md "Default gains"), so ``sigma = 1`` (every example-robot-data
-    model at 1 kHz, the paper's arm) gives each factory's own defaults exactly.
+    The controller's reference gains time-scaled by ``sigma`` of :func:`~fnftsm.control.defaults.gain_scale`
+    (``gain * sigma ** exponent``; docs/robots.md, "Default gains"): for the paper's arm at 1 kHz the
+    paper's gains exactly. ``dt=None``: continuous time.
     """
-    from fnftsm.control import defaults as d
-
-    params = d.default_params(robot, method, dt)
-    if "c" not in params:
-        sigma = d.gain_scale(robot, dt, d.FASTEST_RATE.get(method, d.REFERENCE_BANDWIDTH)).sigma
-        params["c"] = 50.0 * sigma
-    return params
+    spec = get_controller(method)
+    gains = spec.gains
+    fastest = spec.fastest_rate(gains) if callable(spec.fastest_rate) else spec.fastest_rate
+    sigma = gain_scale(robot, dt, fastest).sigma
+    return {name: value * sigma ** spec.exponents[name] for name, value in gains.items()}
 
 
-#: Hook for default gains, ``f(robot, method, dt) -> {factory keyword: value}``: the robot-derived rule
-#: (:func:`robot_defaults`) by default; assign another function to change every build, the held-out
-#: "default" score and a tuning study's first trial at once.
-ROBOT_DEFAULTS: Callable[[RobotModel, str, float | None], dict[str, Any]] = robot_defaults
+#: Hook for default gains, ``f(robot, method, dt) -> {factory keyword: value}``: :func:`default_params` by
+#: default; assign another function to change every build, the held-out "default" score and a tuning
+#: study's first trial at once.
+ROBOT_DEFAULTS: Callable[[RobotModel, str, float | None], dict[str, Any]] = default_params
 
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """A registered controller: its name, aliases, factory ``f(robot, dt, **params)`` and parameter space.
+    """A registered controller: its name, factory ``f(robot, dt, **params)``, parameter space and gains.
 
     Args:
         name: the canonical name (what results record).
         factory: builds the controller.
         space: the parameters a tuner varies (in space names, see :meth:`ParameterSpace.kwargs`).
+        exponents: the gains that scale with a robot's time scale sigma, each as ``sigma ** exponent``
+            (docs/robots.md, "Default gains"); their reference values are :attr:`gains`.
+        fastest_rate: the fastest closed-loop rate of the reference design [rad/s], or a function of
+            the reference gains giving it.
+        options: keywords this name passes to the factory (overridable), e.g. the observer.
+        fixed: keywords this name fixes (not parameters), e.g. method 3's ``k3 = 0``.
+        scheme_options: the further keywords the factory accepts for a fractional scheme, or None.
         aliases: other accepted names.
         description: one line for ``--help`` and the docs.
+        paper_equation: the paper's equation of the method (the paper's methods only).
     """
 
     name: str
     factory: Callable[..., Controller]
     space: ParameterSpace
+    exponents: Mapping[str, float] = field(default_factory=dict)
+    fastest_rate: float | Callable[[Mapping[str, float]], float] = REFERENCE_BANDWIDTH
+    options: Mapping[str, Any] = field(default_factory=dict)
+    fixed: Mapping[str, Any] = field(default_factory=dict)
+    scheme_options: Callable[[str], Iterable[str]] | None = None
     aliases: tuple[str, ...] = ()
     description: str = ""
+    paper_equation: str = ""
+
+    def factory_defaults(self) -> dict[str, Any]:
+        """The factory's keyword defaults with this name's options and fixed keywords."""
+        sig = inspect.signature(self.factory).parameters
+        return {**{k: p.default for k, p in sig.items() if p.default is not p.empty}, **self.options, **self.fixed}
+
+    @property
+    def gains(self) -> dict[str, float]:
+        """The reference gains (sigma = 1) of :attr:`exponents`: the factory's defaults with this name's options."""
+        base = self.factory_defaults()
+        return {name: float(base[name]) for name in self.exponents}
 
     def parameters(self, scheme: str = "oustaloup") -> list[str]:
         """Names of the keyword arguments the factory accepts (besides ``robot`` and ``dt``)."""
-        import inspect
-
-        from fnftsm.fractional.factory import SCHEMES
-
         sig = inspect.signature(self.factory)
         names = {p for p, par in sig.parameters.items() if par.kind == par.KEYWORD_ONLY}
-        if self.name in {"method1", "method3"}:
-            names |= set(inspect.signature(method1).parameters) - {"robot", "dt", "scheme_options"}
-            # method1 sets band, N and refined of its Oustaloup operators itself.
-            names |= (set(SCHEMES[scheme][1]) - {"band", "N", "refined"}) if scheme in SCHEMES else set()
-            if self.name == "method3":
-                names.discard("k3")  # eq. (33) has no k3 s term
-        return sorted(names)
+        if self.scheme_options is not None:
+            names |= set(self.scheme_options(scheme))
+        return sorted(names - set(self.fixed))
 
     def defaults(self, robot: RobotModel, dt: float | None) -> dict[str, Any]:
         """Default factory keywords for this robot (empty: the factory's own defaults); see ROBOT_DEFAULTS."""
@@ -268,7 +154,7 @@ class ControllerSpec:
     def build(self, robot: RobotModel, dt: float | None, **params: Any) -> Controller:
         """The controller with the robot's defaults overridden by ``params`` (factory keywords)."""
         self.check_params(params)
-        return self.factory(robot, dt, **{**self.defaults(robot, dt), **params})
+        return self.factory(robot, dt, **{**self.options, **self.defaults(robot, dt), **params, **self.fixed})
 
 
 CONTROLLER_SPECS: dict[str, ControllerSpec] = {}
@@ -308,12 +194,22 @@ def get_controller(name: str) -> ControllerSpec:
     return CONTROLLER_SPECS[resolve_name(name)]
 
 
+#: Exponents of the surfaces at the reference design (method 1's alpha of eq. 12, method 2's gamma of eq. 11).
+_ALPHA = float(inspect.signature(method1).parameters["alpha"].default)
+_GAMMA = float(inspect.signature(method2).parameters["gamma"].default)
+#: Method 1's time scaling: its surface (eq. 12) scales as sigma^alpha (docs/robots.md, "Default gains").
+_METHOD1 = {"a": _ALPHA, "b": _ALPHA, "k1": 1 + _ALPHA / 2, "k2": 2 + _ALPHA, "k3": 1.0, "eps": _ALPHA, "c": 1.0}
+_WITH_NDO = {"observer": "momentum"}  # the baselines run with the paper's observer, as the methods do
+
 for _spec in (
     ControllerSpec(
         "method1",
         method1,
         ParameterSpace((*_FRACTIONAL, *_REACHING, _C)),
+        exponents=_METHOD1,
+        scheme_options=method_scheme_options,
         description="the paper's method 1, eq. (31): fractional NFTSM + super-twisting + NDO",
+        paper_equation="31",
     ),
     ControllerSpec(
         "method2",
@@ -321,24 +217,34 @@ for _spec in (
         ParameterSpace(
             (Param("lam", 0.1, 50.0, log=True), Param("gamma", 1.05, 1.95), *_REACHING, _C),
         ),
+        exponents={"lam": -_GAMMA, "k1": 1.0, "k2": 2.0, "k3": 1.0, "eps": 0.0, "c": 1.0},
         description="the paper's method 2, eq. (32): integer-order NFTSM + super-twisting + NDO",
+        paper_equation="32",
     ),
     ControllerSpec(
         "method3",
-        method3,
+        method1,
         ParameterSpace((*_FRACTIONAL, *(p for p in _REACHING if p.name != "k3"), _C)),
+        exponents={k: v for k, v in _METHOD1.items() if k != "k3"},
+        options={"name": "method3"},
+        fixed={"k3": 0.0},
+        scheme_options=method_scheme_options,
         description="the paper's method 3, eq. (33): method 1 without the k3 s term",
+        paper_equation="33",
     ),
     ControllerSpec(
         "ctc_pd",
-        ctc_pd,
+        ComputedTorque,
         ParameterSpace((Param("kp", 10.0, 1e5, log=True), Param("kd", 1.0, 1000.0, log=True), _C)),
+        exponents={"kp": 2.0, "kd": 1.0, "c": 1.0},
+        options=_WITH_NDO,
+        fixed={"ki": 0.0},
         aliases=("ctc", "computed_torque"),
         description="computed-torque PD with the NDO",
     ),
     ControllerSpec(
         "ctc_pid",
-        ctc_pid,
+        ComputedTorque,
         ParameterSpace(
             (
                 Param("kp", 10.0, 1e5, log=True),
@@ -347,11 +253,13 @@ for _spec in (
                 _C,
             )
         ),
+        exponents={"kp": 2.0, "kd": 1.0, "ki": 3.0, "c": 1.0},
+        options={**_WITH_NDO, "ki": 2000.0},
         description="computed-torque PID with the NDO",
     ),
     ControllerSpec(
         "bl_smc",
-        bl_smc,
+        boundary_layer_smc,
         ParameterSpace(
             (
                 Param("lam", 1.0, 200.0, log=True),
@@ -361,11 +269,19 @@ for _spec in (
                 _C,
             )
         ),
+        exponents={"lam": 1.0, "k": 2.0, "phi": 1.0, "eta": 1.0, "c": 1.0},
+        fastest_rate=lambda g: g["eta"] + g["k"] / g["phi"],  # the inner pole of the boundary layer
+        options=_WITH_NDO,
         aliases=("boundary_layer_smc",),
         description="boundary-layer sliding mode control (Slotine) with the NDO",
     ),
 ):
     register(_spec)
+
+
+def paper_methods() -> tuple[str, ...]:
+    """The paper's methods (the controllers with a paper equation), in registration order."""
+    return tuple(n for n, s in CONTROLLER_SPECS.items() if s.paper_equation)
 
 
 def describe(names: Iterable[str] | None = None) -> str:

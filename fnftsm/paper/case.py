@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from fnftsm.control.registry import get_controller, resolve_name
+from fnftsm.control.registry import get_controller, paper_methods, resolve_name
 from fnftsm.disturbance import MeasurementNoise
 from fnftsm.dynamics import RobotModel
 from fnftsm.errors import ParameterError
@@ -46,7 +46,7 @@ PAPER_TABLE1: dict[str, dict[str, list[float]]] = {
     "method3": {"first_reach_s": [1.32, 1.35], "rmse_after_2s_rad": [1.69e-4, 1.71e-4]},
 }
 
-METHODS = ("method1", "method2", "method3")
+METHODS = paper_methods()
 
 #: Readings of the paper's initial state "[q1 q2 q3 q4] = [0 3 1 0]" -> (q0, v0).
 INITIAL_STATE_READINGS: dict[str, tuple[list[float], list[float]]] = {
@@ -70,7 +70,7 @@ def paper_params(
     if name not in METHODS:
         raise ParameterError(f"method {name!r} is not one of the paper's methods {', '.join(METHODS)}")
     params: dict[str, Any] = {"c": c}
-    if name != "method2":
+    if get_controller(name).scheme_options is not None:  # the fractional methods
         params.update(oustaloup_order=oustaloup_order, semantics=semantics, scheme=scheme)
         if band is not None:
             params.update(band=list(band), surface_band=list(band))
@@ -228,12 +228,15 @@ def _simulate_paper(case: Case, robot: RobotModel | None, progress: bool, initia
     return case.simulate(plant, ctrl, reference, disturbance, progress=progress, metadata=meta)
 
 
-_METHOD2_OPTIONS = {"lam", "gamma", "k1", "k2", "k3", "eps", "observer", "torque_limit"}
-
-
 def _options_for(name: str, options: dict[str, Any] | None) -> dict[str, Any]:
+    # the controller options that this method's factory accepts (its registry entry's parameters)
     if not options:
         return {}
-    if name == "method2":
-        return {k: v for k, v in options.items() if k in _METHOD2_OPTIONS}
-    return {k: v for k, v in options.items() if k not in {"lam", "gamma"}}
+    accepted = {m: set(get_controller(m).parameters()) for m in METHODS}
+    unknown = sorted(set(options) - set().union(*accepted.values()))
+    if unknown:
+        raise ParameterError(
+            f"controller option(s) {', '.join(unknown)} are parameters of none of the paper's methods; "
+            f"valid: {', '.join(sorted(set().union(*accepted.values())))}"
+        )
+    return {k: v for k, v in options.items() if k in accepted[name]}

@@ -16,14 +16,13 @@ run by :func:`run_case` in a worker that rebuilds its robot from the name, and a
 ``import fnftsm`` does not import this package; importing it does not import Dask.
 """
 
-from fnftsm.studies.case import CONTROLLERS, DISTURBANCES, REFERENCES, Case, controller_parameters
+from fnftsm.studies.case import DISTURBANCES, REFERENCES, Case, controller_parameters
 from fnftsm.studies.designs import monte_carlo, run_batch, sample_seeds, sweep
 from fnftsm.studies.executor import EXECUTORS, CaseFailedError, execute
 from fnftsm.studies.study_result import PERCENTILES, StudyJournal, StudyResult, aggregate
 from fnftsm.studies.worker import build_case, nominal_robot, run_case
 
 __all__ = [
-    "CONTROLLERS",
     "DISTURBANCES",
     "EXECUTORS",
     "PERCENTILES",

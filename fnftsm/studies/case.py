@@ -15,19 +15,14 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 from fnftsm.control.controller import Controller
-from fnftsm.control.registry import CONTROLLER_SPECS, controller_names, get_controller, load_params, resolve_name
+from fnftsm.control.registry import get_controller, load_params, resolve_name
 from fnftsm.disturbance import ConstantDisturbance, Disturbance, MeasurementNoise, SinusoidalDisturbance
 from fnftsm.dynamics import Payload, RandomPerturbation, perturb
 from fnftsm.errors import ParameterError
 from fnftsm.reference import ConstantReference, PaperReference, QuinticReference, Reference, SinusoidReference
 from fnftsm.simulation import simulate
 
-__all__ = ["CONTROLLERS", "DISTURBANCES", "REFERENCES", "Case", "controller_parameters", "jsonable"]
-
-#: Controller name or alias -> factory ``f(robot, dt, **params)``, from :mod:`fnftsm.control.registry`.
-CONTROLLERS: dict[str, Callable[..., Controller]] = {
-    n: CONTROLLER_SPECS[resolve_name(n)].factory for n in controller_names(aliases=True)
-}
+__all__ = ["DISTURBANCES", "REFERENCES", "Case", "controller_parameters", "jsonable"]
 
 #: Reference ``type`` -> class; the other keys of the description are its constructor's arguments
 #: (the layout of ``Reference.to_dict()``).

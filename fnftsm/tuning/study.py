@@ -20,7 +20,6 @@ The driver, :meth:`Tuner.optimize`, keeps :attr:`Evaluator.window` trials in fli
 from __future__ import annotations
 
 import contextlib
-import inspect
 import math
 import os
 import socket
@@ -133,9 +132,7 @@ def heldout_score(records: Sequence[Mapping[str, Any]], t0: float) -> dict[str, 
 
 def default_point(spec: ControllerSpec, space: ParameterSpace, defaults: Mapping[str, Any]) -> dict[str, Any] | None:
     """The factory's default gains as a point of ``space`` (space names), or None if one lies outside it."""
-    sig = inspect.signature(spec.factory if spec.name != "method3" else get_controller("method1").factory)
-    kw = {n: p.default for n, p in sig.parameters.items() if p.default is not inspect.Parameter.empty}
-    kw.update(defaults)
+    kw = {**spec.factory_defaults(), **defaults}
     point: dict[str, Any] = {}
     for p in space.params:
         value = f"{kw.get('p')}/{kw.get('q')}" if p.name == "pq" else kw.get(p.name)
