@@ -289,7 +289,7 @@ def test_n_joint_tracking_under_perturbation(robot_name, ur5, panda):
     which vanishes with the velocity error: it converges slowly and holds ~0.1 rad, bound 0.25 rad.
     """
     robot = {"ur5": ur5, "panda": panda}[robot_name]
-    plant = robot.perturbed(payload=fnftsm.Payload(robot.end_effector_frame(), 1.5))
+    plant = fnftsm.perturb(robot, payload=fnftsm.Payload(robot.end_effector_frame(), 1.5))
     home = robot.coordinates(robot.random_configuration(np.random.default_rng(3))) * 0.5
     ref = SinusoidReference(home, amplitude=0.3, frequency=0.25)
     dist = SinusoidalDisturbance(robot.nv, 0.02 * robot.effort_limit, 1.0)

@@ -172,7 +172,7 @@ def test_true_friction_can_differ_from_the_nominal(z1):
     The arm joints stay within 1e-2 rad; the gripper joint (inertia 3e-4 kg m^2) is dominated by the
     0.2 N m of Coulomb friction the model does not know and is not checked here.
     """
-    plant = z1.perturbed(viscous=0.5, coulomb=0.2)
+    plant = fnftsm.perturb(z1, viscous=0.5, coulomb=0.2)
     ref = SinusoidReference(np.zeros(z1.nv), 0.2, 0.5)
     res = simulate(plant, method1(z1, DT), ref, duration=1.0)
     assert res.metadata["integrator"] == "rk4_implicit_friction"

@@ -329,9 +329,9 @@ def test_payload_checked_at_construction():
 def test_perturbed_plant_is_checked(two_link):
     """A perturbation that would give a body an unphysical c.o.m. (NaN) or friction (negative) is refused."""
     with pytest.raises(FnftsmError, match="com_shift"):
-        two_link.perturbed(com_shift={"link2": [np.nan, 0.0, 0.0]})
+        fnftsm.perturb(two_link, com_shift={"link2": [np.nan, 0.0, 0.0]})
     with pytest.raises(FnftsmError, match="viscous"):
-        two_link.perturbed(viscous=-1.0)
+        fnftsm.perturb(two_link, viscous=-1.0)
     model = pin.Model(two_link.model)
     model.inertias[1] = pin.Inertia(-1.0, np.zeros(3), np.eye(3))
     with pytest.raises(PhysicalModelError, match="negative"):

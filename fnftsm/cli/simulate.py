@@ -246,7 +246,8 @@ def run_simulate(args: argparse.Namespace) -> int:
         substeps=1, delay=0, log_dt=None, rtol=1e-6, atol=1e-8, max_speed=1e3, time_scale=False,
     )  # fmt: skip
     ctrl = _controller(args, robot)
-    plant = robot.perturbed(payload=fnftsm.Payload(robot.end_effector_frame(), args.payload)) if args.payload else robot
+    payload = fnftsm.Payload(robot.end_effector_frame(), args.payload) if args.payload else None
+    plant = fnftsm.perturb(robot, payload=payload) if payload else robot
     if args.disturbance is not None:
         dist = SinusoidalDisturbance(robot.nv, args.disturbance, 1.0) if args.disturbance else None
     else:

@@ -80,11 +80,11 @@ class RobotModel:
     """A fixed-base manipulator: Pinocchio model, its own data, limits and joint friction.
 
     Build instances with :func:`fnftsm.load_robot`; derive perturbed plants with
-    :meth:`perturbed`. Each instance owns its ``pin.Data``, so a nominal model in a
+    :func:`fnftsm.perturb`. Each instance owns its ``pin.Data``, so a nominal model in a
     controller and a true model in a simulator never share buffers.
 
     Joint friction (viscous ``damping`` [N m s/rad] and Coulomb ``coulomb`` [N m], both read
-    from the URDF's ``<dynamics damping friction>`` and changeable by :meth:`perturbed`) acts in
+    from the URDF's ``<dynamics damping friction>`` and changeable by :func:`fnftsm.perturb`) acts in
     :meth:`forward_dynamics` as ``tau_f = damping * v + coulomb * tanh(v / coulomb_velocity)``,
     a smooth Coulomb model (``coulomb_velocity`` [rad/s] sets its width). Rotor armature
     [kg m^2] is Pinocchio's ``model.armature`` and enters M, RNEA and ABA.
@@ -511,12 +511,6 @@ class RobotModel:
             perturbation=copy.deepcopy(self.perturbation),
             spec=copy.deepcopy(self.spec),
         )
-
-    def perturbed(self, **kwargs: Any) -> RobotModel:
-        """A perturbed copy of this model; see :func:`fnftsm.dynamics.perturb` for the arguments."""
-        from fnftsm.dynamics.perturbation import perturb
-
-        return perturb(self, **kwargs)
 
     def joint_index(self, joint: str) -> int:
         """Pinocchio joint id of a moving joint, with an error listing the joints when unknown."""
