@@ -313,11 +313,6 @@ class FractionalNFTSMSurface(SlidingSurface):
         return reach + (self.a + self.ratio * pw) * de
 
     @property
-    def last_dalpha_e(self) -> FloatArray:
-        """D^alpha e at the last step."""
-        return self._dalpha_e
-
-    @property
     def last_bracket(self) -> FloatArray:
         """The bracket under D^(1-alpha) at the last step."""
         return self._bracket

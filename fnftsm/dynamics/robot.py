@@ -14,7 +14,6 @@ configuration entries (cos, sin) and one velocity entry, so nq != nv; use
 from __future__ import annotations
 
 import copy
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -395,10 +394,6 @@ class RobotModel:
         """g(q) without input checks (hot path)."""
         return pin.computeGeneralizedGravity(self._model, self._data, q)
 
-    def nonlinear_effects_unchecked(self, q: FloatArray, v: FloatArray) -> FloatArray:
-        """C(q, v) v + g(q) without input checks (hot path)."""
-        return pin.nonLinearEffects(self._model, self._data, q, v)
-
     def friction_unchecked(self, v: FloatArray) -> FloatArray:
         """Joint friction without input checks (hot path); v of shape (..., nv)."""
         return friction_torque(self._damping, self.coulomb, self.coulomb_velocity, v)
@@ -427,53 +422,6 @@ class RobotModel:
         if self._has_friction:
             tau = tau - self.friction_unchecked(v)
         return pin.aba(self._model, self._data, q, v, tau)
-
-    def forward_dynamics_functions(self, count: int) -> list[Any]:
-        """``count`` independent ABA functions ``f(q, v, tau) -> a``, each with its own ``pin.Data``.
-
-        For integrators (RK4 stages): each function returns its own buffer, so the stage
-        accelerations need no copies; a buffer is overwritten by the next call of the same function.
-        Joint friction is included as in :meth:`forward_dynamics`.
-        """
-        funcs: list[Any] = []
-        friction = self.friction_unchecked
-        for f in self.aba_functions(count):
-            if self._has_friction:
-
-                def g(q: FloatArray, v: FloatArray, tau: FloatArray, f: Any = f) -> FloatArray:
-                    return f(q, v, tau - friction(v))
-
-                funcs.append(g)
-            else:
-                funcs.append(f)
-        return funcs
-
-    def aba_functions(self, count: int) -> list[Any]:
-        """``count`` independent ABA functions ``f(q, v, tau) -> a`` *without* joint friction, own ``pin.Data`` each.
-
-        For integrators that handle friction themselves (compiled, or implicitly); each function
-        returns its own buffer, overwritten by its next call.
-        """
-        model, aba = self._model, pin.aba
-        funcs: list[Any] = []
-        for _ in range(count):
-            data = model.createData()
-
-            def f(q: FloatArray, v: FloatArray, tau: FloatArray, data: Any = data) -> FloatArray:
-                return aba(model, data, q, v, tau)
-
-            funcs.append(f)
-        return funcs
-
-    def mass_matrix_function(self) -> Any:
-        """A function ``M(q)`` (full, symmetric) with its own ``pin.Data``, for integrators (hot path)."""
-        model, data, crba, full = self._model, self._model.createData(), pin.crba, self._crba_full
-
-        def mass(q: FloatArray) -> FloatArray:
-            M = crba(model, data, q)
-            return np.array(M) if full else np.triu(M) + np.triu(M, 1).T
-
-        return mass
 
     def integrate_unchecked(self, q: FloatArray, dv: FloatArray) -> FloatArray:
         """``q ⊕ dv`` without input checks (hot path)."""
@@ -528,7 +476,3 @@ class RobotModel:
             f"{link_or_joint!r} is neither a joint nor a link of robot {self.name!r}; "
             f"joints are {self.joint_names}; links and frames are {self.frame_names()}"
         )
-
-    def velocity_indices(self, joints: Sequence[str]) -> list[int]:
-        """Indices into v for the given joint names."""
-        return [int(self._model.joints[self.joint_index(j)].idx_v) for j in joints]
