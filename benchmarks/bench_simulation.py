@@ -143,7 +143,7 @@ def numpy_paper_loop(duration: float, h: float = 1e-3) -> int:
     return n
 
 
-def paired_worker(duration: float) -> None:
+def paired_worker(duration: float, repeat: int) -> None:
     """Print {robot: {controller: seconds per step}} for the fnftsm on the path (one process of a --vs round)."""
     h, out = 1e-3, {}
     for name, lock in ROBOTS:
@@ -162,28 +162,44 @@ def paired_worker(duration: float) -> None:
                 simulate(robot, make(robot, h), ref, duration=duration, q0=q0, v0=v0, disturbance=dist)
 
             run()  # compile or load the numba functions
-            out[name][key] = best_of(run, 1) / (round(duration / h) + 1)
+            out[name][key] = best_of(run, repeat) / (round(duration / h) + 1)
     print(json.dumps(out))
 
 
-def paired(ref: str, duration: float, repeat: int) -> dict[str, dict[str, float]]:
-    """Median ratio (this checkout / ``ref``) of the seconds per step, robot by robot and controller by controller."""
+def paired(ref: str, duration: float, repeat: int, this: str | None = None) -> dict[str, dict[str, float]]:
+    """Median ratio (this checkout, or git ref ``this`` / ``ref``) of the seconds per step, robot by robot."""
     here = Path(__file__).resolve().parents[1]
     with tempfile.TemporaryDirectory(prefix="fnftsm-bench-") as tmp:
-        archive = subprocess.run(["git", "-C", str(here), "archive", ref], capture_output=True, check=True).stdout
-        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        roots = [here, Path(tmp) / "b"]
+        for r, name in zip([Path(tmp) / "a", roots[1]], [this, ref], strict=True):
+            if name is not None:
+                r.mkdir()
+                archive = subprocess.run(["git", "-C", str(here), "archive", name], capture_output=True, check=True)
+                subprocess.run(["tar", "-x", "-C", str(r)], input=archive.stdout, check=True)
+        if this is not None:
+            roots[0] = Path(tmp) / "a"
         ratios: dict[str, dict[str, list[float]]] = {}
-        script = [sys.executable, str(Path(__file__).resolve()), "--worker", "--duration", str(duration)]
+        script = [
+            sys.executable,
+            str(Path(__file__).resolve()),
+            "--worker",
+            "--duration",
+            str(duration),
+            "--repeat",
+            "3",
+        ]
         for _ in range(repeat):
             times = []
-            for root in (here, Path(tmp)):  # A then B, in turn
+            for root in roots:  # A then B, in turn
                 env = dict(os.environ, PYTHONPATH=str(root))
                 res = subprocess.run(script, env=env, cwd=tmp, capture_output=True, text=True, check=True)
                 times.append(json.loads(res.stdout.strip().splitlines()[-1]))
             for robot, row in times[0].items():
                 for key, t in row.items():
                     ratios.setdefault(robot, {}).setdefault(key, []).append(t / times[1][robot][key])
-    print(f"per-step cost, this checkout / {ref} (median of {repeat} paired rounds, {duration:g} s at 1 kHz)")
+    print(
+        f"per-step cost, {this or 'this checkout'} / {ref} (median of {repeat} paired rounds, {duration:g} s at 1 kHz)"
+    )
     print(f"{'robot':10s} " + " ".join(f"{k:>9s}" for k in PAIRED))
     for robot, row in ratios.items():
         print(f"{robot:10s} " + " ".join(f"{float(np.median(v)):9.3f}" for v in row.values()))
@@ -196,16 +212,17 @@ def main() -> None:
     p.add_argument("--repeat", type=int, default=3, help="repetitions (best is kept)")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "simulation.json")
     p.add_argument("--vs", metavar="REF", help="time this checkout against git ref REF, paired (see the module doc)")
+    p.add_argument("--this", metavar="REF", help="with --vs: time git ref REF instead of this checkout")
     p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.worker:
-        paired_worker(args.duration)
+        paired_worker(args.duration, args.repeat)
         return
     from fnftsm._io import atomic_write_json
     from fnftsm.paper import paper_case
 
     if args.vs:
-        result = paired(args.vs, args.duration, args.repeat)
+        result = paired(args.vs, args.duration, args.repeat, args.this)
         out = args.out.with_name(f"{args.out.stem}_vs_{args.vs.replace('/', '_')}.json")
         atomic_write_json(out, {"duration_s": args.duration, "vs": args.vs, "ratio": result})
         print(f"wrote {out}")
