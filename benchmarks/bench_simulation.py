@@ -17,9 +17,9 @@ drifts by up to 2x here).
 
 Paired against another version of fnftsm (``--vs REF``, a git ref such as ``main``): the per-step
 cost of methods 1 and 2, computed torque and the boundary-layer SMC on every robot, for this
-checkout and for ``git archive REF`` unpacked in a temporary folder, each in its own process, in
-alternating rounds (A B A B ...); the ratio A / B is the median of the rounds' ratios (a pair shares
-its minute of the machine).
+checkout (or ``--this REF``) and for ``git archive REF`` unpacked in a temporary folder, in two
+worker processes that time each (robot, controller) in turn (A B, then B A in the next round); the
+ratio A / B is the median of the rounds' ratios (a pair shares a few seconds of the machine).
 
 Usage: ``python benchmarks/bench_simulation.py [--duration 10] [--repeat 3] [--out benchmarks/results/simulation.json]``
 ``[--vs main]``
@@ -143,31 +143,38 @@ def numpy_paper_loop(duration: float, h: float = 1e-3) -> int:
     return n
 
 
-def paired_worker(duration: float, repeat: int) -> None:
-    """Print {robot: {controller: seconds per step}} for the fnftsm on the path (one process of a --vs round)."""
-    h, out = 1e-3, {}
-    for name, lock in ROBOTS:
-        robot = fnftsm.load_robot(name, lock=lock, geometry=False)
-        if (
-            name == "two_link"
-        ):  # the paper's case: reference, initial state [q1, q1', q2, q2'] = [0, 3, 1, 0], 3 sin(2 pi t)
-            ref, q0, v0, dist = PaperReference(), [0.0, 1.0], [3.0, 0.0], SinusoidalDisturbance(2, 3.0, 1.0)
-        else:
-            ref, q0, v0 = SinusoidReference(np.zeros(robot.nv), 0.3, 0.25), None, None
-            dist = SinusoidalDisturbance(robot.nv, 0.0, 1.0)
-        out[name] = {}
-        for key, make in PAIRED.items():
+def paired_worker() -> None:
+    """Serve timing requests on stdin (one JSON line ``[robot, controller, duration, repeat]`` each).
 
-            def run(make=make, robot=robot, ref=ref, q0=q0, v0=v0, dist=dist) -> None:
-                simulate(robot, make(robot, h), ref, duration=duration, q0=q0, v0=v0, disturbance=dist)
+    Answers one line: the best of ``repeat`` runs' seconds per step, for the fnftsm on the path (one
+    side of a --vs comparison; the robots and controllers are built once and kept).
+    """
+    h, cases = 1e-3, {}
+    for line in sys.stdin:
+        name, key, duration, repeat = json.loads(line)
+        if name not in cases:
+            robot = fnftsm.load_robot(name, lock=dict(ROBOTS)[name], geometry=False)
+            if name == "two_link":  # the paper's case: its reference, [q1, q1', q2, q2'] = [0, 3, 1, 0], 3 sin(2 pi t)
+                cases[name] = robot, PaperReference(), [0.0, 1.0], [3.0, 0.0], SinusoidalDisturbance(2, 3.0, 1.0)
+            else:
+                ref = SinusoidReference(np.zeros(robot.nv), 0.3, 0.25)
+                cases[name] = robot, ref, None, None, SinusoidalDisturbance(robot.nv, 0.0, 1.0)
+        robot, ref, q0, v0, dist = cases[name]
 
-            run()  # compile or load the numba functions
-            out[name][key] = best_of(run, repeat) / (round(duration / h) + 1)
-    print(json.dumps(out))
+        def run(robot=robot, ref=ref, q0=q0, v0=v0, dist=dist, make=PAIRED[key], duration=duration) -> None:
+            simulate(robot, make(robot, h), ref, duration=duration, q0=q0, v0=v0, disturbance=dist)
+
+        run()  # compile or load the numba functions
+        print(json.dumps(best_of(run, repeat) / (round(duration / h) + 1)), flush=True)
 
 
 def paired(ref: str, duration: float, repeat: int, this: str | None = None) -> dict[str, dict[str, float]]:
-    """Median ratio (this checkout, or git ref ``this`` / ``ref``) of the seconds per step, robot by robot."""
+    """Median ratio (this checkout, or git ref ``this``) / ``ref`` of the seconds per step, robot by robot.
+
+    Two worker processes (A: this, B: ref) stay up; every (robot, controller) is timed in A and B in
+    turn, ``repeat`` rounds, the order swapped every round, so each pair shares a few seconds of the
+    machine.
+    """
     here = Path(__file__).resolve().parents[1]
     with tempfile.TemporaryDirectory(prefix="fnftsm-bench-") as tmp:
         roots = [here, Path(tmp) / "b"]
@@ -178,28 +185,33 @@ def paired(ref: str, duration: float, repeat: int, this: str | None = None) -> d
                 subprocess.run(["tar", "-x", "-C", str(r)], input=archive.stdout, check=True)
         if this is not None:
             roots[0] = Path(tmp) / "a"
+        script = [sys.executable, str(Path(__file__).resolve()), "--worker"]
+        workers = [
+            subprocess.Popen(script, env=dict(os.environ, PYTHONPATH=str(r)), cwd=tmp, stdin=subprocess.PIPE,
+                             stdout=subprocess.PIPE, text=True)
+            for r in roots
+        ]  # fmt: skip
+
+        def ask(w: subprocess.Popen[str], robot: str, key: str) -> float:
+            assert w.stdin is not None and w.stdout is not None
+            w.stdin.write(json.dumps([robot, key, duration, 2]) + "\n")
+            w.stdin.flush()
+            return float(json.loads(w.stdout.readline()))
+
         ratios: dict[str, dict[str, list[float]]] = {}
-        script = [
-            sys.executable,
-            str(Path(__file__).resolve()),
-            "--worker",
-            "--duration",
-            str(duration),
-            "--repeat",
-            "3",
-        ]
-        for _ in range(repeat):
-            times = []
-            for root in roots:  # A then B, in turn
-                env = dict(os.environ, PYTHONPATH=str(root))
-                res = subprocess.run(script, env=env, cwd=tmp, capture_output=True, text=True, check=True)
-                times.append(json.loads(res.stdout.strip().splitlines()[-1]))
-            for robot, row in times[0].items():
-                for key, t in row.items():
-                    ratios.setdefault(robot, {}).setdefault(key, []).append(t / times[1][robot][key])
-    print(
-        f"per-step cost, {this or 'this checkout'} / {ref} (median of {repeat} paired rounds, {duration:g} s at 1 kHz)"
-    )
+        try:
+            for i in range(repeat):
+                for robot, _ in ROBOTS:
+                    for key in PAIRED:
+                        order = (0, 1) if i % 2 == 0 else (1, 0)
+                        t = {k: ask(workers[k], robot, key) for k in order}
+                        ratios.setdefault(robot, {}).setdefault(key, []).append(t[0] / t[1])
+        finally:
+            for w in workers:
+                w.kill()
+                w.wait()
+    what = f"{this or 'this checkout'} / {ref}"
+    print(f"per-step cost, {what} (median of {repeat} paired rounds, {duration:g} s at 1 kHz)")
     print(f"{'robot':10s} " + " ".join(f"{k:>9s}" for k in PAIRED))
     for robot, row in ratios.items():
         print(f"{robot:10s} " + " ".join(f"{float(np.median(v)):9.3f}" for v in row.values()))
@@ -216,7 +228,7 @@ def main() -> None:
     p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.worker:
-        paired_worker(args.duration, args.repeat)
+        paired_worker()
         return
     from fnftsm._io import atomic_write_json
     from fnftsm.paper import paper_case
