@@ -28,9 +28,12 @@ class ComputedTorque(SlidingModeController):
         observer: a disturbance observer, or its name (:func:`~fnftsm.control.observers.make_observer`);
             None: none.
         c: observer gain [1/s] for an observer given by name.
+        torque_limit: effort limit [N m] or None.
+        allow_unstable: run even if dt * kd >= 2 (expert override, with a warning).
         name: display name (default ``"ctc_pid"`` when ``ki > 0``, else ``"ctc_pd"``).
-        **options: ``torque_limit``, ``allow_unstable``, ``fast``, ``friction_compensation`` and
-            ``friction_feedback`` as for :class:`~fnftsm.control.SlidingModeController`.
+        fast: run the compiled step (same numbers); False forces the composed parts.
+        friction_compensation: compensate the nominal joint friction (None: when the model declares it).
+        friction_feedback: share in [0, 1] of the nominal friction fed back from the measured velocity.
     """
 
     def __init__(
