@@ -61,12 +61,14 @@ _LINEAR, _NFTSM, _FRACTIONAL, _PD = (
 _TWISTING, _LAYER, _POWER = (REACHING_LAWS.index(c) for c in (SuperTwisting, BoundaryLayer, PowerRate))
 _MOMENTUM = OBSERVERS.index(MomentumObserver)
 
-# Layout of the integer array ``layout`` (see CompiledLaw): kinds, then row offsets into P and S.
+# Layout of the integer array ``layout`` (see CompiledLaw): the kinds, then the first rows of the blocks of
+# the work array W (nv columns): parameters (surface, reaching law, observer, limit, dt, friction),
+# states (surface, reaching law, observer), the output rows, the effective inertia.
 K_SURFACE, K_REACHING, K_OBSERVER, K_LIMIT, K_FRICTION = 0, 1, 2, 3, 4
 K_P_REACHING, K_P_OBSERVER, K_P_LIMIT, K_P_DT, K_P_FRICTION = 5, 6, 7, 8, 9
-K_S_REACHING, K_S_OBSERVER = 10, 11
-N_LAYOUT = 12
-#: Rows of the output: the applied torque, then the signals tau_cmd, tau_hat, s, u and the surface's own.
+K_S_SURFACE, K_S_REACHING, K_S_OBSERVER, K_OUT, K_INERTIA = 10, 11, 12, 13, 14
+N_LAYOUT = 15
+#: Output rows (from layout[K_OUT]): the applied torque, then the signals tau_cmd, tau_hat, s, u and the surface's own.
 OUT_TAU, OUT_TAU_CMD, OUT_TAU_HAT, OUT_S, OUT_U, OUT_SURFACE = 0, 1, 2, 3, 4, 5
 N_SURFACE_SIGNALS = 2
 # Scratch rows after them (no allocation per step): e, de, R, the known torque G0 (+ the known friction)
@@ -85,50 +87,50 @@ def control_step(
     M0: Any,
     C0: Any,
     G0: Any,
-    P: Any,
-    S: Any,
+    W: Any,
     op_alpha: Any,
     op_1ma: Any,
-    out: Any,
-    Mk: Any,
 ) -> None:  # pragma: no cover
-    """One control period of SlidingModeController._step: e = x_ref - x, de = v_ref - v; writes ``out``.
+    """One control period of SlidingModeController._step: e = x_ref - x, de = v_ref - v; writes W's output rows.
 
     ``M0`` and ``G0`` are the nominal model's; with the known friction on (``layout[K_FRICTION]``)
-    :func:`~fnftsm.control.law.known_friction_terms` makes the effective inertia (into ``Mk``) and
-    the known torque, as ``Controller.known_terms`` does on the composed path; otherwise ``Mk`` and
-    the known torque are copies of M0 and G0. ``op_alpha``, ``op_1ma``: the fractional surface's
+    :func:`~fnftsm.control.law.known_friction_terms` makes the effective inertia and the known
+    torque, as ``Controller.known_terms`` does on the composed path; otherwise they are copies of M0
+    and G0. ``W``: parameters, states, outputs (rows from the offsets in ``layout``; one array: a
+    numba call costs mostly its arguments). ``op_alpha``, ``op_1ma``: the fractional surface's
     operators (``OustaloupOperator.compiled_form().arrays``).
     """
     nv = v.shape[0]
-    e, de, R, known = out[_E], out[_DE], out[_R], out[_KNOWN]
+    o = layout[K_OUT]
+    e, de, R, known = W[o + _E], W[o + _DE], W[o + _R], W[o + _KNOWN]
     for j in range(nv):
         e[j] = x_ref[j] - x[j]
         de[j] = v_ref[j] - v[j]
     sk, rk, ok = layout[K_SURFACE], layout[K_REACHING], layout[K_OBSERVER]
-    ps = P[0 : layout[K_P_REACHING]]
-    pr = P[layout[K_P_REACHING] : layout[K_P_OBSERVER]]
-    po = P[layout[K_P_OBSERVER] : layout[K_P_LIMIT]]
-    ss = S[0 : layout[K_S_REACHING]]
-    sr = S[layout[K_S_REACHING] : layout[K_S_OBSERVER]]
-    so = S[layout[K_S_OBSERVER] :]
-    dt = P[layout[K_P_DT], 0]
+    ps = W[0 : layout[K_P_REACHING]]
+    pr = W[layout[K_P_REACHING] : layout[K_P_OBSERVER]]
+    po = W[layout[K_P_OBSERVER] : layout[K_P_LIMIT]]
+    ss = W[layout[K_S_SURFACE] : layout[K_S_REACHING]]
+    sr = W[layout[K_S_REACHING] : layout[K_S_OBSERVER]]
+    so = W[layout[K_S_OBSERVER] : o]
+    Mk = W[layout[K_INERTIA] : layout[K_INERTIA] + nv]
+    dt = W[layout[K_P_DT], 0]
     if layout[K_FRICTION] != 0:
         pf = layout[K_P_FRICTION]
-        known_friction_terms(M0, G0, v, v_ref, a_ref, dt, P[pf + 3, 0], P[pf], P[pf + 1], P[pf + 2, 0], Mk, known)
+        known_friction_terms(M0, G0, v, v_ref, a_ref, dt, W[pf + 3, 0], W[pf], W[pf + 1], W[pf + 2, 0], Mk, known)
     else:
         for i in range(nv):
             known[i] = G0[i]
             for j in range(nv):
                 Mk[i, j] = M0[i, j]
-    s, u, tau_hat = out[OUT_S], out[OUT_U], out[OUT_TAU_HAT]
+    s, u, tau_hat = W[o + OUT_S], W[o + OUT_U], W[o + OUT_TAU_HAT]
     # the surface's s
     if sk == _LINEAR:
         linear_surface_value(ps, e, de, s)
     elif sk == _NFTSM:
         nftsm_surface_value(ps, e, de, s)
     elif sk == _FRACTIONAL:
-        fractional_surface_value(ps, ss, e, s, out[OUT_SURFACE], op_alpha)
+        fractional_surface_value(ps, ss, e, s, W[o + OUT_SURFACE], op_alpha)
     elif sk == _PD:
         pd_surface_value(ps, ss, e, de, s)
     # the reaching law's R(s)
@@ -146,7 +148,7 @@ def control_step(
     elif sk == _NFTSM:
         nftsm_surface_control(ps, de, R, u)
     elif sk == _FRACTIONAL:
-        fractional_surface_control(ps, ss, e, de, R, u, out[OUT_SURFACE + 1], op_1ma)
+        fractional_surface_control(ps, ss, e, de, R, u, W[o + OUT_SURFACE + 1], op_1ma)
     elif sk == _PD:
         pd_surface_control(ps, ss, e, de, R, u)
     # the observer's tau_hat, the law, the limit
@@ -154,10 +156,10 @@ def control_step(
         momentum_estimate(po, so, Mk, C0, known, v, tau_hat)
     else:
         tau_hat[:] = 0.0
-    tau_cmd, tau = out[OUT_TAU_CMD], out[OUT_TAU]
+    tau_cmd, tau = W[o + OUT_TAU_CMD], W[o + OUT_TAU]
     control_torque(Mk, C0, known, v, a_ref, u, tau_hat, tau_cmd)
     if layout[K_LIMIT] != 0:
-        lim = P[layout[K_P_LIMIT]]
+        lim = W[layout[K_P_LIMIT]]
         for j in range(nv):
             tau[j] = min(max(tau_cmd[j], -lim[j]), lim[j])
     else:
@@ -183,26 +185,27 @@ class CompiledLaw:
         self.ctrl = ctrl
         damping, coulomb, vc = ctrl._friction_parameters
         friction = rows(nv, damping, coulomb, vc, ctrl.friction_feedback)
-        blocks = [surface.params, reaching.params, observer.params, np.zeros((1, nv)), np.full((1, nv), ctrl.dt)]
-        offsets = np.cumsum([0] + [b.shape[0] for b in [*blocks, friction]])
-        self.P = np.ascontiguousarray(np.vstack([*blocks, friction]))
-        states = np.cumsum([0, surface.state_rows, reaching.state_rows, observer.state_rows])
-        self.S = np.zeros((states[-1], nv))
+        params = [surface.params, reaching.params, observer.params, np.zeros((1, nv)), np.full((1, nv), ctrl.dt)]
+        sizes = [b.shape[0] for b in [*params, friction]]
+        sizes += [surface.state_rows, reaching.state_rows, observer.state_rows, N_OUT, nv]
+        starts = np.cumsum([0, *sizes])
+        self.W = np.zeros((starts[-1], nv))
+        self.W[: starts[6]] = np.vstack([*params, friction])
+        self.S = self.W[starts[6] : starts[9]]
+        self.out = self.W[starts[9] : starts[10]]
         k = np.zeros(N_LAYOUT, dtype=np.int64)
         k[K_SURFACE], k[K_REACHING] = _kind(SURFACES, surface), _kind(REACHING_LAWS, reaching)
         k[K_OBSERVER] = _kind(OBSERVERS, observer)
-        k[K_P_REACHING], k[K_P_OBSERVER], k[K_P_LIMIT], k[K_P_DT], k[K_P_FRICTION] = offsets[1:6]
-        k[K_S_REACHING], k[K_S_OBSERVER] = states[1], states[2]
+        k[K_P_REACHING], k[K_P_OBSERVER], k[K_P_LIMIT], k[K_P_DT], k[K_P_FRICTION] = starts[1:6]
+        k[K_S_SURFACE], k[K_S_REACHING], k[K_S_OBSERVER], k[K_OUT], k[K_INERTIA] = starts[6:11]
         self.layout = k
         self._friction: Any = None  # the friction switch last written into layout
-        self.Mk = np.zeros((nv, nv))  # the effective inertia of the step
-        self._lim: Any = False  # the limit last written into P (None is a valid limit)
+        self._lim: Any = False  # the limit last written into W (None is a valid limit)
         if surface.owner is FractionalNFTSMSurface:
             self.ops = tuple(op.arrays for op in surface.arrays)
         else:
             rest = (np.zeros((3, 1)), np.zeros((1, nv)), np.zeros(nv), np.zeros(1, dtype=np.int64))
             self.ops = (rest, rest)
-        self.out = np.zeros((N_OUT, nv))
         self.tau = self.out[OUT_TAU]
         names = ctrl.signal_names
         where = {"tau_cmd": OUT_TAU_CMD, "tau_hat": OUT_TAU_HAT, "s": OUT_S, "u": OUT_U}
@@ -232,16 +235,14 @@ class CompiledLaw:
         if lim is not self._lim:  # the limit changes between runs, not between steps
             self._lim = lim
             if lim is not None:
-                self.P[self.layout[K_P_LIMIT]] = lim
+                self.W[self.layout[K_P_LIMIT]] = lim
             self.layout[K_LIMIT] = 0 if lim is None else 1
         friction = self.ctrl.friction_compensation
         if friction is not self._friction:
             self._friction = friction
             self.layout[K_FRICTION] = 1 if friction else 0
         op_alpha, op_1ma = self.ops
-        control_step(
-            self.layout, x_ref, x, ref[1], ref[2], v, M0, C0, G0, self.P, self.S, op_alpha, op_1ma, self.out, self.Mk
-        )
+        control_step(self.layout, x_ref, x, ref[1], ref[2], v, M0, C0, G0, self.W, op_alpha, op_1ma)
         return self.tau
 
 
