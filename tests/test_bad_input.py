@@ -241,10 +241,11 @@ def test_continuous_joints_about_any_axis_load_and_run(tmp_path: Path, axis: str
     path.write_text(chain_urdf(2, axis, "continuous"))
     robot = fnftsm.load_robot(path, geometry=False)
     assert (robot.nq, robot.nv) == (4, 2)
-    from fnftsm.control.registry import ctc_pd
+    from fnftsm.control.registry import get_controller
     from fnftsm.reference import SinusoidReference
 
-    run = fnftsm.simulate(robot, ctc_pd(robot, 1e-3), SinusoidReference(np.zeros(2), 0.1, 0.5), duration=0.05)
+    ctrl = get_controller("ctc_pd").build(robot, 1e-3)
+    run = fnftsm.simulate(robot, ctrl, SinusoidReference(np.zeros(2), 0.1, 0.5), duration=0.05)
     assert run.metadata["status"] == "complete" and np.all(np.isfinite(run.q))
 
 

@@ -17,21 +17,6 @@ from fnftsm.errors import FnftsmDeprecationWarning
 
 ROOT = Path(fnftsm.__file__).parent
 
-#: Cycles that remain until the control law and the dynamics are untangled (issue 18, its `law` part):
-#: each entry is one strongly connected component, exactly. The test fails when one is gone, so that its
-#: exemption is removed with it.
-KNOWN_CYCLES: list[frozenset[str]] = [
-    frozenset(
-        {
-            "fnftsm.control._continuous",
-            "fnftsm.control.baselines",
-            "fnftsm.control.controller",
-            "fnftsm.control.observers",
-        }
-    ),
-    frozenset({"fnftsm.dynamics.perturbation", "fnftsm.dynamics.robot"}),
-]
-
 
 def _modules() -> dict[str, Path]:
     """Every module of the package by dotted name (a package is its ``__init__``)."""
@@ -147,10 +132,7 @@ def test_cycle_finder_finds_a_cycle_through_a_function_local_import(tmp_path: Pa
 def test_no_import_cycle() -> None:
     """No two modules of fnftsm import each other, directly or through others, function-local imports included."""
     cycles = _cycles(_graph())
-    unknown = [sorted(c) for c in cycles if c not in KNOWN_CYCLES]
-    assert not unknown, f"import cycles: {unknown}"
-    gone = [sorted(c) for c in KNOWN_CYCLES if c not in cycles]
-    assert not gone, f"these known cycles are gone: remove them from KNOWN_CYCLES: {gone}"
+    assert not cycles, f"import cycles: {[sorted(c) for c in cycles]}"
 
 
 def test_errors_import_nothing_from_fnftsm() -> None:
