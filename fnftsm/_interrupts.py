@@ -71,6 +71,11 @@ class StopRequest:
         if self._depth and self.signal is not None:
             raise interrupt(self.signal)
 
+    def take(self) -> str | None:
+        """The signal asked for, cleared: for a block that finishes its work (a save) and reports the signal itself."""
+        name, self.signal = self.signal, None
+        return name
+
     @contextlib.contextmanager
     def waiting(self) -> Iterator[None]:
         """A blocking wait (for a worker's result) that a signal ends at once: nothing in it is half-done."""

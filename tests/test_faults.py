@@ -241,7 +241,8 @@ def test_row1_corrupt_run_file_is_one_clean_error(tmp_path: Path, earlier: Any) 
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL], ids=lambda s: s.name)
+# SIGINT/SIGTERM during the save of a finished run save it whole: tests/test_interrupts.py (issue 20, item 6)
+@pytest.mark.parametrize("sig", [signal.SIGKILL], ids=lambda s: s.name)
 def test_row1_signal_during_the_save_keeps_the_earlier_run(tmp_path: Path, earlier: Any, sig: signal.Signals) -> None:
     """A signal while run.npz is written leaves the earlier pair byte for byte and no temporary in the end.
 

@@ -228,6 +228,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     """
     import fnftsm
     from fnftsm import metrics
+    from fnftsm._interrupts import STOP
     from fnftsm._io import atomic_group, check_writable
     from fnftsm.disturbance import MeasurementNoise, SinusoidalDisturbance, check_seed
     from fnftsm.errors import FnftsmWarning, ParameterError, SimulationDiverged, SimulationInterrupted
@@ -295,27 +296,41 @@ def run_simulate(args: argparse.Namespace) -> int:
             raise
         result = exc.result
         status = EXIT_SIGNAL.get(stopped, 130)
-    for w in caught:  # shown, and kept in the run's metadata and metrics: a degraded run says so
-        warnings.showwarning(w.message, w.category, w.filename, w.lineno)
-    notes = [f"{w.category.__name__}: {w.message}" for w in caught if issubclass(w.category, FnftsmWarning)]
-    if notes:
-        result.metadata["warnings"] = list(dict.fromkeys(notes))
-    # An interrupted run is kept beside the earlier files, never over a complete run.
-    run_name, metrics_name = ("run.npz", "metrics.json") if stopped is None else INTERRUPTED_NAMES
-    replaced = (out / run_name).exists()
-    summary: dict[str, Any] = {"status": result.metadata.get("status"), "robot": robot.name, "controller": ctrl.name}
-    if notes:
-        summary["warnings"] = result.metadata["warnings"]
-    if len(result) >= 2:
-        summary.update(metrics.summary(result, t0=min(2.0, float(result.t[-1]))))
-        if args.path is not None:  # the tool's error through the true plant's forward kinematics [mm]
-            from fnftsm.task.metrics import task_summary
+    # From here a signal waits until the run is saved: a finished run was discarded by a signal during its save.
+    with STOP:
+        for w in caught:  # shown, and kept in the run's metadata and metrics: a degraded run says so
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+        notes = [f"{w.category.__name__}: {w.message}" for w in caught if issubclass(w.category, FnftsmWarning)]
+        if notes:
+            result.metadata["warnings"] = list(dict.fromkeys(notes))
+        # An interrupted run is kept beside the earlier files, never over a complete run.
+        run_name, metrics_name = ("run.npz", "metrics.json") if stopped is None else INTERRUPTED_NAMES
+        replaced = (out / run_name).exists()
+        summary: dict[str, Any] = {
+            "status": result.metadata.get("status"),
+            "robot": robot.name,
+            "controller": ctrl.name,
+        }
+        if notes:
+            summary["warnings"] = result.metadata["warnings"]
+        if len(result) >= 2:
+            summary.update(metrics.summary(result, t0=min(2.0, float(result.t[-1]))))
+            if args.path is not None:  # the tool's error through the true plant's forward kinematics [mm]
+                from fnftsm.task.metrics import task_summary
 
-            summary.update(task_summary(result, plant, t0=min(2.0, float(result.t[-1]))))
-    with atomic_group(out) as group:  # the run and its metrics replace the earlier pair together
-        with group.open(run_name) as fh:
-            result.save(fh)
-        group.write_json(metrics_name, strict_json(summary))
+                summary.update(task_summary(result, plant, t0=min(2.0, float(result.t[-1]))))
+        with atomic_group(out) as group:  # the run and its metrics replace the earlier pair together
+            with group.open(run_name) as fh:
+                result.save(fh)
+            group.write_json(metrics_name, strict_json(summary))
+        late = STOP.take()
+    if late is not None and stopped is None:
+        print(
+            f"interrupted by {late} while saving: the finished run was saved whole in {out / run_name} and "
+            f"{out / metrics_name}",
+            file=sys.stderr,
+        )
+        return EXIT_SIGNAL.get(late, 130)
     if stopped is not None:
         print(
             f"interrupted by {stopped} at t = {float(result.t[-1]):.6g} s of {args.duration:g} s: kept the partial run "

@@ -12,7 +12,6 @@ from pathlib import Path
 
 from fnftsm._io import check_writable
 from fnftsm.cli._common import add_progress_option
-from fnftsm.errors import ParameterError
 from fnftsm.paper import INITIAL_STATE_READINGS, ranking_holds, report, run_tables, save_table1_outputs
 
 __all__ = ["add_table1_arguments", "run_table1_command"]
@@ -69,9 +68,9 @@ def run_table1_command(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_writable(args.out)
     duration = 3.0 if args.quick else args.duration
-    workers = args.workers if args.workers is not None else min(3, os.cpu_count() or 1)
-    if workers < 1:
-        raise ParameterError(f"--workers {workers} must be at least 1 (1: run in this process)")
+    from fnftsm.studies.executor import check_workers
+
+    workers = check_workers(args.workers, "--workers") or min(3, os.cpu_count() or 1)
     where = {"executor": "serial"} if workers == 1 else {"executor": "process", "max_workers": workers}
     choices = {"c": args.c, "semantics": args.semantics, "initial_state": args.initial_state, **where}
     table, results, realistic = run_tables(

@@ -211,13 +211,21 @@ def write_report(out: Path) -> None:
     try:
         print(f"wrote {report_directory(out)}")
     except (FnftsmError, OSError) as exc:  # the study's own outputs are complete: report the page's problem only
-        print(f"warning: report.html not written: {exc}", file=sys.stderr)
+        stale = out / "report.html"
+        removed = stale.is_file()
+        if removed:  # it showed the earlier files, not the ones just written
+            stale.unlink(missing_ok=True)
+        print(
+            f"warning: report.html not written: {exc}" + ("; the earlier report.html was removed" if removed else ""),
+            file=sys.stderr,
+        )
 
 
 def run_tune(args: argparse.Namespace) -> int:
     """Run ``tune``: print the tuned gains and the held-out scores; write best.json, trials.csv, figures."""
     from fnftsm._io import check_writable
     from fnftsm.control.registry import get_controller
+    from fnftsm.studies.executor import check_workers
     from fnftsm.tuning.evaluator import Evaluator
     from fnftsm.tuning.run import tune
     from fnftsm.tuning.study import Tuner, storage_url
@@ -235,6 +243,7 @@ def run_tune(args: argparse.Namespace) -> int:
         **tuner_args(args),
     )
     try:
+        check_workers(args.workers, "--workers")
         with Evaluator(args.executor, args.workers, args.scheduler) as ev:
             best, _ = tune(tuner, args.trials, ev, args.out, heldout=args.heldout, progress=args.progress)
     except KeyboardInterrupt as exc:

@@ -16,13 +16,13 @@ import traceback
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
-from fnftsm._interrupts import die_with_parent
+from fnftsm._interrupts import STOP, die_with_parent
 from fnftsm._progress import Progress
 from fnftsm.errors import CaseFailedError, DaskConnectionError, ParameterError, require
 from fnftsm.studies.case import Case
 from fnftsm.studies.worker import run_case
 
-__all__ = ["EXECUTORS", "CaseFailedError", "execute"]
+__all__ = ["EXECUTORS", "MAX_WORKERS_PER_CPU", "CaseFailedError", "check_workers", "cpu_count", "execute"]
 
 #: Executor names accepted as strings (a ``concurrent.futures.Executor`` or a
 #: ``dask.distributed.Client`` is accepted as an object).
@@ -31,6 +31,41 @@ EXECUTORS = ("serial", "process", "dask")
 _SCHEDULER_SCHEMES = ("tcp://", "tls://", "inproc://", "ucx://", "ws://", "wss://")
 #: Longest wait for a Dask scheduler given by address [s].
 DASK_CONNECT_TIMEOUT = 10.0
+#: Most worker processes per CPU of this machine (process pools and local Dask clusters): more only
+#: compete for memory (100,000 asked for once forked ~4,500 processes and took 24 GiB before the OOM killer).
+MAX_WORKERS_PER_CPU = 4
+
+
+def cpu_count() -> int:
+    """The CPUs this process may run on (its affinity mask, else ``os.cpu_count()``)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def check_workers(workers: Any, name: str = "workers") -> int | None:
+    """``workers`` checked: None, or a positive integer of at most ``MAX_WORKERS_PER_CPU`` x the CPUs.
+
+    Raises:
+        ParameterError: naming ``name`` (e.g. ``"--workers"``), the value, the bound and the fix.
+    """
+    if workers is None:
+        return None
+    said = f"{name} {workers!r}" if name.startswith("-") else f"{name} = {workers!r}"
+    try:
+        ok = not isinstance(workers, bool) and int(workers) == workers and workers >= 1
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ParameterError(f"{said} must be a positive integer number of worker processes")
+    bound = MAX_WORKERS_PER_CPU * cpu_count()
+    if workers > bound:
+        raise ParameterError(
+            f"{said} is more than {MAX_WORKERS_PER_CPU} x {cpu_count()} CPUs = {bound} worker processes, the bound "
+            f"on this machine; give {bound} or fewer (a Dask scheduler address spreads the work over more machines)"
+        )
+    return int(workers)
 
 
 def _pool_worker(parent_pid: int) -> None:
@@ -150,7 +185,7 @@ def _serial(tasks: Sequence[tuple[int, Case]], keep: bool) -> Iterator[dict[str,
 def _pool(pool: concurrent.futures.Executor, tasks: Sequence[tuple[int, Case]], keep: bool) -> Iterator[dict[str, Any]]:
     owner = {pool.submit(run_indexed, i, case, keep): (i, case) for i, case in tasks}
     try:
-        for fut in concurrent.futures.as_completed(owner):
+        for fut in _waited(concurrent.futures.as_completed(owner)):
             try:
                 yield fut.result()
             except Exception as exc:  # the worker died (BrokenProcessPool) or the task did not pickle
@@ -161,6 +196,16 @@ def _pool(pool: concurrent.futures.Executor, tasks: Sequence[tuple[int, Case]], 
             fut.cancel()
 
 
+def _waited(futures: Iterator[Any]) -> Iterator[Any]:
+    """The futures of an ``as_completed`` iterator; SIGINT/SIGTERM end each wait at once (see StopRequest)."""
+    while True:
+        with STOP.waiting():
+            fut = next(futures, None)
+        if fut is None:
+            return
+        yield fut
+
+
 def _dask(client: Any, tasks: Sequence[tuple[int, Case]], keep: bool) -> Iterator[dict[str, Any]]:
     distributed = _import_distributed()
     index = [i for i, _ in tasks]
@@ -169,7 +214,7 @@ def _dask(client: Any, tasks: Sequence[tuple[int, Case]], keep: bool) -> Iterato
     futures = client.map(run_indexed, index, cases, keep_result=keep, pure=False)
     owner = {fut.key: task for fut, task in zip(futures, tasks, strict=True)}
     try:
-        for fut in distributed.as_completed(futures):
+        for fut in _waited(distributed.as_completed(futures)):
             try:
                 yield fut.result()
             except Exception as exc:  # the worker died (KilledWorker) or the scheduler lost the task
@@ -188,8 +233,7 @@ def _dask_address(client: Any) -> str:
 
 def _backend(executor: Any, max_workers: int | None, n_tasks: int) -> tuple[str, Any]:
     """Validate the executor argument; return its description and a factory of its generator."""
-    if max_workers is not None and (int(max_workers) != max_workers or max_workers < 1):
-        raise ParameterError(f"max_workers = {max_workers!r} must be a positive integer or None")
+    check_workers(max_workers, "max_workers")
     if isinstance(executor, str) and executor.startswith(_SCHEDULER_SCHEMES):
         if max_workers is not None:
             raise ParameterError("max_workers applies to executor='process' or 'dask'; a scheduler has its own workers")
@@ -201,7 +245,7 @@ def _backend(executor: Any, max_workers: int | None, n_tasks: int) -> tuple[str,
                 f"executor = {executor!r} is unknown; use {', '.join(map(repr, EXECUTORS))}, a "
                 "concurrent.futures.Executor or a dask.distributed.Client"
             )
-        workers = max(1, min(max_workers or os.cpu_count() or 1, n_tasks))
+        workers = max(1, min(max_workers or cpu_count(), n_tasks))
         if executor == "serial":
             if max_workers not in (None, 1):
                 raise ParameterError(f"max_workers = {max_workers!r} needs executor='process' or 'dask'")
@@ -318,8 +362,10 @@ def execute(
     done: dict[int, dict[str, Any]] = {}
     bar = Progress(len(tasks), progress, "study", "case")
     outcomes = _outcomes(executor, workers, tasks, keep_results)
+    STOP.install()  # one stop request for every executor: serially the running case stops at its current step
     try:
         for record in outcomes:
+            STOP.check()
             i = record["index"]
             if record["status"] == "error" and on_error == "raise":
                 err = record["error"]
@@ -329,7 +375,9 @@ def execute(
             if on_record is not None:
                 on_record(record)
             bar.update()
+        STOP.check()  # a signal after the last record: not dropped
     finally:
         outcomes.close()  # cancels pending work and closes owned pools and clusters
         bar.close()
+        STOP.restore()
     return [done[i] for i in range(len(tasks))], description

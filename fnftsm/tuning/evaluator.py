@@ -27,6 +27,7 @@ from fnftsm.errors import ParameterError, require
 from fnftsm.studies.case import Case
 from fnftsm.studies.executor import (
     EXECUTORS,
+    check_workers,
     close_pool,
     error_record,
     process_pool,
@@ -83,8 +84,7 @@ class Evaluator:
             executor = "dask"
         if executor not in EXECUTORS:
             raise ParameterError(f"executor = {executor!r} is unknown; valid executors: {', '.join(EXECUTORS)}")
-        if workers is not None and (int(workers) != workers or workers < 1):
-            raise ParameterError(f"workers = {workers!r} must be a positive integer")
+        check_workers(workers)
         if executor == "serial" and workers not in (None, 1):
             raise ParameterError(f"workers = {workers!r} needs --executor process or dask")
         self.kind = executor

@@ -20,10 +20,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from fnftsm._io import atomic_path, atomic_write
+from fnftsm._io import atomic_path, atomic_write, output_errors
 from fnftsm.tuning.objectives import ObjectiveSpec
 
-__all__ = ["trial_state", "write_figures", "write_trials_csv"]
+__all__ = ["trial_state", "trials_csv", "write_figures", "write_trials_csv"]
 
 
 def trial_state(trial: Any) -> str:
@@ -32,11 +32,18 @@ def trial_state(trial: Any) -> str:
     if name == "COMPLETE":
         return "complete"
     if name == "FAIL":
-        return "infeasible" if "infeasible" in trial.user_attrs else "interrupted"
+        if "infeasible" in trial.user_attrs:
+            return "infeasible"
+        return "surplus" if trial.user_attrs.get("surplus") else "interrupted"
     return name.lower()
 
 
 def write_trials_csv(path: Path, trials: Sequence[Any], spec: ObjectiveSpec, param_names: Sequence[str]) -> Path:
+    """Write :func:`trials_csv` to ``path`` atomically."""
+    return atomic_write(path, trials_csv(trials, spec, param_names))
+
+
+def trials_csv(trials: Sequence[Any], spec: ObjectiveSpec, param_names: Sequence[str]) -> str:
     """One row per trial: number, state, values, parameters (space names), divergences, reason, duration."""
     buf = io.StringIO()
     writer = csv.writer(buf)
@@ -58,17 +65,23 @@ def write_trials_csv(path: Path, trials: Sequence[Any], spec: ObjectiveSpec, par
                 None if t.duration is None else t.duration.total_seconds(),
             ]
         )
-    return atomic_write(path, buf.getvalue())
+    return buf.getvalue()
 
 
-def _save(fig: Any, path: Path) -> Path:
+def _save(fig: Any, path: Path, group: Any = None) -> Path:
+    if group is not None:  # staged: renamed with the rest of the group (an error names the file, not its temporary)
+        with output_errors(path):
+            fig.savefig(group.path(path.name), dpi=110, format="png")
+        return path
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     return path
 
 
-def write_figures(out: Path, study: Any, spec: ObjectiveSpec) -> list[str]:
+def write_figures(out: Path, study: Any, spec: ObjectiveSpec, group: Any = None) -> list[str]:
     """``history.png`` (values and best so far), ``importances.png`` and, with several objectives, ``pareto.png``.
+
+    With ``group`` (an :func:`~fnftsm._io.atomic_group` of ``out``) the figures are staged in it.
 
     Returns:
         The file names written (none without matplotlib; importances need two complete trials).
@@ -118,7 +131,7 @@ def write_figures(out: Path, study: Any, spec: ObjectiveSpec) -> list[str]:
         ax.legend(loc="upper right", fontsize=8)
     axes[0, 0].set_title(f"optimisation history: {study.study_name}")
     fig.tight_layout()
-    written.append(_save(fig, out / "history.png").name)
+    written.append(_save(fig, out / "history.png", group).name)
     plt.close(fig)
     if len(complete) >= 2:
         import warnings
@@ -136,7 +149,7 @@ def write_figures(out: Path, study: Any, spec: ObjectiveSpec) -> list[str]:
             ax.barh(list(imp)[::-1], list(imp.values())[::-1])
             ax.set_xlabel(f"importance for {names[0]} (optuna.importance)")
             fig.tight_layout()
-            written.append(_save(fig, out / "importances.png").name)
+            written.append(_save(fig, out / "importances.png", group).name)
             plt.close(fig)
     if spec.multi and complete:
         front = {t.number for t in study.best_trials}
@@ -153,6 +166,6 @@ def write_figures(out: Path, study: Any, spec: ObjectiveSpec) -> list[str]:
             ax.set_yscale("log")
         ax.legend()
         fig.tight_layout()
-        written.append(_save(fig, out / "pareto.png").name)
+        written.append(_save(fig, out / "pareto.png", group).name)
         plt.close(fig)
     return written

@@ -12,12 +12,12 @@ from pathlib import Path
 from typing import Any
 
 from fnftsm._interrupts import STOP
-from fnftsm._io import atomic_write_json, check_writable
+from fnftsm._io import atomic_group, check_writable
 from fnftsm.errors import ParameterError
 from fnftsm.scenarios import Scenario
 from fnftsm.studies.case import jsonable
 from fnftsm.tuning.evaluator import Evaluator
-from fnftsm.tuning.outputs import trial_state, write_figures, write_trials_csv
+from fnftsm.tuning.outputs import trial_state, trials_csv, write_figures
 from fnftsm.tuning.study import Tuner
 
 __all__ = ["tune"]
@@ -103,10 +103,12 @@ def _tune(
     }
     STOP.check()  # a signal during the held-out runs: no file is written from an incomplete evaluation
     param_names = tuner.space.names if tuner.space is not None else []
-    write_trials_csv(out / "trials.csv", all_trials, tuner.objective_spec, param_names)
-    if figures:
-        result["tuning"]["figures"] = write_figures(out, study, tuner.objective_spec)
-    atomic_write_json(out / "best.json", result)
+    # trials.csv, the figures and best.json describe one state of the study: all new or all old (a full disk)
+    with atomic_group(out) as group:
+        group.write("trials.csv", trials_csv(all_trials, tuner.objective_spec, param_names))
+        if figures:
+            result["tuning"]["figures"] = write_figures(out, study, tuner.objective_spec, group)
+        group.write_json("best.json", result)
     return result, {"default": default_records, "tuned": tuned_records}
 
 

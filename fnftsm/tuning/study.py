@@ -23,6 +23,7 @@ import contextlib
 import math
 import os
 import socket
+import time
 from collections import deque
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -32,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from fnftsm._interrupts import STOP
-from fnftsm._io import pid_alive
+from fnftsm._io import check_writable, pid_alive
 from fnftsm._progress import Progress
 from fnftsm.control.registry import ControllerSpec, ParameterSpace, get_controller
 from fnftsm.errors import (
@@ -50,6 +51,8 @@ from fnftsm.tuning.objectives import AGGREGATES, ObjectiveSpec, aggregate, case_
 
 __all__ = ["Tuner", "heldout_score", "storage_url"]
 
+#: How often a driver whose remaining trials run in other drivers looks at the shared storage again [s].
+SHARED_POLL_S = 0.5
 #: Fields of a held-out score (``best.json``'s ``heldout.default`` / ``heldout.tuned``, compare rows).
 SCORE_FIELDS = (
     "n",
@@ -75,11 +78,24 @@ def storage_url(storage: str | os.PathLike[str] | None, out: str | os.PathLike[s
     if storage is None:
         if out is None:
             raise ParameterError("a study needs storage: pass storage=PATH_OR_URL or an output directory")
-        storage = Path(out) / "study.db"
+        storage = check_writable(out) / "study.db"  # the output directory the user named is created
     text = os.fspath(storage)
     if "://" in text:
         return text
     return f"sqlite:///{Path(text).resolve()}"
+
+
+def _check_sqlite_directory(url: str) -> None:
+    """An SQLite storage's directory must exist and be writable: it is never created (a typo made a tree)."""
+    if not url.startswith("sqlite:///") or len(url) == len("sqlite:///"):
+        return
+    path = Path(url[len("sqlite:///") :].split("?", 1)[0])
+    if not path.parent.is_dir():
+        raise StudyStorageError(
+            f"storage {str(path)!r}: its directory {str(path.parent)!r} does not exist (fnftsm never creates it); "
+            "create it first or give a path in an existing directory"
+        )
+    check_writable(path.parent)
 
 
 def _worst(values: Any) -> float | None:
@@ -238,17 +254,21 @@ class Tuner:
     def open_study(self) -> Any:
         """Create the study, or load it and check it was created with the same identity."""
         optuna = _optuna()
-        if self.storage.startswith("sqlite:///") and len(self.storage) > len("sqlite:///"):
-            from fnftsm._io import check_writable
-
-            check_writable(Path(self.storage[len("sqlite:///") :]).parent)
-        try:
-            storage = optuna.storages.RDBStorage(self.storage)
-        except Exception as exc:
-            raise StudyStorageError(
-                f"cannot open study storage {self.storage!r}: {type(exc).__name__}: {exc}. Pass --storage a "
-                "writable SQLite path or a reachable SQLAlchemy URL (e.g. postgresql://user@host/db)"
-            ) from exc
+        _check_sqlite_directory(self.storage)
+        for attempt in range(3):
+            try:
+                storage = optuna.storages.RDBStorage(self.storage)
+                break
+            except Exception as exc:
+                # Two drivers creating one new storage at once: the second finds the schema half made (a table
+                # that already exists, alembic_version's unique key); it is complete a moment later.
+                if attempt < 2 and type(exc).__module__.startswith("sqlalchemy"):
+                    time.sleep(0.5)
+                    continue
+                raise StudyStorageError(
+                    f"cannot open study storage {self.storage!r}: {type(exc).__name__}: {exc}. Pass --storage a "
+                    "writable SQLite path or a reachable SQLAlchemy URL (e.g. postgresql://user@host/db)"
+                ) from exc
         directions = ["minimize"] * self.objective_spec.n_values
         study = optuna.create_study(
             storage=storage, study_name=self.study_name, directions=directions, load_if_exists=True
@@ -298,6 +318,28 @@ class Tuner:
         if not trial.user_attrs.get("default_gains"):
             return False
         return trial.state.name in {"COMPLETE", "WAITING", "RUNNING"} or "infeasible" in trial.user_attrs
+
+    def _budget(self, study: Any) -> tuple[int, int]:
+        """``(finished, pending)`` over every driver of the study: trials that count, and ones asked or queued."""
+        trials = study.get_trials(deepcopy=False)
+        finished = len(self.finished(study))
+        pending = sum(1 for t in trials if t.state.name in {"RUNNING", "WAITING"})
+        return finished, pending
+
+    def _admitted(self, study: Any, trial: Any, trials: int) -> bool:
+        """Whether ``trial`` is within the budget: fewer than ``trials`` earlier trials count or may still count.
+
+        Trial numbers are handed out one at a time by the storage (Optuna locks the study row), so every
+        driver sees the same earlier trials: the admitted trials that finish are never more than ``trials``.
+        """
+        ts = [t for t in study.get_trials(deepcopy=False) if t.number < trial.number]
+        ahead = sum(
+            1
+            for t in ts
+            if t.state.name in {"COMPLETE", "PRUNED", "RUNNING", "WAITING"}
+            or (t.state.name == "FAIL" and "infeasible" in t.user_attrs)
+        )
+        return ahead < trials
 
     def _fail_stale(self, study: Any) -> None:
         """Mark RUNNING trials of dead processes on this host as failed (``interrupted``; they do not count)."""
@@ -453,7 +495,8 @@ class Tuner:
             point = default_point(self.spec, self.space, self.spec.defaults(_nominal(self.robot), self.scenario.dt))  # type: ignore[union-attr]
             if point is not None:
                 study.enqueue_trial(point, user_attrs={"default_gains": True})
-        bar = Progress(int(trials), progress, f"{self.robot} {self.method}", "trial", initial=done)
+        bar = Progress(int(trials), progress, f"{self.robot} {self.method}", "trial", initial=min(done, int(trials)))
+        told = done
         owner = {"host": socket.gethostname(), "pid": os.getpid()}
         # asked, not yet told: (trial, its cases, the records gathered, the batch running); gathered in this order
         flight: deque[_InFlight] = deque()
@@ -461,11 +504,26 @@ class Tuner:
         # A signal stops the study at a check point, never inside a storage call (see StopRequest).
         with STOP as stop:
             try:
-                while done < trials:
-                    while len(flight) < evaluator.window and done + len(flight) < trials:
+                while True:
+                    stop.check()
+                    # Counted afresh from the storage each time: other drivers may share the study.
+                    self._fail_stale(study)
+                    done, pending = self._budget(study)
+                    bar.set(min(done, int(trials)))
+                    if on_trial is not None and done != told:
+                        told = done
+                        on_trial(done, int(trials))
+                    if done >= trials and not flight:
+                        break
+                    while len(flight) < evaluator.window and done + pending < trials:
                         stop.check()
                         trial = asked = study.ask()
                         trial.set_user_attr("owner", owner)
+                        if not self._admitted(study, trial, int(trials)):  # another driver took the last places
+                            trial.set_user_attr("surplus", True)
+                            study.tell(trial, state=optuna.trial.TrialState.FAIL)
+                            asked = None
+                            break
                         params = jsonable(self.space.kwargs(self.space.suggest(trial)))
                         trial.set_user_attr("params", {**self.fixed, **params})
                         try:
@@ -475,7 +533,6 @@ class Tuner:
                             study.tell(trial, state=optuna.trial.TrialState.FAIL)
                             asked = None
                             done += 1
-                            bar.update(1)
                             continue
                         # what the controller refuses (the sampled-data check) raises in the worker building it;
                         # pruned, a trial's cases run one at a time (the default gains' all at once: never stopped)
@@ -483,7 +540,11 @@ class Tuner:
                         whole = not self.prune or bool(trial.user_attrs.get("default_gains"))
                         flight.append(_InFlight(trial, cases, [], evaluator.submit(cases if whole else cases[:1])))
                         asked = None
+                        pending += 1
                     if not flight:
+                        if done < trials:  # the remaining trials run in other drivers: wait for them
+                            with stop.waiting():
+                                time.sleep(SHARED_POLL_S)
                         continue
                     entry = flight[0]
                     trial = entry.trial
@@ -502,15 +563,9 @@ class Tuner:
                             flight.rotate(-1)
                             continue
                         self._prune(study, trial, entry.records, reason)
-                        counted = True
                     else:
-                        counted = self._tell(study, trial, entry.records)
+                        self._tell(study, trial, entry.records)
                     flight.popleft()
-                    if counted:
-                        done += 1
-                        bar.update(1)
-                    if on_trial is not None:
-                        on_trial(done, int(trials))
             except BaseException:
                 for entry in flight:
                     evaluator.cancel(entry.batch)
