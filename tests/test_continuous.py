@@ -12,7 +12,9 @@ from fnftsm._progress import Progress
 from fnftsm.control import (
     ComputedTorque,
     Controller,
+    LinearSurface,
     MomentumObserver,
+    PowerRate,
     SlidingModeController,
     SuperTwisting,
     boundary_layer_smc,
@@ -49,6 +51,9 @@ def _compositions(robot: fnftsm.RobotModel) -> dict[str, Controller]:
             dt=None,
         ),
         "bl_smc": boundary_layer_smc(robot, None),
+        "linear_power_rate": SlidingModeController(
+            robot, LinearSurface(nv, 20.0), PowerRate(nv, k=5.0, rho=0.6, eta=10.0), MomentumObserver(nv), dt=None
+        ),
         "ctc_pd": ComputedTorque(robot, None),
         "ctc_pid_momentum": ComputedTorque(robot, None, ki=200.0, observer=MomentumObserver(nv, 30.0)),
     }
@@ -79,6 +84,7 @@ def _states(ctrl: Controller, robot: fnftsm.RobotModel, rng: np.random.Generator
         "method2",
         "method2_sign",
         "bl_smc",
+        "linear_power_rate",
         "ctc_pd",
         "ctc_pid_momentum",
     ],
