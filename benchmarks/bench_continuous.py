@@ -74,7 +74,12 @@ def main() -> None:
     p.add_argument("--duration", type=float, default=10.0, help="simulated time [s] (Table 1: 10)")
     p.add_argument("--repeat", type=int, default=2, help="interleaved rounds; the best of each is kept")
     p.add_argument("--no-tight", action="store_true", help="skip the rtol = 1e-9 runs (integration-error scale)")
-    p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "continuous.json")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="write the rows as JSON (benchmarks/results/continuous.json is the recorded one)",
+    )
     args = p.parse_args()
     arm = fnftsm.load_robot("two_link")
     paper_run(arm, "method2", True, 0.05)  # imports and first calls outside the timings
@@ -127,7 +132,8 @@ def main() -> None:
             b, ref = r["batched"]["table1"][key], r["reference"]["table1"][key]
             print(f"  {r['method']} {key}: {np.array(b, dtype=float)} | {np.array(ref, dtype=float)}")
     out = {"duration_s": args.duration, "repeat": args.repeat, "rows": rows, "ratio_three_runs": tot_r / tot_b}
-    print(f"wrote {atomic_write_json(args.out, out)}")
+    if args.out is not None:
+        print(f"wrote {atomic_write_json(args.out, out)}")
 
 
 if __name__ == "__main__":

@@ -177,7 +177,12 @@ def report(results: dict[str, Any], lengths: tuple[int, ...]) -> bool:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/fractional.json"))
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="write the results as JSON (benchmarks/results/fractional.json is the recorded one)",
+    )
     parser.add_argument("--quick", action="store_true", help="run lengths 1e3 and 1e4 only")
     args = parser.parse_args(argv)
     lengths = LENGTHS[:2] if args.quick else LENGTHS
@@ -185,9 +190,9 @@ def main(argv: list[str] | None = None) -> int:
     ok = report(results, lengths)
     results["machine"] = {"python": platform.python_version(), "numpy": np.__version__, "platform": platform.platform()}
     results["settings"] = {"channels": CHANNELS, "dt": DT, "order": ORDER, "window": WINDOW, "repeats": REPEATS}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(args.out, results, default=str, allow_nan=True)
-    print(f"written {args.out}")
+    if args.out is not None:
+        atomic_write_json(args.out, results, default=str, allow_nan=True)
+        print(f"written {args.out}")
     return 0 if ok else 1
 
 

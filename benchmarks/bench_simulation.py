@@ -222,7 +222,12 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
     p.add_argument("--repeat", type=int, default=3, help="repetitions (best is kept)")
-    p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "simulation.json")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="write the rows as JSON (benchmarks/results/simulation.json is the recorded one)",
+    )
     p.add_argument("--vs", metavar="REF", help="time this checkout against git ref REF, paired (see the module doc)")
     p.add_argument("--this", metavar="REF", help="with --vs: time git ref REF instead of this checkout")
     p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
@@ -235,9 +240,10 @@ def main() -> None:
 
     if args.vs:
         result = paired(args.vs, args.duration, args.repeat, args.this)
-        out = args.out.with_name(f"{args.out.stem}_vs_{args.vs.replace('/', '_')}.json")
-        atomic_write_json(out, {"duration_s": args.duration, "vs": args.vs, "ratio": result})
-        print(f"wrote {out}")
+        if args.out is not None:
+            out = args.out.with_name(f"{args.out.stem}_vs_{args.vs.replace('/', '_')}.json")
+            atomic_write_json(out, {"duration_s": args.duration, "vs": args.vs, "ratio": result})
+            print(f"wrote {out}")
         return
     h = 1e-3
     rows = []
@@ -305,9 +311,9 @@ def main() -> None:
         )
     speedup = rows[0]["speedup_vs_numpy"]
     print(f"plain numpy closed-form two-link loop: {numpy_us:.1f} us/step; fnftsm is {speedup:.2f}x faster")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(args.out, {"duration_s": args.duration, "dt_s": h, "rows": rows}, allow_nan=True)
-    print(f"wrote {args.out}")
+    if args.out is not None:
+        atomic_write_json(args.out, {"duration_s": args.duration, "dt_s": h, "rows": rows}, allow_nan=True)
+        print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

@@ -25,8 +25,10 @@ open descriptor, so a FIFO swapped in after a check cannot block the read.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
+import re
 import secrets
 import signal
 import stat
@@ -46,11 +48,13 @@ __all__ = [
     "atomic_write",
     "atomic_write_json",
     "check_writable",
+    "confined",
     "open_input",
     "output_errors",
     "pid_alive",
     "read_input",
     "read_input_text",
+    "safe_name",
 ]
 
 _SUFFIX = ".part"
@@ -300,6 +304,41 @@ def atomic_write_json(path: str | os.PathLike[str], obj: Any, *, indent: int | N
     kwargs.setdefault("allow_nan", False)
     text = json.dumps(obj, indent=indent, **kwargs)
     return atomic_write(path, text + "\n")
+
+
+_UNSAFE = re.compile(r"[^A-Za-z0-9._-]+")
+
+
+def safe_name(text: str, *, limit: int = 64) -> str:
+    """A file name made from a user string (a robot name or URDF path, a method): one path component.
+
+    A path keeps its file name without the suffix (``../victim.urdf`` -> ``victim``); characters other
+    than letters, digits, ``.``, ``_`` and ``-`` become ``_``; leading dots are dropped (no ``..``, no
+    hidden files); the result is at most ``limit`` characters. When the result differs from ``text``, a
+    short hash of ``text`` is appended, so two different strings never share a name
+    (``a/arm.urdf`` -> ``arm-3f2a1c``, ``b/arm.urdf`` -> ``arm-9e0d47``).
+    """
+    base = Path(text).stem if ("/" in text or "\\" in text or text.lower().endswith((".urdf", ".xml"))) else text
+    name = _UNSAFE.sub("_", base).lstrip(".")[:limit] or "_"
+    if name != text:
+        name = f"{name}-{hashlib.sha1(text.encode('utf-8', 'surrogatepass')).hexdigest()[:6]}"
+    return name
+
+
+def confined(directory: str | os.PathLike[str], *names: str) -> Path:
+    """``directory / name / ...``, each name made safe (:func:`safe_name`), checked to stay inside ``directory``.
+
+    Raises:
+        OutputError: the resolved path leaves ``directory`` (a symlink inside it pointing elsewhere).
+    """
+    root = Path(directory)
+    path = root.joinpath(*(safe_name(n) for n in names))
+    base, target = root.resolve(), path.resolve()
+    if not target.is_relative_to(base):
+        raise OutputError(
+            path, f"resolves to {str(target)!r}, outside the output directory {str(base)!r}", "remove the symlink"
+        )
+    return path
 
 
 def check_writable(directory: str | os.PathLike[str]) -> Path:

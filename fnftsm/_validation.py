@@ -16,10 +16,40 @@ def _real(name: str, value: Any) -> None:
         raise ParameterError(f"{name} = {value!r} is complex; pass real numbers (e.g. its .real part if meant)")
 
 
+def _floats(name: str, value: Any) -> NDArray[np.float64]:
+    """``value`` as a float64 array; a string or a non-number is a ParameterError naming it."""
+    _real(name, value)
+    if isinstance(value, str | bytes):
+        raise ParameterError(
+            f"{name} = {value!r} is a string; pass numbers, e.g. {name}=[0.0, 1.0] (or np.array([...]))"
+        )
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"{name} = {value!r} must be a number or a sequence of numbers ({exc})") from exc
+
+
+def positive_int(name: str, value: Any, rule: str = "") -> int:
+    """Return ``value`` as an int >= 1, or raise a named error (bools and fractional numbers refused)."""
+    ok = not isinstance(value, bool) and isinstance(value, int | np.integer | float | np.floating)
+    if not ok or not float(value).is_integer() or value < 1:
+        raise ParameterError(f"{name} = {value!r} must be a whole number >= 1{' (' + rule + ')' if rule else ''}")
+    return int(value)
+
+
+def finite_scalar(name: str, value: Any, unit: str = "") -> float:
+    """Return ``value`` as a finite float, or raise a named error."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ParameterError(f"{name} = {value!r} must be a number{' ' + unit if unit else ''}")
+    x = float(value)
+    if not np.isfinite(x):
+        raise ParameterError(f"{name} = {value!r}{' ' + unit if unit else ''} must be finite")
+    return x
+
+
 def as_vector(name: str, value: Any, size: int, *, finite: bool = True) -> NDArray[np.float64]:
     """Return ``value`` as a float64 vector of shape (size,), or raise a named error."""
-    _real(name, value)
-    arr = np.asarray(value, dtype=np.float64)
+    arr = _floats(name, value)
     if arr.shape != (size,):
         raise ShapeError(name, (size,), arr.shape)
     if finite and not np.all(np.isfinite(arr)):
@@ -31,8 +61,7 @@ def per_joint(
     name: str, value: Any, size: int, *, positive: bool = False, nonnegative: bool = False, rule: str = ""
 ) -> NDArray[np.float64]:
     """Broadcast a scalar or per-joint parameter to shape (size,), checking its sign."""
-    _real(name, value)
-    arr = np.asarray(value, dtype=np.float64)
+    arr = _floats(name, value)
     if arr.ndim == 0:
         arr = np.full(size, float(arr))
     if arr.shape != (size,):

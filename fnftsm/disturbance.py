@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 from abc import ABC, abstractmethod
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -9,7 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fnftsm._validation import per_joint
+from fnftsm._validation import finite_scalar, per_joint, positive_int
 from fnftsm.errors import ParameterError
 
 FloatArray = NDArray[np.float64]
@@ -48,7 +49,7 @@ class NoDisturbance(Disturbance):
     time_only = True
 
     def __init__(self, nv: int) -> None:
-        self._zero = np.zeros(nv)
+        self._zero = np.zeros(positive_int("NoDisturbance nv", nv, "the number of joints"))
 
     def __call__(self, t: float, q: FloatArray, v: FloatArray) -> FloatArray:
         """Zero."""
@@ -73,6 +74,7 @@ class SinusoidalDisturbance(Disturbance):
     """
 
     def __init__(self, nv: int, amplitude: ArrayLike = 3.0, frequency: ArrayLike = 1.0, phase: ArrayLike = 0.0):
+        nv = positive_int("SinusoidalDisturbance nv", nv, "the number of joints")
         self.amplitude = per_joint("amplitude", amplitude, nv)
         self.frequency = per_joint("frequency", frequency, nv, nonnegative=True)
         self.phase = per_joint("phase", phase, nv)
@@ -102,8 +104,9 @@ class ConstantDisturbance(Disturbance):
     """A constant torque [N m] per joint, optionally starting at ``t_on`` [s] (a step)."""
 
     def __init__(self, nv: int, value: ArrayLike, t_on: float = 0.0) -> None:
+        nv = positive_int("ConstantDisturbance nv", nv, "the number of joints")
         self.value = per_joint("value", value, nv)
-        self.t_on = float(t_on)
+        self.t_on = finite_scalar("ConstantDisturbance t_on", t_on, "[s]")
         self._zero = np.zeros(nv)
 
     time_only = True
@@ -131,6 +134,9 @@ class FunctionDisturbance(Disturbance):
     def __init__(self, func: Any, description: str = "", nv: int | None = None) -> None:
         if not callable(func):
             raise ParameterError(f"disturbance {func!r} must be callable as f(t, q, v) -> tau_d of shape (nv,)")
+        check_signature(func)
+        if nv is not None:
+            nv = positive_int("FunctionDisturbance nv", nv, "the number of joints")
         self.func = func
         self.description = description or getattr(func, "__name__", "function")
         self.nv = nv
@@ -145,6 +151,27 @@ class FunctionDisturbance(Disturbance):
     def to_dict(self) -> dict[str, Any]:
         """Description."""
         return {"type": "function", "description": self.description}
+
+
+def check_signature(func: Any) -> None:
+    """Refuse a callable that cannot be called as ``func(t, q, v)`` (where Python can tell from its signature).
+
+    Raises:
+        ParameterError: naming the function, its signature and the call fnftsm makes.
+    """
+    try:
+        sig = inspect.signature(func)
+    except (TypeError, ValueError):  # builtins and some C callables have no signature: the call decides
+        return
+    try:
+        sig.bind(0.0, None, None)
+    except TypeError as exc:
+        name = getattr(func, "__qualname__", type(func).__name__)
+        raise ParameterError(
+            f"disturbance {name}{sig} cannot be called as f(t, q, v) ({exc}); fnftsm calls it with the time [s], "
+            "the configuration q and the velocity v: define it as def f(t, q, v) (use lambda t, q, v: ... for "
+            "a function of time only)"
+        ) from None
 
 
 @dataclass(frozen=True)

@@ -438,6 +438,10 @@ class ModelTooLargeError(FnftsmError, MemoryError):
         )
 
 
+class MetricWindowWarning(FnftsmWarning):
+    """A metric's window after ``t0`` holds too few samples to be the average it is named for."""
+
+
 class TimeGridWarning(FnftsmWarning):
     """A time grid (control period, logging period) does something the caller may not expect."""
 

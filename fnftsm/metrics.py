@@ -11,6 +11,10 @@ Conventions:
   ``t0`` must lie within the run, ``t[0] <= t0 <= t[-1]``. Metrics whose window defaults to
   the whole run take ``t0=None`` (from the first sample, i.e. t0 = 0 for a run starting at 0;
   this also works on results cut with :meth:`Result.slice_time`).
+  A window after an explicit ``t0`` that holds fewer than :data:`MIN_WINDOW_SAMPLES` samples gives a
+  :class:`~fnftsm.errors.MetricWindowWarning` with the numbers: the RMSE "after 2 s" of a 2 s run is
+  one sample, the error at the end, not a steady-state average. :func:`default_metric_t0` is the
+  window the CLI and the paper case take for a run of a given length.
 * Means are over samples (the simulator logs at a fixed period, so this equals the time average).
 * Band times (:func:`first_reach_time`, :func:`settling_time`) are sample times by default; with
   ``interpolate=True`` the crossing of ``|e| = tol`` is linearly interpolated between the two
@@ -23,16 +27,19 @@ Conventions:
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from fnftsm.errors import ParameterError
+from fnftsm.errors import MetricWindowWarning, ParameterError
 from fnftsm.result import Result
 
 __all__ = [
+    "MIN_WINDOW_SAMPLES",
     "chattering",
+    "default_metric_t0",
     "first_reach_time",
     "iae",
     "max_abs_error",
@@ -49,6 +56,33 @@ FloatArray = NDArray[np.float64]
 
 _TIME_SLACK = 1e-9  # relative slack on t0 for round-off in logged sample times
 
+#: Fewest samples a window after an explicit ``t0`` may hold without a MetricWindowWarning.
+MIN_WINDOW_SAMPLES = 20
+
+
+def default_metric_t0(duration: float) -> float:
+    """The start of the metrics window for a run of ``duration`` [s]: 2 s (the paper's), or half of a shorter run.
+
+    Runs of 4 s or more keep the paper's 2 s; a shorter run is measured over its second half, so the
+    window never shrinks to the last sample (the trap of ``min(2, duration)``).
+    """
+    d = float(duration)
+    return 2.0 if d >= 4.0 else 0.5 * d
+
+
+def _warn_short(result: Result, t0: float, mask: NDArray[np.bool_], stacklevel: int = 3) -> None:
+    n = int(mask.sum())
+    if n < MIN_WINDOW_SAMPLES:
+        t = result.t
+        warnings.warn(
+            f"the metrics window after t0 = {t0:g} s holds {n} of the run's {t.size} samples "
+            f"(t = {float(t[mask][0]) if n else float(t[-1]):g} to {float(t[-1]):g} s), fewer than "
+            f"{MIN_WINDOW_SAMPLES}: its RMSE is about one error value, not a steady-state average; pass an earlier "
+            f"t0 (e.g. {default_metric_t0(float(t[-1] - t[0])):g} s, half the run) or simulate longer",
+            MetricWindowWarning,
+            stacklevel=stacklevel,
+        )
+
 
 def _check_tol(tol: float) -> float:
     try:
@@ -60,8 +94,8 @@ def _check_tol(tol: float) -> float:
     return x
 
 
-def _window(result: Result, t0: float | None) -> NDArray[np.bool_]:
-    """Boolean mask of the samples with t >= t0, after checking t[0] <= t0 <= t[-1]."""
+def _window(result: Result, t0: float | None, warn: bool = True) -> NDArray[np.bool_]:
+    """Boolean mask of the samples with t >= t0, after checking t[0] <= t0 <= t[-1] (and warning on a short one)."""
     if t0 is None:
         return np.ones(result.n_samples, dtype=bool)
     try:
@@ -76,6 +110,8 @@ def _window(result: Result, t0: float | None) -> NDArray[np.bool_]:
             "pass a start time inside the run (or simulate longer)"
         )
     mask: NDArray[np.bool_] = t >= x - slack
+    if warn:
+        _warn_short(result, x, mask, stacklevel=4)
     return mask
 
 
@@ -254,13 +290,15 @@ def chattering(result: Result, t0: float | None = None) -> FloatArray:
     Raises:
         ParameterError: the window holds fewer than two samples.
     """
-    mask = _window(result, t0)
+    mask = _window(result, t0, warn=False)
     t = result.t[mask]
     if t.size < 2:
         raise ParameterError(
             f"chattering needs at least two samples with t >= t0 = {t0!r} s, got {t.size}; "
             "pass an earlier t0 or a longer run"
         )
+    if t0 is not None:
+        _warn_short(result, float(t0), mask)
     tau = result.tau[mask]
     out: FloatArray = np.sum(np.abs(np.diff(tau, axis=0)), axis=0) / float(t[-1] - t[0])
     return out
@@ -339,13 +377,22 @@ def summary(result: Result, tol: float = 0.01, t0: float = 2.0) -> dict[str, Any
     Returns:
         The metrics.
 
+    Warns:
+        MetricWindowWarning: the window after ``t0`` holds fewer than :data:`MIN_WINDOW_SAMPLES` samples.
+
     Raises:
         ParameterError: ``tol`` is not positive or ``t0`` is outside the run.
     """
     tol = _check_tol(tol)
-    _window(result, t0)
+    _window(result, t0)  # one warning for the whole summary, if the window is short
     t0f = float(t0)
     tag = f"{t0f:g}"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MetricWindowWarning)
+        return _summary(result, tol, t0f, tag)
+
+
+def _summary(result: Result, tol: float, t0f: float, tag: str) -> dict[str, Any]:
     chat = _jsonable(chattering(result)) if result.n_samples >= 2 else [None] * result.nv
     return {
         "tol_rad": tol,

@@ -27,14 +27,32 @@ from fnftsm._validation import per_joint
 from fnftsm.errors import NonFiniteError, ParameterError, ShapeError
 
 __all__ = [
+    "LIMIT_MARGIN",
     "ConstantReference",
     "PaperReference",
     "QuinticReference",
     "Reference",
     "SinusoidReference",
+    "amplitude_within",
 ]
 
 FloatArray = NDArray[np.float64]
+
+
+#: Share of the distance to a position limit a default sinusoid keeps free (it swings over 90 % of it at most).
+LIMIT_MARGIN = 0.1
+
+
+def amplitude_within(home: ArrayLike, lower: ArrayLike, upper: ArrayLike, amplitude: float) -> FloatArray:
+    """Per-joint sinusoid amplitudes [rad or m] no larger than ``amplitude`` that keep ``home ± A`` inside the limits.
+
+    Each joint swings at most over ``1 - LIMIT_MARGIN`` of its distance to the nearer limit; a joint with no
+    limits (``±inf``) keeps ``amplitude``; a home posture on a limit gives that joint amplitude 0.
+    """
+    h = np.asarray(home, dtype=float)
+    room = np.minimum(h - np.asarray(lower, dtype=float), np.asarray(upper, dtype=float) - h)
+    out: FloatArray = np.minimum(abs(float(amplitude)), np.maximum(room, 0.0) * (1.0 - LIMIT_MARGIN))
+    return out
 
 
 def _times(t: ArrayLike) -> FloatArray:

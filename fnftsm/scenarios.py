@@ -35,6 +35,7 @@ from fnftsm._io import read_input_text
 from fnftsm.disturbance import MeasurementNoise
 from fnftsm.dynamics import Payload, RandomPerturbation
 from fnftsm.errors import FnftsmError, ParameterError
+from fnftsm.reference import amplitude_within
 from fnftsm.studies.case import Case
 
 __all__ = ["SCENARIOS", "Scenario", "default_lock", "get_scenario", "load_scenario", "scenario_seeds"]
@@ -51,11 +52,14 @@ def default_lock(robot: str) -> list[str] | None:
 
 
 @functools.lru_cache(maxsize=16)
-def _robot_info(robot: str, lock: tuple[str, ...] | None) -> tuple[int, str]:
+def _robot_info(robot: str, lock: tuple[str, ...] | None) -> tuple[int, str, tuple[float, ...], tuple[Any, ...]]:
+    """(nv, end-effector frame, reference posture, (lower, upper) coordinate limits) of a robot."""
     from fnftsm.dynamics import load_robot
 
     model = load_robot(robot, lock=list(lock) if lock else None, geometry=False)
-    return model.nv, model.end_effector_frame()
+    home, _ = model.reference_posture()
+    lo, hi = model.coordinate_limits()
+    return model.nv, model.end_effector_frame(), tuple(home.tolist()), (tuple(lo.tolist()), tuple(hi.tolist()))
 
 
 def scenario_seeds(seed: int, n: int, stream: str = "tuning") -> list[tuple[int, int]]:
@@ -85,8 +89,10 @@ class Scenario:
         name: the scenario's name.
         description: one line for the docs and the outputs.
         reference: ``"paper"`` (the paper's case, two-joint robots; :func:`fnftsm.paper.paper_case`),
-            ``"sinusoid"`` (the CLI's default: per-joint sinusoids about the zero posture) or ``"hold"``.
-        amplitude: sinusoid amplitude [rad].
+            ``"sinusoid"`` (the CLI's default: per-joint sinusoids about the robot's reference posture,
+            :meth:`~fnftsm.RobotModel.reference_posture`) or ``"hold"`` (that posture).
+        amplitude: sinusoid amplitude [rad], reduced per joint to stay inside the position limits
+            (:func:`fnftsm.reference.amplitude_within`).
         frequency: sinusoid frequency [Hz].
         disturbance: ``{"type": "sinusoidal" | "constant", ...}`` as in :class:`~fnftsm.studies.Case`, or None
             (for ``reference="paper"``: the paper's 3 sin(2 pi t) N m unless given).
@@ -129,25 +135,47 @@ class Scenario:
     frame: str | None = None
 
     def __post_init__(self) -> None:
-        if self.reference not in _REFERENCES:
-            raise ParameterError(
-                f"scenario {self.name!r}: reference = {self.reference!r} is unknown; valid: {', '.join(_REFERENCES)}"
-            )
-        for name in ("amplitude", "frequency", "payload", "mass", "inertia", "com", "noise_q", "noise_v"):
+        if not isinstance(self.name, str) or not self.name:
+            raise ParameterError(f"scenario name = {self.name!r} must be a non-empty string")
+        where = f"scenario {self.name!r}"
+        if not isinstance(self.description, str):
+            raise ParameterError(f"{where}: description = {self.description!r} must be a string")
+        if not isinstance(self.reference, str) or self.reference not in _REFERENCES:
+            raise ParameterError(f"{where}: reference = {self.reference!r} is unknown; valid: {', '.join(_REFERENCES)}")
+        for name in ("amplitude", "frequency", "payload", "mass", "inertia", "com", "noise_q", "noise_v", "metric_t0"):
             value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-                raise ParameterError(f"scenario {self.name!r}: {name} = {value!r} must be a finite number >= 0")
+            if not (_is_number(value) and math.isfinite(value) and value >= 0):
+                raise ParameterError(f"{where}: {name} = {value!r} must be a finite number >= 0")
         for name in ("dt", "duration"):
             value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-                raise ParameterError(f"scenario {self.name!r}: {name} = {value!r} must be a positive number")
-        if not 0 <= self.metric_t0 < self.duration:
+            if not (_is_number(value) and math.isfinite(value) and value > 0):
+                raise ParameterError(f"{where}: {name} = {value!r} must be a positive number")
+        if not self.metric_t0 < self.duration:
             raise ParameterError(
-                f"scenario {self.name!r}: metric_t0 = {self.metric_t0!r} s must lie in [0, duration = "
-                f"{self.duration!r} s)"
+                f"{where}: metric_t0 = {self.metric_t0!r} s must lie in [0, duration = {self.duration!r} s); "
+                "give a metric_t0 below the duration"
             )
+        if self.disturbance is not None and not isinstance(self.disturbance, Mapping):
+            raise ParameterError(
+                f"{where}: disturbance = {self.disturbance!r} must be a table such as "
+                '{type = "sinusoidal", amplitude = 3.0}, or left out'
+            )
+        if not isinstance(self.options, Mapping):
+            raise ParameterError(
+                f"{where}: options = {self.options!r} must be a table of simulate keywords, e.g. {{substeps = 2}}"
+            )
+        object.__setattr__(self, "options", dict(self.options))
+        _check_torque_limit(where, self.torque_limit)
         if self.robots is not None:
-            object.__setattr__(self, "robots", tuple(self.robots))
+            robots = (self.robots,) if isinstance(self.robots, str) else self.robots
+            if not isinstance(robots, list | tuple) or not robots or not all(isinstance(r, str) and r for r in robots):
+                raise ParameterError(
+                    f'{where}: robots = {self.robots!r} must be a list of robot names, e.g. robots = ["ur5", '
+                    '"panda"] (or left out: any robot)'
+                )
+            object.__setattr__(self, "robots", tuple(robots))
+        if not self.description:
+            object.__setattr__(self, "description", describe(self))
 
     @property
     def randomized(self) -> bool:
@@ -217,10 +245,11 @@ class Scenario:
                 raise ParameterError(f"reference 'paper' is the paper's two-joint arm, not {robot!r}")
             extra = {"disturbance": self.disturbance} if self.disturbance is not None else {}
             return paper_case(controller, **{**common, **extra, **overrides})
-        nv = _robot_info(robot, tuple(lock) if lock else None)[0]
-        home = [0.0] * nv  # the zero posture [rad], as the CLI's sinusoid reference
+        _, _, posture, (lo, hi) = _robot_info(robot, tuple(lock) if lock else None)
+        home = list(posture)  # the robot's reference posture [rad], as the CLI's default reference
         if self.reference == "sinusoid":
-            reference = {"type": "SinusoidReference", "home": home, "amplitude": self.amplitude}
+            amplitude = amplitude_within(home, lo, hi, self.amplitude).tolist()  # inside the position limits
+            reference = {"type": "SinusoidReference", "home": home, "amplitude": amplitude}
             reference["frequency"] = self.frequency
         else:
             reference = {"type": "ConstantReference", "q": home}
@@ -252,18 +281,75 @@ class Scenario:
         return out
 
 
+def _is_number(value: Any) -> bool:
+    return not isinstance(value, bool) and isinstance(value, int | float | np.integer | np.floating)
+
+
+def _check_torque_limit(where: str, value: Any) -> None:
+    if value is None or value == "urdf":
+        return
+    values = value if isinstance(value, list | tuple) else [value]
+    if isinstance(value, str) or not values or not all(_is_number(x) and math.isfinite(x) and x > 0 for x in values):
+        raise ParameterError(
+            f'{where}: torque_limit = {value!r} must be "urdf" (the URDF\'s effort limits), a positive number or '
+            "a list of them [N m], or left out (no limit)"
+        )
+
+
+def _hz(dt: float) -> str:
+    rate = 1.0 / dt
+    return f"{rate / 1000:g} kHz" if rate >= 1000 else f"{rate:g} Hz"
+
+
+def describe(s: Scenario) -> str:
+    """One line built from a scenario's fields (the description of the built-ins and of files without one)."""
+    parts: list[str] = []
+    if s.reference == "paper":
+        parts.append("the paper's case (section 4): q_ref = (cos pi t, sin pi t)")
+        parts.append(_disturbance_text(s.disturbance) if s.disturbance is not None else "3 sin(2 pi t) N m")
+    if isinstance(s.torque_limit, str):
+        parts.append("URDF effort limits")
+    elif s.torque_limit is not None:
+        parts.append(f"torque limits {s.torque_limit} N m")
+    plant = []
+    if s.payload:
+        plant.append(f"{s.payload:g} kg payload at the last frame")
+    if s.mass and s.mass == s.inertia:
+        plant.append(f"seeded ±{100 * s.mass:g} % mass and inertia per link")
+    else:
+        plant += [
+            f"seeded ±{100 * x:g} % {what} per link" for what, x in (("mass", s.mass), ("inertia", s.inertia)) if x
+        ]
+    if s.com:
+        plant.append(f"c.o.m. shifts up to {s.com:g} m")
+    if plant:
+        parts.append(" and ".join(plant) + " on the plant")
+    if s.noisy:
+        parts.append(f"noise {s.noise_q:g} rad and {s.noise_v:g} rad/s")
+    if s.disturbance is not None and s.reference != "paper":
+        parts.append(_disturbance_text(s.disturbance))
+    parts.append(_hz(s.dt))
+    if s.reference == "sinusoid":
+        parts.append(f"sinusoid {s.amplitude:g} rad at {s.frequency:g} Hz")
+    elif s.reference == "hold":
+        parts.append("holding the posture")
+    parts.append(f"{s.duration:g} s, metrics after {s.metric_t0:g} s")
+    return ", ".join(parts)
+
+
+def _disturbance_text(d: Mapping[str, Any]) -> str:
+    return f"{d.get('type', '?')} disturbance " + " ".join(f"{k}={v}" for k, v in d.items() if k != "type")
+
+
 #: Built-in scenarios.
 SCENARIOS: dict[str, Scenario] = {
     "paper": Scenario(
         "paper",
-        "the paper's case (section 4) at 1 kHz: two_link, q_ref = (cos pi t, sin pi t), 3 sin(2 pi t) N m, 10 s",
         reference="paper",
         robots=("two_link",),
     ),
     "realistic": Scenario(
         "realistic",
-        "URDF effort limits, 1 kg payload at the last frame and seeded ±10 % mass and inertia per link on the "
-        "plant, noise 1e-4 rad and 1e-2 rad/s, 1 kHz, sinusoid 0.3 rad at 0.25 Hz, 10 s, metrics after 2 s",
         reference="sinusoid",
         amplitude=0.3,
         frequency=0.25,
@@ -283,7 +369,9 @@ SCENARIOS: dict[str, Scenario] = {
 def load_scenario(path: str | os.PathLike[str]) -> Scenario:
     """Read a scenario from a TOML or JSON file of :class:`Scenario` fields.
 
-    ``base = "realistic"`` starts from a built-in scenario; ``name`` defaults to the file's stem.
+    ``base = "realistic"`` starts from a built-in scenario; ``name`` defaults to the file's stem; the
+    description, unless given, is built from the fields (:func:`describe`), so it never keeps a base's
+    duration or window.
 
     Raises:
         ParameterError: the file cannot be read or parsed, or a key is not a field.
@@ -318,6 +406,8 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
     if base_name is not None:
         if base_name not in SCENARIOS:
             raise ParameterError(f"base = {base_name!r} is unknown; built-in scenarios: {', '.join(SCENARIOS)}")
+        # the base's description was built from its own fields: rebuild it unless the file gives one
+        data.setdefault("description", "")
         return replace(SCENARIOS[base_name], **data)
     return Scenario(**data)
 

@@ -11,6 +11,7 @@ instead of hanging the suite.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import resource
 import signal
@@ -18,6 +19,7 @@ import subprocess
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -255,3 +257,253 @@ def test_a_zero_axis_is_still_refused(tmp_path: Path) -> None:
     path.write_text(chain_urdf(2, "0 0 0", "continuous"))
     with pytest.raises(PhysicalModelError, match=r"joint 'j0' has axis \[0.0, 0.0, 0.0\]"):
         fnftsm.load_robot(path, geometry=False)
+
+
+# ----------------------------------------------------------------------------- the Python API
+
+
+def _api_cases(robot: fnftsm.RobotModel) -> dict[str, tuple[Callable[[], Any], str]]:
+    from fnftsm.control import method1
+    from fnftsm.disturbance import ConstantDisturbance, FunctionDisturbance, SinusoidalDisturbance
+    from fnftsm.reference import PaperReference
+
+    def run(**kw: Any) -> Any:
+        args = {"controller": method1(robot, 1e-3), "reference": PaperReference(), "duration": 0.01, **kw}
+        return fnftsm.simulate(robot, args.pop("controller"), args.pop("reference"), **args)
+
+    return {
+        "controller=None": (lambda: run(controller=None), r"controller = None \(NoneType\) is not a fnftsm controller"),
+        "reference=None": (lambda: run(reference=None), r"reference = None \(NoneType\) is not a fnftsm\.reference"),
+        "q0='0 1'": (lambda: run(q0="0 1"), r"q0 = '0 1' is a string; pass numbers"),
+        "q0=['a', 1]": (lambda: run(q0=["a", 1]), r"q0 = \['a', 1\] must be a number or a sequence of numbers"),
+        "disturbance f(t)": (
+            lambda: run(disturbance=lambda t: 0.0),
+            r"disturbance .*\(t\) cannot be called as f\(t, q, v\)",
+        ),
+        "FunctionDisturbance f(t)": (
+            lambda: FunctionDisturbance(lambda t: 0.0, nv=2),
+            r"cannot be called as f\(t, q, v\).*def f\(t, q, v\)",
+        ),
+        "SinusoidalDisturbance(-1)": (
+            lambda: SinusoidalDisturbance(-1),
+            r"SinusoidalDisturbance nv = -1 must be a whole number >= 1",
+        ),
+        "ConstantDisturbance(t_on=nan)": (
+            lambda: ConstantDisturbance(2, 1.0, t_on=float("nan")),
+            r"ConstantDisturbance t_on = nan \[s\] must be finite",
+        ),
+        "ConstantDisturbance(t_on='1')": (
+            lambda: ConstantDisturbance(2, 1.0, t_on="1"),  # type: ignore[arg-type]
+            r"t_on = '1' must be a number",
+        ),
+    }
+
+
+API_CASES = [
+    "q0='0 1'",
+    "q0=['a', 1]",
+    "disturbance f(t)",
+    "FunctionDisturbance f(t)",
+    "SinusoidalDisturbance(-1)",
+    "ConstantDisturbance(t_on=nan)",
+    "ConstantDisturbance(t_on='1')",
+]
+
+
+@pytest.mark.parametrize("case", API_CASES)
+def test_python_api_errors_name_the_value(two_link: fnftsm.RobotModel, case: str) -> None:
+    """Each argument of the issue's list raises one ParameterError naming the value and the fix (no bare errors)."""
+    call, match = _api_cases(two_link)[case]
+    with pytest.raises(fnftsm.ParameterError, match=match) as info:
+        call()
+    assert "\n" not in str(info.value)
+
+
+def test_a_disturbance_of_t_q_v_still_runs(two_link: fnftsm.RobotModel) -> None:
+    """The signature check lets f(t, q, v), f(t, *args) and Disturbance objects through."""
+    from fnftsm.control import method1
+    from fnftsm.disturbance import SinusoidalDisturbance
+    from fnftsm.reference import PaperReference
+
+    for dist in (lambda t, q, v: np.ones(2), lambda t, *rest: np.zeros(2), SinusoidalDisturbance(2, 1.0)):
+        run = fnftsm.simulate(two_link, method1(two_link, 1e-3), PaperReference(), duration=0.01, disturbance=dist)
+        assert run.metadata["status"] == "complete"
+
+
+# ----------------------------------------------------------------------------- scenarios
+
+
+SCENARIO_CASES = {
+    "metric_t0 = 'a'": ('base = "realistic"\nmetric_t0 = "a"\n', r"metric_t0 = 'a' must be a finite number >= 0"),
+    "robots = 5": ('base = "realistic"\nrobots = 5\n', r"robots = 5 must be a list of robot names"),
+    "options = 'x'": ('base = "realistic"\noptions = "x"\n', r"options = 'x' must be a table of simulate keywords"),
+    "duration = true": ('base = "realistic"\nduration = true\n', r"duration = True must be a positive number"),
+    "torque_limit = 'abc'": ('base = "realistic"\ntorque_limit = "abc"\n', r"torque_limit = 'abc' must be \"urdf\""),
+    "disturbance = 3": ("disturbance = 3\n", r"disturbance = 3 must be a table"),
+    "name = 5": ("name = 5\n", r"scenario name = 5 must be a non-empty string"),
+}
+
+
+@pytest.mark.parametrize("case", list(SCENARIO_CASES))
+def test_scenario_fields_of_the_wrong_type(tmp_path: Path, case: str) -> None:
+    """Scenario fields of the wrong type are one ParameterError naming the field and the value (not a TypeError)."""
+    from fnftsm.scenarios import load_scenario
+
+    text, match = SCENARIO_CASES[case]
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    with pytest.raises(fnftsm.ParameterError, match=match):
+        load_scenario(path)
+
+
+def test_a_scenario_robot_given_as_one_name_is_one_robot(tmp_path: Path) -> None:
+    """Robots = "two_link" is the robot two_link (it was split into the letters t, w, o, ...)."""
+    from fnftsm.scenarios import load_scenario
+
+    path = tmp_path / "s.toml"
+    path.write_text('base = "realistic"\nrobots = "two_link"\n')
+    scenario = load_scenario(path)
+    assert scenario.robots == ("two_link",)
+    scenario.check_robot("two_link")
+
+
+def test_a_scenario_on_a_base_describes_its_own_fields(tmp_path: Path) -> None:
+    """Base = "realistic" with its own duration and window says so (it kept "10 s, metrics after 2 s")."""
+    from fnftsm.scenarios import SCENARIOS, load_scenario
+
+    path = tmp_path / "short.toml"
+    path.write_text('base = "realistic"\nduration = 3.0\nmetric_t0 = 1.0\n')
+    scenario = load_scenario(path)
+    assert scenario.description.endswith("3 s, metrics after 1 s"), scenario.description
+    assert "10 s" not in scenario.description
+    assert SCENARIOS["realistic"].description.endswith("10 s, metrics after 2 s")
+    path.write_text('base = "realistic"\nduration = 3.0\nmetric_t0 = 1.0\ndescription = "mine"\n')
+    assert load_scenario(path).description == "mine"
+
+
+# ----------------------------------------------------------------------------- metrics window
+
+
+def test_a_metrics_window_of_one_sample_warns_with_the_numbers() -> None:
+    """RMSE "after 2 s" of a 2 s run is one sample (it equals the max error): a MetricWindowWarning says so."""
+    from fnftsm import metrics
+    from fnftsm.errors import MetricWindowWarning
+
+    t = np.arange(2001) * 1e-3
+    e = np.column_stack([np.linspace(1.0, 0.0, t.size), np.zeros(t.size)])
+    run = fnftsm.Result.from_arrays(t, np.zeros((t.size, 2)), np.zeros((t.size, 2)), e=e)
+    with pytest.warns(MetricWindowWarning, match=r"after t0 = 2 s holds 1 of the run's 2001 samples.*fewer than 20"):
+        metrics.rmse(run, 2.0)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        metrics.summary(run, t0=2.0)
+    assert [issubclass(w.category, MetricWindowWarning) for w in caught] == [True], "one warning per summary"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MetricWindowWarning)
+        metrics.rmse(run, metrics.default_metric_t0(2.0))  # the second half: 1001 samples
+
+
+def test_default_metric_t0_keeps_a_window() -> None:
+    """2 s for runs of 4 s or more (the paper's), half the run for shorter ones (min(2, duration) left one sample)."""
+    from fnftsm.metrics import default_metric_t0
+
+    assert [default_metric_t0(d) for d in (10.0, 4.0, 2.0, 1.0, 0.2)] == [2.0, 2.0, 1.0, 0.5, 0.1]
+
+
+def test_a_heavy_link_is_named_not_the_light_joint_below_it(tmp_path: Path) -> None:
+    """A 1e300 kg link is named with its joint (the message blamed the light joint j3 below it)."""
+    links = [("l1", "1"), ("l2", "1e300"), ("l3", "1")]
+    parts = ["<robot name='h'><link name='base'/>"]
+    for i, (link, mass) in enumerate(links):
+        parent = "base" if i == 0 else links[i - 1][0]
+        parts.append(
+            f"<link name='{link}'><inertial><origin xyz='0 0 0.1'/><mass value='{mass}'/><inertia {INERTIA}/>"
+            f"</inertial></link><joint name='j{i + 1}' type='revolute'><parent link='{parent}'/><child link='{link}'/>"
+            "<origin xyz='0 0 0.2'/><axis xyz='0 1 0'/><limit lower='-1' upper='1' effort='10' velocity='1'/></joint>"
+        )
+    path = tmp_path / "heavy.urdf"
+    path.write_text("".join(parts) + "</robot>")
+    with pytest.raises(PhysicalModelError, match=r"moved by joint 'j2' \(links \['l2'\]\) has mass 1e\+300 kg") as info:
+        fnftsm.load_robot(path, geometry=False)
+    assert "'j3'" not in str(info.value)
+
+
+# ----------------------------------------------------------------------------- item 1: outputs stay inside --out
+
+
+@pytest.mark.parametrize(
+    ("text", "stem"),
+    [("ur5", "ur5"), ("../victim.urdf", "victim-"), ("/etc/passwd", "passwd-"), ("..", "_-"), ("a b/../c.urdf", "c-")],
+)
+def test_safe_name_is_one_component_inside_the_directory(tmp_path: Path, text: str, stem: str) -> None:
+    """A user string becomes one safe path component; the confined path never leaves the directory."""
+    from fnftsm._io import confined, safe_name
+
+    name = safe_name(text)
+    assert name == text if stem == text else name.startswith(stem)
+    assert "/" not in name and not name.startswith(".")
+    path = confined(tmp_path, text, "method1")
+    assert path.resolve().is_relative_to(tmp_path.resolve())
+    assert safe_name("a/arm.urdf") != safe_name("b/arm.urdf")
+
+
+def test_a_symlink_inside_out_cannot_lead_outside(tmp_path: Path) -> None:
+    """confined() refuses a path whose resolution leaves the directory (a symlink planted inside it)."""
+    from fnftsm._io import confined
+    from fnftsm.errors import OutputError
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "ur5").symlink_to(tmp_path)
+    with pytest.raises(OutputError, match="outside the output directory"):
+        confined(out, "ur5", "method1")
+
+
+SHORT = 'base = "realistic"\nduration = 0.2\nmetric_t0 = 0.1\n'
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("form", ["relative", "absolute"])
+def test_compare_writes_nothing_outside_out_whatever_the_robot_string(tmp_path: Path, form: str) -> None:
+    """Compare --robots ../victim.urdf (or an absolute path) writes best.json, trials.csv and figures inside --out."""
+    work = tmp_path / "work"
+    work.mkdir()
+    (tmp_path / "victim.urdf").write_text(chain_urdf(2))
+    (work / "short.toml").write_text(SHORT)
+    robot = "../victim.urdf" if form == "relative" else str(tmp_path / "victim.urdf")
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    argv = ["compare", "--robots", robot, "--methods", "ctc_pd", "--trials", "1", "--plants", "1", "--heldout", "1"]
+    argv += ["--scenario", "short.toml", "--no-progress", "--out", "out"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "fnftsm", *argv], cwd=work, env=ENV, capture_output=True, text=True, timeout=600
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    after = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    new = [p for p in after if p not in before]
+    outside = [p for p in new if not Path(p).is_relative_to(Path("work") / "out")]
+    assert outside == [], outside
+    assert any(p.name == "best.json" for p in new) and any(p.name == "trials.csv" for p in new)
+
+
+# ----------------------------------------------------------------------------- item 9: --params of another robot
+
+
+def _best_json(path: Path, robot: str, method: str = "ctc_pd") -> Path:
+    path.write_text(json.dumps({"robot": robot, "method": method, "params": {"kp": 100.0}}))
+    return path
+
+
+def test_params_tuned_on_another_robot_are_refused(tmp_path: Path) -> None:
+    """A best.json tuned on ur5 is refused for two_link in one line naming both and the way to use it anyway."""
+    from fnftsm.control.registry import load_params
+
+    best = _best_json(tmp_path / "best.json", "ur5")
+    with pytest.raises(fnftsm.ParameterError, match=r"tuned on robot 'ur5', not 'two_link'.*copy its 'params'"):
+        load_params(best, "ctc_pd", "two_link")
+    assert load_params(best, "ctc_pd", "ur5") == {"kp": 100.0}
+    (tmp_path / "plain.json").write_text('{"kp": 100.0}')
+    assert load_params(tmp_path / "plain.json", "ctc_pd", "two_link") == {"kp": 100.0}  # the explicit override
+    with pytest.raises(fnftsm.ParameterError, match="tuned on robot 'ur5'"):
+        from fnftsm.studies import Case
+
+        Case(controller="ctc_pd", robot="two_link", params=str(best))

@@ -4,6 +4,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import pytest
 
@@ -113,3 +114,16 @@ def test_stale_temporary_of_a_killed_process_is_removed(tmp_path):
     atomic_write(target, b"fresh")
     assert _parts(tmp_path) == []
     assert target.read_bytes() == b"fresh"
+
+
+def test_benchmarks_write_results_only_when_told() -> None:
+    """No benchmark script defaults its --out into benchmarks/results (running one dirtied a tracked file)."""
+    import ast
+
+    root = Path(__file__).resolve().parents[1] / "benchmarks"
+    for script in sorted(root.glob("*.py")):
+        for node in ast.walk(ast.parse(script.read_text())):
+            if isinstance(node, ast.Call) and getattr(node.func, "attr", "") == "add_argument":
+                if node.args and isinstance(node.args[0], ast.Constant) and node.args[0].value == "--out":
+                    default = next((k.value for k in node.keywords if k.arg == "default"), None)
+                    assert default is None or (isinstance(default, ast.Constant) and default.value is None), script

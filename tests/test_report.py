@@ -521,3 +521,33 @@ def test_importances_rank_the_parameter_that_matters(tune_dir: Path) -> None:
     assert int((~trials.complete).sum()) == 1 and trials.reason[4].startswith("sampled-data")
     imp = param_importances(trials)
     assert imp[0][0] == "a" and imp[0][1] > 0.9 and {m for _, _, m in imp} == {"|rho|", "eta"}
+
+
+def test_the_importance_chart_names_every_bar() -> None:
+    """Nine parameters give nine labelled bars (the shared layer's tick locator kept five of the nine labels)."""
+    from fnftsm.report import study_figures
+
+    items = [(f"param{k}", 1.0 - 0.1 * k, "|rho|") for k in range(9)]
+    plot = study_figures.importances("imp", items, "rmse")
+    assert plot is not None
+    assert all(f"param{k} (|rho|)" in html.unescape(plot.svg) for k in range(9))
+
+
+def test_a_joint_name_with_dollars_is_drawn_literally(tmp_path: Path) -> None:
+    """A valid URDF joint name such as 'j$^$' is text, not mathtext: the report is written and shows the name."""
+    import fnftsm
+    from fnftsm import metrics
+    from fnftsm.control.registry import ctc_pd
+    from fnftsm.reference import SinusoidReference
+    from tests.test_bad_input import chain_urdf
+
+    urdf = tmp_path / "d.urdf"
+    urdf.write_text(chain_urdf(2, name="j$^$"))
+    robot = fnftsm.load_robot(urdf, geometry=False)
+    run = fnftsm.simulate(robot, ctc_pd(robot, 1e-3), SinusoidReference(np.zeros(2), 0.1, 0.5), duration=0.2)
+    d = tmp_path / "run"
+    d.mkdir()
+    run.save(d / "run.npz")
+    atomic_write_json(d / "metrics.json", {"status": "complete", **metrics.summary(run, t0=0.1)})
+    page = write_report(d, tmp_path / "r.html", replays="none").read_text()
+    assert "j$^$0" in html.unescape(page)

@@ -44,6 +44,7 @@ __all__ = [
     "paper_methods",
     "register",
     "resolve_name",
+    "same_robot",
     "split_pq",
 ]
 
@@ -294,19 +295,32 @@ def describe(names: Iterable[str] | None = None) -> str:
     return "\n".join(lines)
 
 
-def load_params(source: Any, method: str | None = None) -> dict[str, Any]:
+def same_robot(a: str, b: str) -> bool:
+    """Whether two robot specs name the same robot: equal names, or paths of one file."""
+    import os
+
+    if a == b:
+        return True
+    return os.path.exists(a) and os.path.exists(b) and os.path.samefile(a, b)
+
+
+def load_params(source: Any, method: str | None = None, robot: str | None = None) -> dict[str, Any]:
     """Controller parameters from a mapping or a JSON file: a ``best.json`` of ``tune`` or a plain object.
 
     Args:
         source: a mapping, or the path of a JSON file. A ``best.json`` (keys ``method`` and ``params``)
             gives its ``params``; any other object is taken as the parameters themselves.
         method: the controller they are for; a ``best.json`` written for another one is refused.
+        robot: the robot they are for (a name or URDF path); a ``best.json`` tuned on another robot is
+            refused: gains tuned on one robot do not carry over. To use them anyway, copy the ``params``
+            object into a file of its own (a plain object names no robot).
 
     Returns:
         The factory keywords.
 
     Raises:
-        ParameterError: the file cannot be read or parsed, is not an object, or was tuned for another method.
+        ParameterError: the file cannot be read or parsed, is not an object, or was tuned for another method
+            or robot.
     """
     import json
     import os
@@ -327,10 +341,17 @@ def load_params(source: Any, method: str | None = None) -> dict[str, Any]:
     if "params" in data and "method" in data:
         if method is not None and resolve_name(str(data["method"])) != resolve_name(method):
             raise ParameterError(
-                f"{source!r} holds parameters tuned for {data['method']!r}, not {method!r}; "
+                f"{str(source)!r} holds parameters tuned for {data['method']!r}, not {method!r}; "
                 f"pass --method {data['method']} or another file"
+            )
+        tuned_on = data.get("robot")
+        if robot is not None and isinstance(tuned_on, str) and not same_robot(tuned_on, str(robot)):
+            raise ParameterError(
+                f"{str(source)!r} holds gains tuned on robot {tuned_on!r}, not {str(robot)!r} (gains do not carry over "
+                f"between robots); pass --robot {tuned_on}, tune on {str(robot)!r}, or copy its 'params' object into a "
+                "file of its own to use them anyway"
             )
         data = data["params"]
         if not isinstance(data, Mapping):
-            raise ParameterError(f"'params' of {source!r} must be an object name -> value")
+            raise ParameterError(f"'params' of {str(source)!r} must be an object name -> value")
     return {str(k): v for k, v in data.items()}

@@ -43,6 +43,14 @@ SUPPORTED_JOINTS: dict[str, str] = {
     "JointModelRevoluteUnboundedUnaligned": "continuous",
 }
 
+#: SRDF reference postures :meth:`RobotModel.reference_posture` takes, in this order (example-robot-data's
+#: names: panda "default", talos_arm "half_sitting", baxter "neutral", kinova and z1 "arm_up", ...); a model
+#: with other names takes its first.
+POSTURE_NAMES = ("default", "home", "neutral", "half_sitting", "standing", "arm_up", "hanging", "hold-up")
+
+#: Position limits at or beyond this magnitude [rad or m] count as undeclared (URDFs write huge numbers).
+UNBOUNDED = 1e3
+
 _FLOATING = {
     "JointModelFreeFlyer",
     "JointModelPlanar",
@@ -204,6 +212,76 @@ class RobotModel:
     def upper_position_limit(self) -> FloatArray:
         """Upper position limits from the URDF, shape (nq,)."""
         return np.array(self._model.upperPositionLimit, dtype=float)
+
+    def coordinate_limits(self) -> tuple[FloatArray, FloatArray]:
+        """Position limits per joint coordinate [rad or m], shapes (nv,) and (nv,).
+
+        Continuous joints, and limits at or beyond :data:`UNBOUNDED` (undeclared), are ``-inf``/``inf``.
+        """
+        lo, hi = np.full(self.nv, -np.inf), np.full(self.nv, np.inf)
+        lower, upper = self.lower_position_limit, self.upper_position_limit
+        for jid, kind in zip(range(1, self._model.njoints), self._kinds, strict=True):
+            if kind == "continuous":
+                continue
+            joint = self._model.joints[jid]
+            a, b = float(lower[joint.idx_q]), float(upper[joint.idx_q])
+            if abs(a) < UNBOUNDED and abs(b) < UNBOUNDED and a < b:
+                lo[joint.idx_v], hi[joint.idx_v] = a, b
+        return lo, hi
+
+    def reference_posture(self) -> tuple[FloatArray, str]:
+        """A posture to centre default references on, in joint coordinates (nv,), and where it comes from.
+
+        The SRDF reference posture example-robot-data gives (:data:`POSTURE_NAMES`), when it lies inside
+        the position limits; otherwise the middle of each joint's limits (zero for a joint without
+        limits). The paper's arm and the UR arms, whose limits are symmetric, get the zero posture.
+        """
+        lo, hi = self.coordinate_limits()
+        stored = {}
+        for entry in self._model.referenceConfigurations:
+            key = entry.key() if callable(entry.key) else entry.key
+            stored[str(key)] = np.array(entry.data() if callable(entry.data) else entry.data, dtype=float)
+        for key in (*[k for k in POSTURE_NAMES if k in stored], *sorted(set(stored) - set(POSTURE_NAMES))):
+            q = stored[key]
+            if q.shape != (self.nq,):
+                continue
+            theta = self.coordinates(q)
+            if np.all((theta >= lo) & (theta <= hi)):
+                return theta, f"the SRDF posture {key!r}"
+        bounded = np.isfinite(lo) & np.isfinite(hi)
+        mid = np.zeros(self.nv)
+        mid[bounded] = 0.5 * (lo[bounded] + hi[bounded])
+        return mid, "the zero posture" if not np.any(mid) else "the middle of the position limits"
+
+    def limit_violation(self, coordinates: ArrayLike) -> dict[str, Any] | None:
+        """How far joint coordinates (N, nv) leave the position limits, or None when they stay inside.
+
+        Returns:
+            ``{"joint", "fraction", "first_index", "lower", "upper", "worst"}`` of the joint out of its limits
+            for the largest fraction of the samples (``worst``: the coordinate furthest outside [rad or m]).
+        """
+        theta = np.atleast_2d(np.asarray(coordinates, dtype=float))
+        lo, hi = self.coordinate_limits()
+        out = (theta < lo) | (theta > hi)
+        if not out.any():
+            return None
+        j = int(np.argmax(out.mean(axis=0)))
+        excess = np.maximum(lo[j] - theta[:, j], theta[:, j] - hi[j])
+        return {
+            "joint": self.joint_names[self._joint_of_velocity(j)],
+            "fraction": float(out[:, j].mean()),
+            "first_index": int(np.argmax(out[:, j])),
+            "lower": float(lo[j]),
+            "upper": float(hi[j]),
+            "worst": float(theta[int(np.argmax(excess)), j]),
+        }
+
+    def _joint_of_velocity(self, iv: int) -> int:
+        for k, jid in enumerate(range(1, self._model.njoints)):
+            joint = self._model.joints[jid]
+            if joint.idx_v <= iv < joint.idx_v + joint.nv:
+                return k
+        raise IndexError(iv)  # pragma: no cover - iv < nv
 
     @property
     def damping(self) -> FloatArray:

@@ -36,6 +36,10 @@ INERTIA_RTOL = 1e-6
 #: about 16 - log10(cond) digits of the accelerations ABA computes).
 CONDITION_LIMIT = 1e10
 
+#: A body whose mass or inertia exceeds the median body's by more than this factor is named as the cause of
+#: an ill-conditioned mass matrix.
+OUTLIER_RATIO = 1e8
+
 _UNALIGNED = {"JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned", "JointModelRevoluteUnboundedUnaligned"}
 
 
@@ -183,6 +187,7 @@ def check_mass_matrix(model: Any, data: Any, source: str) -> None:
     lam_min = float(lam[0]) if lam.size else 0.0
     if lam_max > 0 and lam_min > lam_max / CONDITION_LIMIT:
         return
+    _check_outlier_body(model, source, lam_min, lam_max)
     names = velocity_joint_names(model)
     diag = np.diag(M)
     empty = [names[k] for k in range(model.nv) if diag[k] <= lam_max / CONDITION_LIMIT]
@@ -205,6 +210,34 @@ def check_mass_matrix(model: Any, data: Any, source: str) -> None:
         f"lock them: lock={culprits!r} (CLI: --lock {' '.join(culprits)}), or give their links inertia or "
         "rotor armature",
     )
+
+
+def _check_outlier_body(model: Any, source: str, lam_min: float, lam_max: float) -> None:
+    """Name a body whose mass or rotational inertia is out of scale with the others (a 1e300 kg link).
+
+    Such a body makes M ill-conditioned too, but the joints that look empty against it are not the cause:
+    without this check the message blamed a light joint below the heavy link.
+    """
+    bodies = [
+        (jid, float(model.inertias[jid].mass), float(np.trace(np.array(model.inertias[jid].inertia))))
+        for jid in range(1, model.njoints)
+    ]
+    for k, what, unit in ((1, "mass", "kg"), (2, "rotational inertia (trace)", "kg m^2")):
+        values = np.array([b[k] for b in bodies])
+        positive = values[values > 0]
+        if positive.size < 2:
+            continue
+        median = float(np.median(positive))
+        jid, top = max(((b[0], b[k]) for b in bodies), key=lambda x: x[1])
+        if top > OUTLIER_RATIO * median:
+            links = [str(f.name) for f in model.frames if int(f.parentJoint) == jid and f.type == pin.FrameType.BODY]
+            raise PhysicalModelError(
+                source,
+                f"the mass matrix at the neutral configuration is ill-conditioned (eigenvalues {lam_min:.3g} to "
+                f"{lam_max:.3g}) because the body moved by joint {model.names[jid]!r} (links {links}) has {what} "
+                f"{top:.3g} {unit}, {top / median:.3g} times the median body's {median:.3g} {unit}",
+                "correct those links' <inertial> values (a unit error?) or lock the joint",
+            )
 
 
 def check_lock_values(source: str, values: Mapping[str, float]) -> None:

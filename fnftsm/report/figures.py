@@ -51,6 +51,9 @@ _STYLE = {
     "legend.frameon": False,
     "lines.linewidth": 1.1,
     "svg.fonttype": "none",
+    # Joint, link and run names are user text: a valid URDF joint name such as "j$^$" is not mathtext
+    # (matplotlib raised a ParseSyntaxException and the page was not written); every label is literal.
+    "text.parse_math": False,
     "font.family": "sans-serif",
     "font.sans-serif": ["DejaVu Sans", "Helvetica", "Arial"],
 }

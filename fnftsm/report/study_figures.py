@@ -180,7 +180,8 @@ def importances(key: str, items: list[tuple[str, float, str]], objective: str) -
     left = 0.3 + 0.075 * max(len(n) for n in names)  # [in], about a character's width at 9 pt
     with _figure(key, 1, 1, 0.9 + 0.32 * len(items), left=left) as (fig, axes):
         ax = axes.flat[0]
-        ax.barh(names, [v for _, v, _ in items][::-1], color="#1f77b4")
+        ax.barh(range(len(names)), [v for _, v, _ in items][::-1], color="#1f77b4")
+        ax.set_yticks(range(len(names)), names)  # every bar named (the layer's locator would thin them)
         ax.set_xlim(0, 1)
         ax.set_xlabel(f"importance for {objective} [-]")
         ax.grid(True, axis="y", alpha=0)

@@ -157,7 +157,7 @@ class Case:
 
         put("controller", resolve_name(self.controller))
         if isinstance(self.params, str | os.PathLike):
-            put("params", load_params(self.params, self.controller))
+            put("params", load_params(self.params, self.controller, self.robot))
         if not isinstance(self.params, Mapping):
             raise ParameterError(f"params = {self.params!r} must be a mapping of controller keyword arguments")
         # Tuples and numpy values become lists, so that a JSON round trip gives an equal case.

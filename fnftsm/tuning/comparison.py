@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from fnftsm._interrupts import STOP
-from fnftsm._io import atomic_write, atomic_write_json, check_writable
+from fnftsm._io import atomic_write, atomic_write_json, check_writable, confined, safe_name
 from fnftsm.errors import ParameterError
 from fnftsm.scenarios import Scenario, get_scenario, scenario_seeds
 from fnftsm.studies.case import Case, jsonable
@@ -170,8 +170,11 @@ def _check(
     robots: Sequence[str], methods: Sequence[str], objective: str, spec: BudgetSpec, search: str, heldout: int
 ) -> None:
     for what, names in (("robot", robots), ("method", methods)):
-        if not names:
-            raise ParameterError(f"compare needs at least one {what}; give --{what}s NAME,NAME")
+        if isinstance(names, str) or not names or not all(isinstance(n, str) and n.strip() for n in names):
+            raise ParameterError(
+                f"{what}s = {names!r} must name at least one {what}; give --{what}s NAME,NAME"
+                + (" (python -m fnftsm robots lists the robots)" if what == "robot" else "")
+            )
         dup = sorted({n for n in names if list(names).count(n) > 1})
         if dup:
             raise ParameterError(f"{what} {dup[0]!r} is listed twice; name each {what} once")
@@ -306,9 +309,10 @@ def compare(
             rows = [r for r in table["rows"] if r["robot"] == robot]
             stop.check()
             if figures:
-                write_fronts_figure(out / f"{robot}_fronts.png", robot, rows, table["budgets"][robot], spec.metric)
+                figure = confined(out, f"{safe_name(robot)}_fronts.png")
+                write_fronts_figure(figure, robot, rows, table["budgets"][robot], spec.metric)
             if replays:
-                _replay(out / f"{robot}_median_runs.html", robot, rows, int(seed), first)
+                _replay(confined(out, f"{safe_name(robot)}_median_runs.html"), robot, rows, int(seed), first)
         table["wall_time_s"] = time.perf_counter() - start
         stop.check()
         atomic_write_json(out / "compare.json", table)
@@ -374,7 +378,7 @@ def _compare_robot(
         raise ParameterError("held-out seeds also appear in tuning; pass another --seed")
     caches = {
         m: _HeldoutCache(
-            out / robot / m / "heldout.json",
+            confined(out, robot, m) / "heldout.json",  # never outside --out, whatever the robot string
             {"scenario": scen.to_dict(), "seeds": seeds, "names": names, "robot": robot, "method": m},
         )
         for m in methods

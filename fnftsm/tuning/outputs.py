@@ -61,6 +61,20 @@ def write_trials_csv(path: Path, trials: Sequence[Any], spec: ObjectiveSpec, par
     return atomic_write(path, buf.getvalue())
 
 
+def _importances(trials_csv: Path, spec: ObjectiveSpec, study: Any) -> list[tuple[str, float, str]]:
+    """The importances the report draws (:func:`fnftsm.report.analysis.param_importances`), from ``trials.csv``.
+
+    One measure for ``importances.png`` and the report's chart: the figure drew Optuna's fANOVA importances
+    and the report Spearman's |rho| under the same title, and they ranked the parameters differently.
+    """
+    from fnftsm.report.analysis import param_importances, parse_trials
+
+    params = list(dict.fromkeys(k for t in study.get_trials(deepcopy=False) for k in t.params))
+    with open(trials_csv, newline="", encoding="utf-8") as fh:  # the file write_trials_csv just wrote
+        rows = list(csv.DictReader(fh))
+    return param_importances(parse_trials(rows, spec.value_names, params))
+
+
 def _save(fig: Any, path: Path) -> Path:
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
@@ -120,24 +134,17 @@ def write_figures(out: Path, study: Any, spec: ObjectiveSpec) -> list[str]:
     fig.tight_layout()
     written.append(_save(fig, out / "history.png").name)
     plt.close(fig)
-    if len(complete) >= 2:
-        import warnings
-
-        import optuna
-
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # optuna's notes on the evaluator's conventions
-                imp = optuna.importance.get_param_importances(study, target=(lambda t: t.values[0]))
-        except (RuntimeError, ValueError, ZeroDivisionError):  # e.g. no variation among the trials
-            imp = {}
-        if imp:
-            fig, ax = plt.subplots(figsize=(6, 0.4 * len(imp) + 1.2))
-            ax.barh(list(imp)[::-1], list(imp.values())[::-1])
-            ax.set_xlabel(f"importance for {names[0]} (optuna.importance)")
-            fig.tight_layout()
-            written.append(_save(fig, out / "importances.png").name)
-            plt.close(fig)
+    imp = _importances(out / "trials.csv", spec, study)
+    if imp:
+        labels = [f"{n} ({m})" for n, _, m in imp][::-1]
+        fig, ax = plt.subplots(figsize=(6, 0.4 * len(imp) + 1.2))
+        ax.barh(range(len(imp)), [v for _, v, _ in imp][::-1])
+        ax.set_yticks(range(len(imp)), labels)
+        ax.set_xlim(0, 1)
+        ax.set_xlabel(f"importance for {names[0]} [-]: |rho| (Spearman) or eta (categories), as the report")
+        fig.tight_layout()
+        written.append(_save(fig, out / "importances.png").name)
+        plt.close(fig)
     if spec.multi and complete:
         front = {t.number for t in study.best_trials}
         fig, ax = plt.subplots(figsize=(6, 4.5))

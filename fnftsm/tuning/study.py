@@ -527,15 +527,38 @@ class Tuner:
         if self.objective_spec.multi:
             front = study.best_trials
             if not front:
-                raise ParameterError(f"study {self.study_name!r} has no complete trial (all infeasible?)")
+                raise ParameterError(self._no_complete_trial(study))
             return min(front, key=lambda t: t.values[0])
         try:
             return study.best_trial
         except ValueError as exc:
-            raise ParameterError(
-                f"study {self.study_name!r} has no complete trial: every sample was infeasible or diverged; "
-                "narrow the space or check the scenario"
-            ) from exc
+            raise ParameterError(self._no_complete_trial(study)) from exc
+
+    def _no_complete_trial(self, study: Any) -> str:
+        """Why no trial completed, in one line: the commonest reason the trials were refused, and how often.
+
+        A scenario error or a memory-guard refusal holds for every gain: it is named, not hidden behind
+        "every sample was infeasible".
+        """
+        from collections import Counter
+
+        trials = study.get_trials(deepcopy=False)
+        reasons = Counter(
+            " ".join(str(t.user_attrs["infeasible"]).split()) for t in trials if "infeasible" in t.user_attrs
+        )
+        head = f"study {self.study_name!r} has no complete trial"
+        if not reasons:
+            return (
+                f"{head} ({len(trials)} trials): every sample diverged or was interrupted; narrow the space or "
+                "check the scenario"
+            )
+        reason, count = reasons.most_common(1)[0]
+        short = reason if len(reason) <= 300 else reason[:297] + "..."
+        others = f" ({len(reasons) - 1} other reasons)" if len(reasons) > 1 else ""
+        return (
+            f"{head}: {count} of {len(trials)} trials were refused with: {short}{others}; fix the scenario or "
+            "the option it names (a refusal that holds for every gain is not the space's fault)"
+        )
 
     def heldout_seeds(self, n: int) -> list[tuple[int, int]]:
         """Seeds of the held-out set: the ``"heldout"`` stream, checked disjoint from the tuning seeds."""
@@ -577,9 +600,15 @@ def _parse_constraint(text: str) -> tuple[str, float | None]:
     if bound == "default":
         return name, None
     try:
-        return name, float(bound)
+        value = float(bound)
     except ValueError as exc:
         raise ParameterError(f"constraint {text!r}: bound {bound!r} must be a number or 'default'") from exc
+    if not math.isfinite(value):
+        raise ParameterError(
+            f"constraint {text!r}: bound {bound!r} must be a finite number or 'default' (a NaN or infinite bound "
+            "constrains nothing, and Optuna refuses NaN after the first trial)"
+        )
+    return name, value
 
 
 def _any_value(p: Any) -> Any:
