@@ -438,6 +438,10 @@ class ModelTooLargeError(FnftsmError, MemoryError):
         )
 
 
+class ReferenceLimitWarning(FnftsmWarning):
+    """A reference leaves the robot's position limits (the plant is not stopped by them: the run is unphysical)."""
+
+
 class MetricWindowWarning(FnftsmWarning):
     """A metric's window after ``t0`` holds too few samples to be the average it is named for."""
 

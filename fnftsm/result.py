@@ -427,7 +427,7 @@ class Result:
         """
         p = Path(path)
         if not p.exists():
-            raise FileNotFoundError(f"no result file at {os.fspath(p)!r}")
+            raise FileNotFoundError(f"no result file at {os.fspath(p)!r}; pass the run.npz that simulate wrote")
         if p.is_dir():
             raise ResultFileError(p, "it is a directory (pass the run.npz file inside it)")
         limit = memory_limit() if max_bytes is None else float(max_bytes)

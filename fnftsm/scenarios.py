@@ -388,6 +388,11 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
             data = json.loads(read_input_text(p, "scenario file"))
         else:
             raise ParameterError(f"scenario file {str(p)!r} must end in .toml or .json")
+    except FileNotFoundError as exc:
+        raise ParameterError(
+            f"scenario file {str(p)!r} does not exist; pass a .toml/.json file of Scenario fields or a built-in "
+            f"name ({', '.join(SCENARIOS)})"
+        ) from exc
     except (OSError, ValueError) as exc:
         if isinstance(exc, FnftsmError):
             raise

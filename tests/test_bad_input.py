@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import resource
 import signal
 import subprocess
@@ -300,6 +301,8 @@ def _api_cases(robot: fnftsm.RobotModel) -> dict[str, tuple[Callable[[], Any], s
 
 
 API_CASES = [
+    "controller=None",
+    "reference=None",
     "q0='0 1'",
     "q0=['a', 1]",
     "disturbance f(t)",
@@ -507,3 +510,204 @@ def test_params_tuned_on_another_robot_are_refused(tmp_path: Path) -> None:
         from fnftsm.studies import Case
 
         Case(controller="ctc_pd", robot="two_link", params=str(best))
+
+
+# ----------------------------------------------------------------------------- item 11: physical references
+
+
+def test_a_reference_outside_the_position_limits_warns(panda: fnftsm.RobotModel) -> None:
+    """The README's old Panda reference (0.3 rad about zero) leaves joint 4's limits: a ReferenceLimitWarning."""
+    from fnftsm.control.registry import ctc_pd
+    from fnftsm.errors import ReferenceLimitWarning
+    from fnftsm.reference import SinusoidReference
+
+    with pytest.warns(ReferenceLimitWarning, match=r"joint 'panda_joint4' \(\[-3.072, -0.0698\] rad or m\) for 100 %"):
+        fnftsm.simulate(panda, ctc_pd(panda, 1e-3), SinusoidReference(np.zeros(7), 0.3, 0.25), duration=0.01)
+
+
+def test_the_reference_posture_is_inside_the_limits(panda: fnftsm.RobotModel, two_link: fnftsm.RobotModel) -> None:
+    """Panda: its SRDF posture 'default'; the paper's arm: zero; a sinusoid about it keeps inside the limits."""
+    from fnftsm.reference import amplitude_within
+
+    home, source = panda.reference_posture()
+    assert source == "the SRDF posture 'default'"
+    np.testing.assert_allclose(home, [0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398])
+    lo, hi = panda.coordinate_limits()
+    amp = amplitude_within(home, lo, hi, 0.3)
+    assert np.all(home - amp >= lo) and np.all(home + amp <= hi) and amp.max() == 0.3
+    assert two_link.reference_posture()[1] == "the zero posture"
+
+
+# ----------------------------------------------------------------------------- the command line
+
+
+def cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    """Run the CLI in this process: (exit status, stdout, the stderr lines without progress bars)."""
+    from fnftsm.cli import main
+
+    try:
+        status = main(argv)
+    except SystemExit as exc:  # argparse
+        status = exc.code if isinstance(exc.code, int) else 1
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+def one_error_line(err: str) -> str:
+    """The single ``error: ...`` line of a refused command (no traceback, no usage block, no PosixPath)."""
+    lines = [x for x in err.splitlines() if x.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), lines
+    assert "Traceback" not in err and "PosixPath" not in err, err
+    return lines[0]
+
+
+def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
+    _best_json(tmp / "ur5_best.json", "ur5")
+    _best_json(tmp / "m1_best.json", "two_link", method="method1")
+    (tmp / "short.toml").write_text(SHORT)
+    (tmp / "huge.toml").write_text('base = "realistic"\nduration = 1e7\nmetric_t0 = 0.1\n')
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    optuna.create_study(storage=f"sqlite:///{tmp / 'ro.db'}", study_name="other")
+    tune = ["tune", "--robot", "two_link", "--method", "ctc_pd", "--trials", "2", "--plants", "1", "--heldout", "1"]
+    tune += ["--no-progress"]
+    out = ["--out", str(tmp / "o")]
+    return {
+        "--torque-limit abc": (
+            ["simulate", "--torque-limit", "abc", *out],
+            r"'abc' is none of: none .*urdf .*limits \[N m\]",
+        ),
+        "unknown command": (["bogus"], r"error: python -m fnftsm: argument COMMAND: invalid choice: 'bogus'.*--help"),
+        "--params abc": (["simulate", "--params", str(tmp / "abc"), *out], r"parameter file '.*abc' does not exist"),
+        "--params of ur5": (
+            ["simulate", "--method", "ctc_pd", "--params", str(tmp / "ur5_best.json"), *out],
+            r"tuned on robot 'ur5', not 'two_link'",
+        ),
+        "--params of method1": (
+            ["simulate", "--method", "ctc_pd", "--params", str(tmp / "m1_best.json"), *out],
+            r"'.*m1_best.json' holds parameters tuned for 'method1'",
+        ),
+        "--log-dt in sampled mode": (["simulate", "--log-dt", "0.01", *out], r"--log-dt 0.01 sets the logging period"),
+        "compare --robots ''": (
+            ["compare", "--robots", "", "--methods", "ctc_pd", "--trials", "1", *out],
+            r"robots = \[\] must name at least one",
+        ),
+        "--constraint rmse<=nan": (
+            [*tune, "--scenario", str(tmp / "short.toml"), "--constraint", "rmse<=nan", *out],
+            r"bound 'nan' must be a finite number",
+        ),
+        "read-only storage": (
+            [
+                *tune,
+                "--scenario",
+                str(tmp / "short.toml"),
+                "--storage",
+                f"sqlite:///file:{tmp / 'ro.db'}?mode=ro&uri=true",
+                *out,
+            ],
+            r"failed \(OperationalError: attempt to write a readonly database\)",
+        ),
+        "every trial refused": (
+            [*tune, "--scenario", str(tmp / "huge.toml"), *out],
+            r"2 of 2 trials were refused with: ResourceLimitError: a sampled run of 10,000,000,001 samples",
+        ),
+        "floating base": (["simulate", "--robot", "anymal", *out], r"`python -m fnftsm robots` lists them"),
+        "replay of a missing run": (["replay", str(tmp / "none.npz"), "--out", str(tmp / "r.html")], r"no result file"),
+        "report of nothing": (["report", str(tmp), "--out", str(tmp / "r.html")], r"^error: '.*' holds nothing"),
+    }
+
+
+CLI_CASES = [
+    "--torque-limit abc",
+    "unknown command",
+    "--params abc",
+    "--params of ur5",
+    "--params of method1",
+    "--log-dt in sampled mode",
+    "compare --robots ''",
+    "--constraint rmse<=nan",
+    "read-only storage",
+    "every trial refused",
+    "floating base",
+    "replay of a missing run",
+    "report of nothing",
+]
+
+
+@pytest.mark.parametrize("case", CLI_CASES)
+def test_cli_errors_are_one_line_with_one_prefix(tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str) -> None:
+    """Each bad input of the issue's list is one 'error: ' line naming the value, the rule and the fix; exit 2."""
+    pytest.importorskip("optuna")
+    argv, match = _cli_cases(tmp_path)[case]
+    status, _, err = cli(argv, capsys)
+    line = one_error_line(err)
+    assert status == 2, (status, err)
+    assert re.search(match, line), line
+
+
+def test_cli_version_and_log_dt(capsys: pytest.CaptureFixture[str]) -> None:
+    """--version prints the version; --log-dt, which the continuous memory message suggests, is an option."""
+    from fnftsm import __version__
+    from fnftsm.cli import build_parser
+
+    status, out, _ = cli(["--version"], capsys)
+    assert status == 0 and out.strip() == f"fnftsm {__version__}"
+    args = build_parser("simulate").parse_args(["simulate", "--mode", "continuous", "--log-dt", "0.01", "--out", "x"])
+    assert args.log_dt == 0.01
+    from fnftsm.errors import ResourceLimitError
+    from fnftsm.simulation.checks import check_run
+
+    robot = fnftsm.load_robot("two_link")
+    with pytest.raises(ResourceLimitError, match="--log-dt"):
+        check_run(
+            plant=robot, controller=None, disturbance=None, duration=1e7, mode="continuous", dt=None, substeps=1,
+            delay=0, log_dt=None, rtol=1e-6, atol=1e-8, max_speed=1e3, time_scale=False,
+        )  # fmt: skip
+
+
+def test_simulate_records_its_params_file_and_a_short_window(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--params is recorded (path and SHA-256) in the run; a 1 s run is measured after 0.5 s, and says so."""
+    import hashlib
+
+    params = tmp_path / "p.json"
+    params.write_text('{"kp": 100.0}')
+    out = tmp_path / "o"
+    status, stdout, err = cli(
+        ["simulate", "--method", "ctc_pd", "--params", str(params), "--duration", "1", "--out", str(out)], capsys
+    )
+    assert status == 0, err
+    run = fnftsm.Result.load(out / "run.npz")
+    assert run.metadata["params_file"] == {
+        "path": str(params.resolve()),
+        "sha256": hashlib.sha256(params.read_bytes()).hexdigest(),
+    }
+    assert "metrics after 0.5 s, the second half of the run" in stdout
+    assert "rmse_after_0.5s_rad" in json.loads((out / "metrics.json").read_text())
+
+
+@pytest.mark.slow
+def test_the_readme_panda_example_is_physical(tmp_path: Path) -> None:
+    """The README's Panda command tracks inside the URDF's position limits with its effort limits applied."""
+    readme = (ROOT / "README.md").read_text()
+    command = next(line.split("#")[0].split() for line in readme.splitlines() if "--robot panda" in line)
+    assert command[:3] == ["python", "-m", "fnftsm"]
+    proc = subprocess.run(
+        [sys.executable, *command[1:], "--no-progress"],
+        cwd=tmp_path,
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "ReferenceLimitWarning" not in proc.stderr
+    out = tmp_path / command[command.index("--out") + 1]
+    run = fnftsm.Result.load(out / "run.npz")
+    panda = fnftsm.load_robot("panda", geometry=False)
+    assert panda.limit_violation(run.q_ref) is None
+    assert panda.limit_violation(np.array([panda.coordinates(q) for q in run.q])) is None
+    assert np.all(np.abs(run.tau) <= panda.effort_limit + 1e-9)  # peak 733 N m against 87 before
+    assert run.metadata.get("torque_limit") is not None

@@ -289,3 +289,15 @@ def test_cli_builds_only_the_command_asked_for():
     for command, option in (("tune", "--trials"), ("report", "--title"), ("replay", "--fps"), ("table1", "--workers")):
         proc = subprocess.run([sys.executable, "-m", "fnftsm", command, "--help"], capture_output=True, text=True)
         assert proc.returncode == 0 and option in proc.stdout, (command, proc.stderr)
+
+
+def test_table1_markdown_escapes_the_pipes_of_its_cells(quick_table):
+    """table1.md is valid Markdown: '|e|' in a label and '|tau|' in a title do not split cells."""
+    import re
+
+    table, _ = quick_table
+    md = format_table1(table, "Realistic: |tau| <= 800/400 N m") + "\n"
+    rows = [line for line in md.splitlines() if line.startswith("|")]
+    cells = {len(re.split(r"(?<!\\)\|", line)) for line in rows}
+    assert len(cells) == 1, rows  # every row has as many cells as the header
+    assert r"\|e\|" in md and r"\|tau\|" in md

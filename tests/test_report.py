@@ -433,7 +433,7 @@ def _cli(*argv: str, pre: str = "") -> subprocess.CompletedProcess[str]:
 def _one_line_error(proc: subprocess.CompletedProcess[str], *needles: str) -> None:
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("fnftsm report: error: "), proc.stderr
+    assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
     assert "Traceback" not in proc.stderr
     for n in needles:
         assert n in lines[0], (n, lines[0])

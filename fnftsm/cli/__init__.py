@@ -13,7 +13,7 @@ import argparse
 import sys
 from typing import Any
 
-from fnftsm.cli._common import interrupt_status, one_line_warnings, print_error
+from fnftsm.cli._common import OneLineParser, interrupt_status, one_line_warnings, print_error
 
 __all__ = ["build_parser", "entry", "main"]
 
@@ -33,10 +33,13 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     def wanted(name: str) -> bool:
         return command is None or command == name
 
-    parser = argparse.ArgumentParser(
+    from fnftsm import __version__
+
+    parser = OneLineParser(
         prog="python -m fnftsm",
         description="fnftsm: fractional-order sliding mode control of robot manipulators on Pinocchio.",
     )
+    parser.add_argument("--version", action="version", version=f"fnftsm {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     sim = sub.add_parser(

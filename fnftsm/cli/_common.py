@@ -7,14 +7,30 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any, TextIO
+from typing import Any, NoReturn, TextIO
 
 import numpy as np
 
-__all__ = ["EXIT_SIGNAL", "add_progress_option", "interrupt_status", "one_line_warnings", "print_error", "strict_json"]
+__all__ = [
+    "EXIT_SIGNAL",
+    "OneLineParser",
+    "add_progress_option",
+    "interrupt_status",
+    "one_line_warnings",
+    "print_error",
+    "strict_json",
+]
 
 #: Exit status after a signal: 128 + its number, as a shell reports it.
 EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143, "KeyboardInterrupt": 130}
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose usage errors are one line like every other error: ``error: ...; see ... --help`` (exit 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        """Print one line naming the command, the option and the rule, then exit with status 2."""
+        self.exit(2, f"error: {self.prog}: {' '.join(message.split())}; see {self.prog} --help\n")
 
 
 def add_progress_option(parser: argparse.ArgumentParser, what: str = "progress") -> None:

@@ -99,7 +99,7 @@ def run_replay(args: argparse.Namespace, *, stdout: TextIO | None = None, stderr
     try:
         results = [Result.load(p) for p in args.runs]
     except (FileNotFoundError, FnftsmError) as exc:
-        print(f"fnftsm replay: error: {exc}", file=err)
+        print(f"error: {exc}", file=err)
         return EXIT_USAGE
     options: dict[str, Any] = {
         "labels": args.labels,
@@ -118,12 +118,12 @@ def run_replay(args: argparse.Namespace, *, stdout: TextIO | None = None, stderr
                 status = _live(args, results, options, out)
         except ParameterError as exc:
             status = EXIT_USAGE
-            print(f"fnftsm replay: error: {exc}", file=err)
+            print(f"error: {exc}", file=err)
         except FnftsmError as exc:
             status = EXIT_ERROR
-            print(f"fnftsm replay: error: {exc}", file=err)
+            print(f"error: {exc}", file=err)
     for w in caught:
-        print(f"fnftsm replay: warning: {w.message}", file=err)
+        print(f"warning: {w.message}", file=err)
     return status
 
 

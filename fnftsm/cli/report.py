@@ -70,7 +70,7 @@ def run_report(args: argparse.Namespace, *, stdout: TextIO | None = None, stderr
     err = sys.stderr if stderr is None else stderr
     start = time.perf_counter()
     if not args.max_mib > 0:
-        print(f"fnftsm report: error: --max-mib = {args.max_mib!r} must be > 0 (e.g. --max-mib 24)", file=err)
+        print(f"error: --max-mib = {args.max_mib!r} must be > 0 (e.g. --max-mib 24)", file=err)
         return EXIT_INPUT
     max_bytes = int(args.max_mib * 2**20)
     with warnings.catch_warnings(record=True) as caught:
@@ -86,10 +86,10 @@ def run_report(args: argparse.Namespace, *, stdout: TextIO | None = None, stderr
                 hard_max_bytes=max(DEFAULT_HARD_MAX_BYTES, max_bytes),
             )
         except (FnftsmError, OSError, ValueError) as exc:
-            print(f"fnftsm report: error: {' '.join(str(exc).split())}", file=err)
+            print(f"error: {' '.join(str(exc).split())}", file=err)
             return EXIT_INPUT
     for w in caught:
-        print(f"fnftsm report: warning: {' '.join(str(w.message).split())}", file=err)
+        print(f"warning: {' '.join(str(w.message).split())}", file=err)
     size = path.stat().st_size
     print(f"wrote {path} ({size / 2**20:.1f} MiB, {time.perf_counter() - start:.2f} s); open it in a browser", file=out)
     return EXIT_OK

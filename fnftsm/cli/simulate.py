@@ -18,6 +18,8 @@ __all__ = ["CONTROLLERS", "INTERRUPTED_NAMES", "add_simulate_arguments", "run_si
 
 #: Every accepted ``--method`` name: the registry's names and aliases (fnftsm.control.registry).
 CONTROLLERS = tuple(controller_names(aliases=True))
+#: Default sinusoid amplitude [rad] (reduced per joint to stay inside the position limits).
+DEFAULT_AMPLITUDE = 0.3
 #: Files of an interrupted run (beside run.npz and metrics.json, which keep the last complete or diverged run).
 INTERRUPTED_NAMES = ("run.interrupted.npz", "metrics.interrupted.json")
 
@@ -30,9 +32,17 @@ def _floats(text: str) -> list[float]:
 
 
 def _torque_limit(text: str) -> Any:
-    if text in {"none", "urdf"}:
-        return None if text == "none" else "urdf"
-    vals = _floats(text)
+    if text in {"none", "urdf", "auto"}:
+        return None if text == "none" else text
+    try:
+        vals = [float(x) for x in text.replace(",", " ").split()]
+    except ValueError:
+        vals = []
+    if not vals:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is none of: none (no limit), urdf (the URDF's effort limits), auto (urdf on real robots) "
+            "or limits [N m] such as 87 or '87,87,12'"
+        )
     return vals[0] if len(vals) == 1 else vals
 
 
@@ -81,7 +91,15 @@ def add_simulate_arguments(parser: argparse.ArgumentParser) -> argparse.Argument
         choices=["auto", "paper", "sinusoid", "hold"],
         default="auto",
         help="paper: q1 = cos(pi t), q2 = sin(pi t) (two joints); sinusoid: per-joint sinusoids about "
-        "the home posture; hold: stay at home; auto: paper for two_link, else sinusoid",
+        "the robot's reference posture (its SRDF posture, else the middle of its position limits); hold: stay "
+        "there; auto: paper for two_link, else sinusoid",
+    )
+    parser.add_argument(
+        "--amplitude",
+        type=float,
+        default=None,
+        help="sinusoid amplitude [rad] (default 0.3, reduced per joint to stay inside the position limits; a "
+        "given value is used as is, with a warning when the reference leaves the limits)",
     )
     parser.add_argument(
         "--path",
@@ -97,7 +115,6 @@ def add_simulate_arguments(parser: argparse.ArgumentParser) -> argparse.Argument
     parser.add_argument(
         "--ik-dt", type=float, default=None, help="IK period of --path [s] (default: the control period, or 1e-3)"
     )
-    parser.add_argument("--amplitude", type=float, default=0.3, help="sinusoid amplitude [rad] (default 0.3)")
     parser.add_argument("--frequency", type=float, default=0.25, help="sinusoid frequency [Hz] (default 0.25)")
     parser.add_argument(
         "--q0",
@@ -123,8 +140,9 @@ def add_simulate_arguments(parser: argparse.ArgumentParser) -> argparse.Argument
     parser.add_argument(
         "--torque-limit",
         type=_torque_limit,
-        default=None,
-        help="'none' (default), 'urdf' (the URDF's effort limits) or limits [N m]",
+        default="auto",
+        help="'auto' (default: the URDF's effort limits on real robots, none on the paper's two_link arm), "
+        "'urdf' (the URDF's effort limits), 'none' (no limit) or limits [N m]",
     )
     parser.add_argument("--noise-q", type=float, default=0.0, help="measurement noise std on q [rad] (sampled mode)")
     parser.add_argument("--noise-v", type=float, default=0.0, help="measurement noise std on v [rad/s] (sampled mode)")
@@ -145,6 +163,12 @@ def add_simulate_arguments(parser: argparse.ArgumentParser) -> argparse.Argument
     parser.add_argument(
         "--allow-unstable", action="store_true", help="run a configuration that fails the sampled-data stability check"
     )
+    parser.add_argument(
+        "--log-dt",
+        type=float,
+        default=None,
+        help="logging period [s] of --mode continuous (default: 1e-3); a longer one logs fewer samples",
+    )
     parser.add_argument("--out", type=Path, required=True, help="output directory (metrics.json, run.npz)")
     parser.add_argument("--replay", type=Path, default=None, help="also write a Meshcat HTML replay to this path")
     add_progress_option(parser, "progress of the run")
@@ -153,7 +177,7 @@ def add_simulate_arguments(parser: argparse.ArgumentParser) -> argparse.Argument
 
 def _reference(args: argparse.Namespace, robot: Any) -> tuple[Any, Any]:
     """The reference and, for the paper's reference, the paper's case (:func:`fnftsm.paper.paper_case`), else None."""
-    from fnftsm.reference import ConstantReference, SinusoidReference
+    from fnftsm.reference import ConstantReference, SinusoidReference, amplitude_within
 
     if getattr(args, "path", None) is not None:
         from fnftsm.task import IKOptions, solve_path
@@ -191,18 +215,44 @@ def _reference(args: argparse.Namespace, robot: Any) -> tuple[Any, Any]:
 
         paper = paper_case(args.method)  # the paper's reference, disturbance and initial state
         return paper.make_reference(robot.nv), paper
-    home = np.zeros(robot.nv)  # joint coordinates of the home posture [rad]
+    home, where = robot.reference_posture()  # joint coordinates [rad]: inside the position limits
     if kind == "hold":
+        print(f"reference: hold {where} of {robot.name}")
         return ConstantReference(home), None
-    return SinusoidReference(home, args.amplitude, args.frequency), None
+    if args.amplitude is None:
+        lo, hi = robot.coordinate_limits()
+        amplitude: Any = amplitude_within(home, lo, hi, DEFAULT_AMPLITUDE)
+        reduced = [n for n, a in zip(robot.joint_names, amplitude, strict=True) if a < DEFAULT_AMPLITUDE]
+        note = f"; amplitude reduced to stay inside the limits on {', '.join(reduced)}" if reduced else ""
+    else:
+        amplitude, note = args.amplitude, ""
+    print(
+        f"reference: sinusoid {args.amplitude or DEFAULT_AMPLITUDE:g} rad at {args.frequency:g} Hz about {where} of "
+        f"{robot.name}{note}"
+    )
+    return SinusoidReference(home, amplitude, args.frequency), None
 
 
-def _torque_limit_of(args: argparse.Namespace, robot: Any) -> Any:
-    """--torque-limit; for a tool path on a robot whose URDF gives effort limits, those by default (physical)."""
-    if args.torque_limit is not None or args.path is None:
+def _torque_limit_for(args: argparse.Namespace, robot: Any) -> Any:
+    """``--torque-limit``, ``auto`` resolved: the URDF's effort limits, but none on the paper's arm without a path."""
+    if args.torque_limit != "auto":
         return args.torque_limit
-    limits = robot.effort_limit
-    return "urdf" if limits.size and np.all(np.isfinite(limits) & (limits > 0)) else None
+    effort = robot.effort_limit
+    if not (effort.size and np.all(effort > 0) and np.all(np.isfinite(effort))):
+        return None  # a URDF without effort limits gives none to apply
+    if args.robot == "two_link" and getattr(args, "path", None) is None:
+        return None  # the paper's arm has no actuator limits (a tool path on it takes the URDF's, as on any robot)
+    print(f"torque limit: the URDF's effort limits {effort.tolist()} N m (--torque-limit none lifts them)")
+    return "urdf"
+
+
+def _file_record(path: Path) -> dict[str, Any]:
+    """Path and SHA-256 of a file the run read (recorded in its metadata)."""
+    import hashlib
+
+    from fnftsm._io import read_input
+
+    return {"path": str(Path(path).resolve()), "sha256": hashlib.sha256(read_input(path, "parameter file")).hexdigest()}
 
 
 def _controller(args: argparse.Namespace, robot: Any) -> Any:
@@ -214,7 +264,7 @@ def _controller(args: argparse.Namespace, robot: Any) -> Any:
     options = {"scheme": args.scheme, "semantics": args.semantics, "allow_unstable": args.allow_unstable, "c": args.c}
     params = {k: v for k, v in options.items() if k in names}
     if getattr(args, "params", None) is not None:
-        params.update(load_params(args.params, args.method))
+        params.update(load_params(args.params, args.method, args.robot))
     return spec.build(robot, dt, **params)
 
 
@@ -241,10 +291,16 @@ def run_simulate(args: argparse.Namespace) -> int:
     robot = fnftsm.load_robot(args.robot, lock=args.lock)
     ref, paper = _reference(args, robot)
     # the run's size before the controller is built (compiling it costs memory): a refused run stays small
+    if args.log_dt is not None and args.mode != "continuous":
+        raise ParameterError(
+            f"--log-dt {args.log_dt:g} sets the logging period of --mode continuous; a sampled run logs every "
+            "--dt: drop --log-dt or pass --mode continuous"
+        )
     check_run(
         plant=robot, controller=None, disturbance=None, duration=args.duration, mode=args.mode, dt=args.dt,
-        substeps=1, delay=0, log_dt=None, rtol=1e-6, atol=1e-8, max_speed=1e3, time_scale=False,
+        substeps=1, delay=0, log_dt=args.log_dt, rtol=1e-6, atol=1e-8, max_speed=1e3, time_scale=False,
     )  # fmt: skip
+    torque_limit = _torque_limit_for(args, robot)
     ctrl = _controller(args, robot)
     payload = fnftsm.Payload(robot.end_effector_frame(), args.payload) if args.payload else None
     plant = fnftsm.perturb(robot, payload=payload) if payload else robot
@@ -281,9 +337,10 @@ def run_simulate(args: argparse.Namespace) -> int:
                 v0=v0,
                 mode=args.mode,
                 disturbance=dist,
-                torque_limit=_torque_limit_of(args, robot),
+                torque_limit=torque_limit,
                 noise=noise,
                 progress=args.progress,
+                **({"log_dt": args.log_dt} if args.log_dt is not None else {}),
             )
     except SimulationDiverged as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -295,6 +352,8 @@ def run_simulate(args: argparse.Namespace) -> int:
             raise
         result = exc.result
         status = EXIT_SIGNAL.get(stopped, 130)
+    if getattr(args, "params", None) is not None:  # which file the gains came from, to the byte
+        result.metadata["params_file"] = _file_record(args.params)
     for w in caught:  # shown, and kept in the run's metadata and metrics: a degraded run says so
         warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     notes = [f"{w.category.__name__}: {w.message}" for w in caught if issubclass(w.category, FnftsmWarning)]
@@ -307,11 +366,14 @@ def run_simulate(args: argparse.Namespace) -> int:
     if notes:
         summary["warnings"] = result.metadata["warnings"]
     if len(result) >= 2:
-        summary.update(metrics.summary(result, t0=min(2.0, float(result.t[-1]))))
+        t0 = metrics.default_metric_t0(float(result.t[-1] - result.t[0]))
+        if t0 != 2.0:
+            print(f"metrics after {t0:g} s, the second half of the run (2 s for runs of 4 s or more)")
+        summary.update(metrics.summary(result, t0=t0))
         if args.path is not None:  # the tool's error through the true plant's forward kinematics [mm]
             from fnftsm.task.metrics import task_summary
 
-            summary.update(task_summary(result, plant, t0=min(2.0, float(result.t[-1]))))
+            summary.update(task_summary(result, plant, t0=t0))
     with atomic_group(out) as group:  # the run and its metrics replace the earlier pair together
         with group.open(run_name) as fh:
             result.save(fh)

@@ -328,12 +328,19 @@ def load_params(source: Any, method: str | None = None, robot: str | None = None
     if isinstance(source, str | os.PathLike):
         from fnftsm._io import read_input_text
 
+        fix = 'pass the best.json that tune wrote or a JSON file of name -> value, e.g. {"kp": 100}'
         try:
             data = json.loads(read_input_text(source, "parameter file"))
         except InputFileError:
             raise
-        except (OSError, ValueError) as exc:
-            raise ParameterError(f"cannot read parameters from {str(source)!r}: {exc}") from exc
+        except FileNotFoundError as exc:
+            raise ParameterError(f"parameter file {str(source)!r} does not exist; {fix}") from exc
+        except ValueError as exc:
+            raise ParameterError(f"parameter file {str(source)!r} is not valid JSON ({exc}); {fix}") from exc
+        except OSError as exc:
+            raise ParameterError(
+                f"parameter file {str(source)!r} cannot be read ({exc.strerror or exc}); {fix}"
+            ) from exc
     else:
         data = source
     if not isinstance(data, Mapping):

@@ -269,8 +269,8 @@ def load_robot(
         if robot_catalog().get(text) == "floating":
             raise UnsupportedModelError(
                 f"example-robot-data robot {text!r} has a floating base (a free-flyer root joint); fnftsm controls "
-                "fixed-base arms. Pick a fixed-base robot (marked 'fixed' by `python -m fnftsm robots`), such as "
-                "'ur5', 'panda' or 'kinova'"
+                "fixed-base arms. Pick a fixed-base robot (`python -m fnftsm robots` lists them, one per line, "
+                "before the refused ones), such as 'ur5', 'panda' or 'kinova'"
             )
         model0, erd_path, scan, erd_dirs = _load_example_robot(text)
         check_model_structure(model0, f"example-robot-data robot {text!r}")

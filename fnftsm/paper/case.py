@@ -24,6 +24,7 @@ from fnftsm.control.registry import get_controller, paper_methods, resolve_name
 from fnftsm.disturbance import MeasurementNoise
 from fnftsm.dynamics import RobotModel
 from fnftsm.errors import ParameterError
+from fnftsm.metrics import default_metric_t0
 from fnftsm.result import Result
 from fnftsm.studies.case import Case
 
@@ -114,7 +115,7 @@ def paper_case(controller: str = "method1", *, initial_state: str = "q1_dq1_q2_d
         "label": resolve_name(controller),
     }
     base.update(overrides)
-    base.setdefault("metric_t0", min(2.0, float(base["duration"])))
+    base.setdefault("metric_t0", default_metric_t0(float(base["duration"])))
     return Case(**base)
 
 

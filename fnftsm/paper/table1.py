@@ -174,7 +174,7 @@ def format_table1(table: dict[str, Any], title: str = "Table 1") -> str:
         ("settling (last exit), joint 1 [s]", "settling_s", 0, False),
         ("settling (last exit), joint 2 [s]", "settling_s", 1, False),
     ]
-    head = "| " + title + " | " + " | ".join(f"{m} (fnftsm / paper / ratio)" for m in METHODS) + " |"
+    head = "| " + _cell(title) + " | " + " | ".join(f"{m} (fnftsm / paper / ratio)" for m in METHODS) + " |"
     lines = [head, "|---|" + "---|" * len(METHODS)]
     for label, key, j, sci in rows:
         cells = []
@@ -186,8 +186,13 @@ def format_table1(table: dict[str, Any], title: str = "Table 1") -> str:
             else:
                 ratio = "-" if ours is None else f"{ours / paper[j]:.2f}"
                 cells.append(f"{_fmt(ours, sci)} / {_fmt(paper[j], sci)} / {ratio}")
-        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        lines.append(f"| {_cell(label)} | " + " | ".join(map(_cell, cells)) + " |")
     return "\n".join(lines)
+
+
+def _cell(text: str) -> str:
+    """A Markdown table cell: a ``|`` inside it (as in ``|e|``) is escaped, or it would end the cell."""
+    return text.replace("|", "\\|")
 
 
 def ranking_holds(table: dict[str, Any]) -> dict[str, bool]:

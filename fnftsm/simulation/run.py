@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fnftsm._validation import per_joint
 from fnftsm.control.controller import Controller
-from fnftsm.disturbance import Disturbance, FunctionDisturbance, NoDisturbance
+from fnftsm.disturbance import Disturbance, FunctionDisturbance, NoDisturbance, check_signature
 from fnftsm.dynamics import RobotModel
 from fnftsm.errors import ParameterError
 from fnftsm.reference import Reference
@@ -63,6 +63,7 @@ def as_disturbance(
     if disturbance is None:
         return NoDisturbance(nv)
     if isinstance(disturbance, Disturbance):
+        check_signature(disturbance)
         return disturbance
     return FunctionDisturbance(disturbance, nv=nv)
 

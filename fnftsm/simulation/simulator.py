@@ -19,7 +19,7 @@ from fnftsm._validation import as_vector, positive_scalar
 from fnftsm.control.controller import Controller
 from fnftsm.disturbance import Disturbance, MeasurementNoise
 from fnftsm.dynamics import RobotModel
-from fnftsm.errors import FnftsmWarning, ParameterError, ShapeError
+from fnftsm.errors import FnftsmWarning, ParameterError, ReferenceLimitWarning, ShapeError
 from fnftsm.reference import Reference
 from fnftsm.result import Result
 from fnftsm.simulation.checks import check_run
@@ -31,6 +31,36 @@ from fnftsm.simulation.sampled import plant_integrator, simulate_sampled
 __all__ = ["simulate"]
 
 FloatArray = NDArray[np.float64]
+
+
+#: Reference samples checked against the position limits before a run (evenly spaced over it).
+LIMIT_CHECK_SAMPLES = 501
+
+
+def warn_outside_limits(plant: RobotModel, reference: Reference, t0: float, duration: float) -> None:
+    """Warn (:class:`~fnftsm.errors.ReferenceLimitWarning`) when the reference leaves the plant's position limits.
+
+    The simulated plant has no joint stops, so such a run tracks a posture the robot cannot take; the
+    check samples the reference at :data:`LIMIT_CHECK_SAMPLES` times over the run.
+    """
+    ts = np.linspace(t0, t0 + duration, LIMIT_CHECK_SAMPLES)
+    found = plant.limit_violation(reference.evaluate_many(ts)[0])
+    if found is None:
+        return
+    warnings.warn(
+        f"the reference leaves the position limits of joint {found['joint']!r} ([{found['lower']:.4g}, "
+        f"{found['upper']:.4g}] rad or m) for {100 * found['fraction']:.0f} % of the run (first at "
+        f"t = {ts[found['first_index']]:.4g} s, furthest at {found['worst']:.4g}); centre it inside the limits "
+        "(robot.reference_posture()) or reduce its amplitude (fnftsm.reference.amplitude_within)",
+        ReferenceLimitWarning,
+        stacklevel=3,
+    )
+
+
+def _short(value: Any) -> str:
+    """``repr(value)`` cut to one short line, with its type."""
+    text = " ".join(repr(value).split())
+    return f"{text[:60]}{'...' if len(text) > 60 else ''} ({type(value).__name__})"
 
 
 def simulate(
@@ -105,6 +135,16 @@ def simulate(
     """
     if not isinstance(plant, RobotModel):
         raise ParameterError(f"plant must be a fnftsm.RobotModel, got {type(plant)!r}")
+    if not isinstance(controller, Controller):
+        raise ParameterError(
+            f"controller = {_short(controller)} is not a fnftsm controller; build one for the robot, e.g. "
+            "fnftsm.control.method1(robot, dt=1e-3)"
+        )
+    if not isinstance(reference, Reference):
+        raise ParameterError(
+            f"reference = {_short(reference)} is not a fnftsm.reference.Reference; pass one, e.g. "
+            "SinusoidReference(home, amplitude=0.3, frequency=0.25)"
+        )
     # time grids and the memory estimate, before anything is allocated
     check_run(
         plant=plant, controller=controller, disturbance=disturbance, duration=duration, mode=mode, dt=dt,
@@ -128,6 +168,7 @@ def simulate(
     if d0.shape != (plant.nv,):
         raise ShapeError("disturbance(t, q, v)", (plant.nv,), d0.shape, "return one torque [N m] per joint")
     lim = torque_limit_of(torque_limit, plant)
+    warn_outside_limits(plant, reference, t0, duration)
     if mode == "sampled" and controller.dt is None:
         raise ParameterError(
             f"{controller.name} was built for continuous time (dt=None); build it with its control period "

@@ -18,7 +18,7 @@ from fnftsm.scenarios import Scenario
 from fnftsm.studies.case import jsonable
 from fnftsm.tuning.evaluator import Evaluator
 from fnftsm.tuning.outputs import trial_state, write_figures, write_trials_csv
-from fnftsm.tuning.study import Tuner
+from fnftsm.tuning.study import Tuner, storage_errors
 
 __all__ = ["tune"]
 
@@ -58,7 +58,8 @@ def _tune(
     tuner: Tuner, trials: int, evaluator: Evaluator, out: Path, heldout: int, progress: bool, figures: bool
 ) -> tuple[dict[str, Any], dict[str, list[dict[str, Any]]]]:
     start = time.perf_counter()
-    study = tuner.optimize(trials, evaluator, progress=progress)
+    with storage_errors(tuner.storage):  # a read-only or broken storage: one line, not Optuna's traceback
+        study = tuner.optimize(trials, evaluator, progress=progress)
     best = tuner.best_trial(study)
     params = dict(best.user_attrs["params"])
     assert isinstance(tuner.scenario, Scenario)

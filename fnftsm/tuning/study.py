@@ -246,13 +246,14 @@ class Tuner:
             storage = optuna.storages.RDBStorage(self.storage)
         except Exception as exc:
             raise StudyStorageError(
-                f"cannot open study storage {self.storage!r}: {type(exc).__name__}: {exc}. Pass --storage a "
+                f"cannot open study storage {self.storage!r}: {storage_reason(exc)}. Pass --storage a "
                 "writable SQLite path or a reachable SQLAlchemy URL (e.g. postgresql://user@host/db)"
             ) from exc
         directions = ["minimize"] * self.objective_spec.n_values
-        study = optuna.create_study(
-            storage=storage, study_name=self.study_name, directions=directions, load_if_exists=True
-        )
+        with storage_errors(self.storage):
+            study = optuna.create_study(
+                storage=storage, study_name=self.study_name, directions=directions, load_if_exists=True
+            )
         ident = self.identity()
         stored = study.user_attrs.get("fnftsm")
         if stored is None:
@@ -553,7 +554,7 @@ class Tuner:
                 "check the scenario"
             )
         reason, count = reasons.most_common(1)[0]
-        short = reason if len(reason) <= 300 else reason[:297] + "..."
+        short = reason if len(reason) <= 500 else reason[:497] + "..."
         others = f" ({len(reasons) - 1} other reasons)" if len(reasons) > 1 else ""
         return (
             f"{head}: {count} of {len(trials)} trials were refused with: {short}{others}; fix the scenario or "
@@ -575,6 +576,44 @@ class Tuner:
         assert isinstance(self.scenario, Scenario)
         records = evaluator.run(self.cases(params, self.heldout_seeds(n)), keep_results=keep_results)
         return heldout_score(records, self.scenario.metric_t0), records
+
+
+def storage_reason(exc: BaseException) -> str:
+    """One line saying why a storage call failed: the database driver's own message, without SQL or links.
+
+    SQLAlchemy appends the statement (``[SQL: ...]``, many lines) and a link to its docs; Optuna wraps
+    that in ``StorageInternalError``; the cause is the driver's first line ("attempt to write a readonly
+    database").
+    """
+    cause: BaseException = exc
+    while True:
+        inner = getattr(cause, "orig", None) or cause.__cause__
+        if inner is None or inner is cause:
+            break
+        cause = inner
+    text = str(cause).split("\n", 1)[0].split("[SQL:", 1)[0].strip() or type(cause).__name__
+    return f"{type(cause).__name__}: {text}"
+
+
+@contextlib.contextmanager
+def storage_errors(url: str) -> Iterator[None]:
+    """Turn Optuna's and SQLAlchemy's storage failures inside into one-line :class:`StudyStorageError`."""
+    optuna = _optuna()
+    try:
+        yield
+    except optuna.exceptions.StorageInternalError as exc:
+        raise StudyStorageError(_storage_message(url, exc)) from exc
+    except Exception as exc:
+        if type(exc).__module__.split(".")[0] != "sqlalchemy":
+            raise
+        raise StudyStorageError(_storage_message(url, exc)) from exc
+
+
+def _storage_message(url: str, exc: BaseException) -> str:
+    return (
+        f"study storage {url!r} failed ({storage_reason(exc)}); the finished trials it holds are kept. Pass "
+        "--storage a writable SQLite path (a read-only file cannot hold a study) or a reachable SQLAlchemy URL"
+    )
 
 
 @dataclass(eq=False)
