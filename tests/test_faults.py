@@ -525,7 +525,8 @@ def test_row6_paper_case_at_dt_03_is_never_silently_complete(tmp_path: Path) -> 
     code, proc = run_cli(forced, tmp_path)
     assert code == 0, proc.stderr
     summary = json.loads((out / "metrics.json").read_text())
-    assert summary["status"] == "complete" and max(summary["rmse_after_0.9s_rad"]) > 1.0  # what it would hide
+    # a 0.9 s run is measured over its second half (the window "after 0.9 s" was one sample)
+    assert summary["status"] == "complete" and max(summary["rmse_after_0.45s_rad"]) > 1.0  # what it would hide
     assert any(w.startswith("TimeGridWarning: dt = 0.3 s") for w in summary["warnings"])
     assert Result.load(out / "run.npz").metadata["warnings"] == summary["warnings"]
 

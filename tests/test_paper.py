@@ -216,7 +216,7 @@ def test_one_builder_of_the_paper_case():
     sampled = paper_case("ctc", mode="sampled", duration=0.3)
     assert sampled.controller == "ctc_pd" and (sampled.q0, sampled.v0) == ([0.0, 1.0], [3.0, 0.0])
     assert paper_case("ctc_pd", mode="sampled", duration=0.3) == sampled
-    scen = get_scenario("paper").base_case("two_link", "ctc_pd", duration=0.3, metric_t0=0.3)
+    scen = get_scenario("paper").base_case("two_link", "ctc_pd", duration=0.3, metric_t0=0.15)  # the run's 2nd half
     assert replace(scen, label=sampled.label) == sampled
     direct = run_paper_case("method1", mode="sampled", duration=0.3)
     record = run_case(paper_case("method1", mode="sampled", duration=0.3), keep_result=True)
