@@ -81,3 +81,14 @@ def test_a_figure_in_a_claim_is_the_recorded_file(tmp_path: Path) -> None:
     assert c.check_text("x.md", block, record, tmp_path) == []
     (tmp_path / "img" / "history.png").write_bytes(b"other")
     assert "is not the figure" in c.check_text("x.md", block, record, tmp_path)[0]
+
+
+def test_a_figure_without_its_command_is_reported() -> None:
+    """An image shown outside a claim block is a problem, unless the explicit PENDING list names it with a reason."""
+    c = claims()
+    assert c.check_text("x.md", "![a plot](img/new.png)\n", {}, ROOT) == [
+        "x.md: img/new.png is shown without the command that made it (wrap it in a claim block)"
+    ]
+    pending = next(iter(c.PENDING))
+    assert c.check_text("x.md", f"![a plot]({pending})\n", {}, ROOT) == []
+    assert all(why for why in c.PENDING.values())

@@ -144,26 +144,14 @@ def record(claim: str, command: str, keep: Path | None = None) -> dict[str, Any]
     out = _out_dir(argv)
     found = EXTRACTORS[kind](None if out is None else work / out, proc.stdout)
     figures = {name: hashlib.sha256((found["out"] / name).read_bytes()).hexdigest() for name in found["figures"]}
-    commit = subprocess.run(
-        ["git", "describe", "--always", "--dirty"], cwd=ROOT, capture_output=True, text=True
-    ).stdout.strip()
     entry = {
         "command": command,
         "values": found["values"],
         "quoted": found["quoted"],
         "figures": figures,
-        "measured": {
-            "date": datetime.date.today().isoformat(),
-            "commit": commit or "unknown (not run from a git checkout)",
-            "wall_time_s": round(wall, 1),
-            "python": sys.version.split()[0],
-            "cpus": os.cpu_count(),
-        },
+        "measured": _measured(wall),
     }
-    records = load()
-    records[claim] = entry
-    RECORDS.parent.mkdir(parents=True, exist_ok=True)
-    RECORDS.write_text(json.dumps(records, indent=1, sort_keys=True) + "\n")
+    _store(claim, entry)
     if keep is not None:
         keep.mkdir(parents=True, exist_ok=True)
         for name in found["figures"]:
@@ -171,7 +159,60 @@ def record(claim: str, command: str, keep: Path | None = None) -> dict[str, Any]
     return entry
 
 
+def figure(claim: str, command: str, writes: list[str]) -> dict[str, Any]:
+    """Run ``command`` (in the checkout: it writes ``docs/img``) and record the SHA-256 of the files it wrote.
+
+    ``VAR=value`` words in front of the command are set in its environment (as a shell does).
+    """
+    argv = shlex.split(command)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
+    while argv and re.fullmatch(r"[A-Z_][A-Z0-9_]*=.*", argv[0]):
+        name, value = argv.pop(0).split("=", 1)
+        env[name] = value
+    if argv[:1] != ["python"]:
+        raise SystemExit(f"figure runs a python command, not {command!r}")
+    start = time.monotonic()
+    subprocess.run([sys.executable, *argv[1:]], cwd=ROOT, env=env, check=True)
+    wall = time.monotonic() - start
+    entry = {
+        "command": command,
+        "values": {},
+        "quoted": {},
+        "figures": {Path(w).name: hashlib.sha256((ROOT / w).read_bytes()).hexdigest() for w in writes},
+        "measured": _measured(wall),
+    }
+    _store(claim, entry)
+    return entry
+
+
+def _measured(wall: float) -> dict[str, Any]:
+    commit = subprocess.run(
+        ["git", "describe", "--always", "--dirty"], cwd=ROOT, capture_output=True, text=True
+    ).stdout.strip()
+    return {
+        "date": datetime.date.today().isoformat(),
+        "commit": commit or "unknown (not run from a git checkout)",
+        "wall_time_s": round(wall, 1),
+        "python": sys.version.split()[0],
+        "cpus": os.cpu_count(),
+    }
+
+
+def _store(claim: str, entry: dict[str, Any]) -> None:
+    records = load()
+    records[claim] = entry
+    RECORDS.parent.mkdir(parents=True, exist_ok=True)
+    RECORDS.write_text(json.dumps(records, indent=1, sort_keys=True) + "\n")
+
+
 # ----------------------------------------------------------------------------- check
+
+#: Figures of the docs still shown without a recorded command, and why (the issue-17 comparison
+#: regenerates docs/compare.md with its measured sections and figures). Each must go, not grow.
+PENDING = {
+    "img/compare_ur5_tracking_vs_chattering.png": "docs/compare.md is re-measured by the issue-17 comparison",
+    "img/tune_ur5_method1_history.png": "docs/compare.md is re-measured by the issue-17 comparison",
+}
 
 
 def load(path: Path = RECORDS) -> dict[str, Any]:
@@ -199,7 +240,8 @@ def check_text(name: str, text: str, records: dict[str, Any], base: Path, *, rea
             problems.append(f"{name}: claim {claim!r} shows the command {cmd!r}, but {rec['command']!r} was measured")
         quoted = set(rec.get("quoted", {}).values())
         prose = prose_of(block)
-        shown = _NUMBER.findall(prose)
+        # a figure's caption may state its settings (t = 1.2 s); a claim with quotes owns every number
+        shown = (_NUMBER if quoted else _SCI).findall(prose)
         problems += [
             f"{name}: claim {claim!r} quotes {x}, which its command did not give" for x in shown if x not in quoted
         ]
@@ -211,6 +253,9 @@ def check_text(name: str, text: str, records: dict[str, Any], base: Path, *, rea
                 problems.append(f"{name}: claim {claim!r} shows {image}, which its record does not list")
             elif not path.exists() or hashlib.sha256(path.read_bytes()).hexdigest() != digest:
                 problems.append(f"{name}: {image} is not the figure claim {claim!r} recorded (re-record or copy it)")
+    for image in _IMAGE.findall(_BLOCK.sub(" ", text)):
+        if image not in PENDING:
+            problems.append(f"{name}: {image} is shown without the command that made it (wrap it in a claim block)")
     if readme:
         outside = _SCI.findall(prose_of(_BLOCK.sub(" ", text)))
         problems += [f"{name}: {x} is quoted outside a claim block (wrap it with its command)" for x in outside]
@@ -237,11 +282,18 @@ def main(argv: list[str] | None = None) -> int:
     rec.add_argument("claim")
     rec.add_argument("--keep-figures", type=Path, default=None, help="copy the figures it wrote here (docs/img)")
     rec.add_argument("command", help="the command as one string, exactly as the docs show it")
+    fig = sub.add_parser("figure", help="run a command that writes docs figures and record their SHA-256")
+    fig.add_argument("claim")
+    fig.add_argument("command", help="the command as one string, exactly as the docs show it")
+    fig.add_argument("--writes", nargs="+", required=True, help="the files it writes, e.g. docs/img/x.png")
     sub.add_parser("check", help="check every claim block of the README and the docs")
     args = p.parse_args(argv)
     if args.what == "record":
         entry = record(args.claim, args.command, args.keep_figures)
         print(json.dumps({"quoted": entry["quoted"], "figures": entry["figures"]}, indent=1))
+        return 0
+    if args.what == "figure":
+        print(json.dumps(figure(args.claim, args.command, args.writes)["figures"], indent=1))
         return 0
     problems = check()
     print("\n".join(problems) or "every claim holds")
