@@ -710,4 +710,4 @@ def test_the_readme_panda_example_is_physical(tmp_path: Path) -> None:
     assert panda.limit_violation(run.q_ref) is None
     assert panda.limit_violation(np.array([panda.coordinates(q) for q in run.q])) is None
     assert np.all(np.abs(run.tau) <= panda.effort_limit + 1e-9)  # peak 733 N m against 87 before
-    assert run.metadata.get("torque_limit") is not None
+    np.testing.assert_array_equal(run.metadata["torque_limit_Nm"], panda.effort_limit)  # applied by default
