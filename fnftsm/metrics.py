@@ -63,11 +63,12 @@ MIN_WINDOW_SAMPLES = 20
 def default_metric_t0(duration: float) -> float:
     """The start of the metrics window for a run of ``duration`` [s]: 2 s (the paper's), or half of a shorter run.
 
-    Runs of 4 s or more keep the paper's 2 s; a shorter run is measured over its second half, so the
+    Runs of 2.5 s or more keep the paper's 2 s (at least 0.5 s of samples after it); a shorter run is
+    measured over its second half, so the
     window never shrinks to the last sample (the trap of ``min(2, duration)``).
     """
     d = float(duration)
-    return 2.0 if d >= 4.0 else 0.5 * d
+    return 2.0 if d >= 2.5 else 0.5 * d
 
 
 def _warn_short(result: Result, t0: float, mask: NDArray[np.bool_], stacklevel: int = 3) -> None:

@@ -407,10 +407,10 @@ def test_a_metrics_window_of_one_sample_warns_with_the_numbers() -> None:
 
 
 def test_default_metric_t0_keeps_a_window() -> None:
-    """2 s for runs of 4 s or more (the paper's), half the run for shorter ones (min(2, duration) left one sample)."""
+    """2 s for runs of 2.5 s or more (the paper's), half of shorter ones (min(2, duration) left one sample)."""
     from fnftsm.metrics import default_metric_t0
 
-    assert [default_metric_t0(d) for d in (10.0, 4.0, 2.0, 1.0, 0.2)] == [2.0, 2.0, 1.0, 0.5, 0.1]
+    assert [default_metric_t0(d) for d in (10.0, 2.5, 2.0, 1.0, 0.2)] == [2.0, 2.0, 1.0, 0.5, 0.1]
 
 
 def test_a_heavy_link_is_named_not_the_light_joint_below_it(tmp_path: Path) -> None:
@@ -684,7 +684,7 @@ def test_simulate_records_its_params_file_and_a_short_window(
         "path": str(params.resolve()),
         "sha256": hashlib.sha256(params.read_bytes()).hexdigest(),
     }
-    assert "metrics after 0.5 s, the second half of the run" in stdout
+    assert "metrics after 0.5 s, the second half of the run" in stdout.splitlines()[1]  # after the JSON line
     assert "rmse_after_0.5s_rad" in json.loads((out / "metrics.json").read_text())
 
 

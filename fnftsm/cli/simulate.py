@@ -217,7 +217,7 @@ def _reference(args: argparse.Namespace, robot: Any) -> tuple[Any, Any]:
         return paper.make_reference(robot.nv), paper
     home, where = robot.reference_posture()  # joint coordinates [rad]: inside the position limits
     if kind == "hold":
-        print(f"reference: hold {where} of {robot.name}")
+        _note(args, f"reference: hold {where} of {robot.name}")
         return ConstantReference(home), None
     if args.amplitude is None:
         lo, hi = robot.coordinate_limits()
@@ -226,11 +226,17 @@ def _reference(args: argparse.Namespace, robot: Any) -> tuple[Any, Any]:
         note = f"; amplitude reduced to stay inside the limits on {', '.join(reduced)}" if reduced else ""
     else:
         amplitude, note = args.amplitude, ""
-    print(
+    _note(
+        args,
         f"reference: sinusoid {args.amplitude or DEFAULT_AMPLITUDE:g} rad at {args.frequency:g} Hz about {where} of "
-        f"{robot.name}{note}"
+        f"{robot.name}{note}",
     )
     return SinusoidReference(home, amplitude, args.frequency), None
+
+
+def _note(args: argparse.Namespace, text: str) -> None:
+    """A line saying what the command chose for the user (printed after the run's JSON line)."""
+    args.notes = [*getattr(args, "notes", []), text]
 
 
 def _torque_limit_for(args: argparse.Namespace, robot: Any) -> Any:
@@ -242,7 +248,7 @@ def _torque_limit_for(args: argparse.Namespace, robot: Any) -> Any:
         return None  # a URDF without effort limits gives none to apply
     if args.robot == "two_link" and getattr(args, "path", None) is None:
         return None  # the paper's arm has no actuator limits (a tool path on it takes the URDF's, as on any robot)
-    print(f"torque limit: the URDF's effort limits {effort.tolist()} N m (--torque-limit none lifts them)")
+    _note(args, f"torque limit: the URDF's effort limits {effort.tolist()} N m (--torque-limit none lifts them)")
     return "urdf"
 
 
@@ -368,7 +374,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     if len(result) >= 2:
         t0 = metrics.default_metric_t0(float(result.t[-1] - result.t[0]))
         if t0 != 2.0:
-            print(f"metrics after {t0:g} s, the second half of the run (2 s for runs of 4 s or more)")
+            _note(args, f"metrics after {t0:g} s, the second half of the run (2 s for runs of 2.5 s or more)")
         summary.update(metrics.summary(result, t0=t0))
         if args.path is not None:  # the tool's error through the true plant's forward kinematics [mm]
             from fnftsm.task.metrics import task_summary
@@ -394,6 +400,8 @@ def run_simulate(args: argparse.Namespace) -> int:
             }
         )
     )
+    for line in getattr(args, "notes", []):
+        print(line)
     print(f"wrote {out / 'metrics.json'} and {out / 'run.npz'}" + (" (replacing the earlier run)" if replaced else ""))
     if args.replay is not None:
         from fnftsm.replay import record_replay
