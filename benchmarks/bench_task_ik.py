@@ -36,7 +36,12 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=10.0)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--robots", default="ur5,panda")
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "task_ik.json")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="write the rows as JSON (benchmarks/results/task_ik.json is the recorded one)",
+    )
     args = parser.parse_args()
     start = time.perf_counter()
     import pink  # noqa: F401 - the one-off import, measured apart
@@ -67,10 +72,9 @@ def main() -> None:
             f"run {r['run_s']:.2f} s, IK / run {r['ik_over_run']:.2f}; cache hit {r['cache_hit_s'] * 1e3:.2f} ms"
         )
     print(f"import pink + qpsolvers + daqp: {import_s:.2f} s (once per process)")
-    atomic_write_json(
-        args.out, {"duration_s": args.duration, "repeat": args.repeat, "import_s": import_s, "robots": rows}
-    )
-    print(f"wrote {args.out}")
+    if args.out is not None:
+        figures = {"duration_s": args.duration, "repeat": args.repeat, "import_s": import_s, "robots": rows}
+        print(f"wrote {atomic_write_json(args.out, figures)}")
 
 
 if __name__ == "__main__":
