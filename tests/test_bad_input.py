@@ -468,14 +468,14 @@ SHORT = 'base = "realistic"\nduration = 0.2\nmetric_t0 = 0.1\n'
 @pytest.mark.slow
 @pytest.mark.parametrize("form", ["relative", "absolute"])
 def test_compare_writes_nothing_outside_out_whatever_the_robot_string(tmp_path: Path, form: str) -> None:
-    """Compare --robots ../victim.urdf (or an absolute path) writes best.json, trials.csv and figures inside --out."""
+    """The compare command given --robots ../victim.urdf (or an absolute path) writes its files inside --out."""
     work = tmp_path / "work"
     work.mkdir()
     (tmp_path / "victim.urdf").write_text(chain_urdf(2))
     (work / "short.toml").write_text(SHORT)
     robot = "../victim.urdf" if form == "relative" else str(tmp_path / "victim.urdf")
     before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
-    argv = ["compare", "--robots", robot, "--methods", "ctc_pd", "--trials", "1", "--plants", "1", "--heldout", "1"]
+    argv = ["compare", "--robots", robot, "--methods", "ctc_pd", "--trials", "2", "--plants", "1", "--heldout", "2"]
     argv += ["--scenario", "short.toml", "--no-progress", "--out", "out"]
     proc = subprocess.run(
         [sys.executable, "-m", "fnftsm", *argv], cwd=work, env=ENV, capture_output=True, text=True, timeout=600
@@ -485,7 +485,7 @@ def test_compare_writes_nothing_outside_out_whatever_the_robot_string(tmp_path: 
     new = [p for p in after if p not in before]
     outside = [p for p in new if not Path(p).is_relative_to(Path("work") / "out")]
     assert outside == [], outside
-    assert any(p.name == "best.json" for p in new) and any(p.name == "trials.csv" for p in new)
+    assert any(p.name == "heldout.json" for p in new) and any(p.name == "compare.json" for p in new)
 
 
 # ----------------------------------------------------------------------------- item 9: --params of another robot

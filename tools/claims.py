@@ -96,9 +96,8 @@ def _compare(out: Path | None, stdout: str) -> dict[str, Any]:
     table = json.loads((out / "compare.json").read_text())
     values: dict[str, Any] = {"trials": table["trials"]}
     for row in table["rows"]:
-        key = f"{row['robot']}/{row['method']}/{row['gains']}"
-        values[f"{key}/rmse"] = row["rmse_median_rad"]
-        values[f"{key}/chattering"] = row["chattering_median"]
+        key = "/".join(str(row[k]) for k in ("robot", "method", "gains", "budget") if row.get(k) is not None)
+        values.update({f"{key}/{name}": v for name, v in row.items() if isinstance(v, float)})
     return {"values": values, "quoted": _held(values), "figures": sorted(p.name for p in out.glob("*.png")), "out": out}
 
 
@@ -210,8 +209,7 @@ def _store(claim: str, entry: dict[str, Any]) -> None:
 #: Figures of the docs still shown without a recorded command, and why (the issue-17 comparison
 #: regenerates docs/compare.md with its measured sections and figures). Each must go, not grow.
 PENDING = {
-    "img/compare_ur5_tracking_vs_chattering.png": "docs/compare.md is re-measured by the issue-17 comparison",
-    "img/tune_ur5_method1_history.png": "docs/compare.md is re-measured by the issue-17 comparison",
+    "img/tune_ur5_method1_history.png": "docs/compare.md's tune section is re-measured with the issue-17 comparison",
 }
 
 
