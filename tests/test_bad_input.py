@@ -517,12 +517,14 @@ def test_params_tuned_on_another_robot_are_refused(tmp_path: Path) -> None:
 
 def test_a_reference_outside_the_position_limits_warns(panda: fnftsm.RobotModel) -> None:
     """The README's old Panda reference (0.3 rad about zero) leaves joint 4's limits: a ReferenceLimitWarning."""
-    from fnftsm.control.registry import ctc_pd
+    from fnftsm.control.registry import get_controller
     from fnftsm.errors import ReferenceLimitWarning
     from fnftsm.reference import SinusoidReference
 
     with pytest.warns(ReferenceLimitWarning, match=r"joint 'panda_joint4' \(\[-3.072, -0.0698\] rad or m\) for 100 %"):
-        fnftsm.simulate(panda, ctc_pd(panda, 1e-3), SinusoidReference(np.zeros(7), 0.3, 0.25), duration=0.01)
+        fnftsm.simulate(
+            panda, get_controller("ctc_pd").build(panda, 1e-3), SinusoidReference(np.zeros(7), 0.3, 0.25), duration=0.01
+        )
 
 
 def test_the_reference_posture_is_inside_the_limits(panda: fnftsm.RobotModel, two_link: fnftsm.RobotModel) -> None:

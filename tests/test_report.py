@@ -537,14 +537,16 @@ def test_a_joint_name_with_dollars_is_drawn_literally(tmp_path: Path) -> None:
     """A valid URDF joint name such as 'j$^$' is text, not mathtext: the report is written and shows the name."""
     import fnftsm
     from fnftsm import metrics
-    from fnftsm.control.registry import ctc_pd
+    from fnftsm.control.registry import get_controller
     from fnftsm.reference import SinusoidReference
     from tests.test_bad_input import chain_urdf
 
     urdf = tmp_path / "d.urdf"
     urdf.write_text(chain_urdf(2, name="j$^$"))
     robot = fnftsm.load_robot(urdf, geometry=False)
-    run = fnftsm.simulate(robot, ctc_pd(robot, 1e-3), SinusoidReference(np.zeros(2), 0.1, 0.5), duration=0.2)
+    run = fnftsm.simulate(
+        robot, get_controller("ctc_pd").build(robot, 1e-3), SinusoidReference(np.zeros(2), 0.1, 0.5), duration=0.2
+    )
     d = tmp_path / "run"
     d.mkdir()
     run.save(d / "run.npz")
