@@ -216,7 +216,7 @@ def test_one_builder_of_the_paper_case():
     sampled = paper_case("ctc", mode="sampled", duration=0.3)
     assert sampled.controller == "ctc_pd" and (sampled.q0, sampled.v0) == ([0.0, 1.0], [3.0, 0.0])
     assert paper_case("ctc_pd", mode="sampled", duration=0.3) == sampled
-    scen = get_scenario("paper").base_case("two_link", "ctc_pd", duration=0.3, metric_t0=0.3)
+    scen = get_scenario("paper").base_case("two_link", "ctc_pd", duration=0.3, metric_t0=0.15)  # the run's 2nd half
     assert replace(scen, label=sampled.label) == sampled
     direct = run_paper_case("method1", mode="sampled", duration=0.3)
     record = run_case(paper_case("method1", mode="sampled", duration=0.3), keep_result=True)
@@ -289,3 +289,15 @@ def test_cli_builds_only_the_command_asked_for():
     for command, option in (("tune", "--trials"), ("report", "--title"), ("replay", "--fps"), ("table1", "--workers")):
         proc = subprocess.run([sys.executable, "-m", "fnftsm", command, "--help"], capture_output=True, text=True)
         assert proc.returncode == 0 and option in proc.stdout, (command, proc.stderr)
+
+
+def test_table1_markdown_escapes_the_pipes_of_its_cells(quick_table):
+    """table1.md is valid Markdown: '|e|' in a label and '|tau|' in a title do not split cells."""
+    import re
+
+    table, _ = quick_table
+    md = format_table1(table, "Realistic: |tau| <= 800/400 N m") + "\n"
+    rows = [line for line in md.splitlines() if line.startswith("|")]
+    cells = {len(re.split(r"(?<!\\)\|", line)) for line in rows}
+    assert len(cells) == 1, rows  # every row has as many cells as the header
+    assert r"\|e\|" in md and r"\|tau\|" in md

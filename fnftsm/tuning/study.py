@@ -266,13 +266,14 @@ class Tuner:
                     time.sleep(0.5)
                     continue
                 raise StudyStorageError(
-                    f"cannot open study storage {self.storage!r}: {type(exc).__name__}: {exc}. Pass --storage a "
+                    f"cannot open study storage {self.storage!r}: {storage_reason(exc)}. Pass --storage a "
                     "writable SQLite path or a reachable SQLAlchemy URL (e.g. postgresql://user@host/db)"
                 ) from exc
         directions = ["minimize"] * self.objective_spec.n_values
-        study = optuna.create_study(
-            storage=storage, study_name=self.study_name, directions=directions, load_if_exists=True
-        )
+        with storage_errors(self.storage):
+            study = optuna.create_study(
+                storage=storage, study_name=self.study_name, directions=directions, load_if_exists=True
+            )
         ident = self.identity()
         stored = study.user_attrs.get("fnftsm")
         if stored is None:
@@ -582,15 +583,38 @@ class Tuner:
         if self.objective_spec.multi:
             front = study.best_trials
             if not front:
-                raise ParameterError(f"study {self.study_name!r} has no complete trial (all infeasible?)")
+                raise ParameterError(self._no_complete_trial(study))
             return min(front, key=lambda t: t.values[0])
         try:
             return study.best_trial
         except ValueError as exc:
-            raise ParameterError(
-                f"study {self.study_name!r} has no complete trial: every sample was infeasible or diverged; "
-                "narrow the space or check the scenario"
-            ) from exc
+            raise ParameterError(self._no_complete_trial(study)) from exc
+
+    def _no_complete_trial(self, study: Any) -> str:
+        """Why no trial completed, in one line: the commonest reason the trials were refused, and how often.
+
+        A scenario error or a memory-guard refusal holds for every gain: it is named, not hidden behind
+        "every sample was infeasible".
+        """
+        from collections import Counter
+
+        trials = study.get_trials(deepcopy=False)
+        reasons = Counter(
+            " ".join(str(t.user_attrs["infeasible"]).split()) for t in trials if "infeasible" in t.user_attrs
+        )
+        head = f"study {self.study_name!r} has no complete trial"
+        if not reasons:
+            return (
+                f"{head} ({len(trials)} trials): every sample diverged or was interrupted; narrow the space or "
+                "check the scenario"
+            )
+        reason, count = reasons.most_common(1)[0]
+        short = reason if len(reason) <= 500 else reason[:497] + "..."
+        others = f" ({len(reasons) - 1} other reasons)" if len(reasons) > 1 else ""
+        return (
+            f"{head}: {count} of {len(trials)} trials were refused with: {short}{others}; fix the scenario or "
+            "the option it names (a refusal that holds for every gain is not the space's fault)"
+        )
 
     def heldout_seeds(self, n: int) -> list[tuple[int, int]]:
         """Seeds of the held-out set: the ``"heldout"`` stream, checked disjoint from the tuning seeds."""
@@ -607,6 +631,44 @@ class Tuner:
         assert isinstance(self.scenario, Scenario)
         records = evaluator.run(self.cases(params, self.heldout_seeds(n)), keep_results=keep_results)
         return heldout_score(records, self.scenario.metric_t0), records
+
+
+def storage_reason(exc: BaseException) -> str:
+    """One line saying why a storage call failed: the database driver's own message, without SQL or links.
+
+    SQLAlchemy appends the statement (``[SQL: ...]``, many lines) and a link to its docs; Optuna wraps
+    that in ``StorageInternalError``; the cause is the driver's first line ("attempt to write a readonly
+    database").
+    """
+    cause: BaseException = exc
+    while True:
+        inner = getattr(cause, "orig", None) or cause.__cause__
+        if inner is None or inner is cause:
+            break
+        cause = inner
+    text = str(cause).split("\n", 1)[0].split("[SQL:", 1)[0].strip() or type(cause).__name__
+    return f"{type(cause).__name__}: {text}"
+
+
+@contextlib.contextmanager
+def storage_errors(url: str) -> Iterator[None]:
+    """Turn Optuna's and SQLAlchemy's storage failures inside into one-line :class:`StudyStorageError`."""
+    optuna = _optuna()
+    try:
+        yield
+    except optuna.exceptions.StorageInternalError as exc:
+        raise StudyStorageError(_storage_message(url, exc)) from exc
+    except Exception as exc:
+        if type(exc).__module__.split(".")[0] != "sqlalchemy":
+            raise
+        raise StudyStorageError(_storage_message(url, exc)) from exc
+
+
+def _storage_message(url: str, exc: BaseException) -> str:
+    return (
+        f"study storage {url!r} failed ({storage_reason(exc)}); the finished trials it holds are kept. Pass "
+        "--storage a writable SQLite path (a read-only file cannot hold a study) or a reachable SQLAlchemy URL"
+    )
 
 
 @dataclass(eq=False)
@@ -632,9 +694,15 @@ def _parse_constraint(text: str) -> tuple[str, float | None]:
     if bound == "default":
         return name, None
     try:
-        return name, float(bound)
+        value = float(bound)
     except ValueError as exc:
         raise ParameterError(f"constraint {text!r}: bound {bound!r} must be a number or 'default'") from exc
+    if not math.isfinite(value):
+        raise ParameterError(
+            f"constraint {text!r}: bound {bound!r} must be a finite number or 'default' (a NaN or infinite bound "
+            "constrains nothing, and Optuna refuses NaN after the first trial)"
+        )
+    return name, value
 
 
 def _any_value(p: Any) -> Any:
