@@ -50,6 +50,7 @@ nav:
       - Fractional operators: api/fractional.md
       - Control: api/control.md
       - Simulation, results, metrics: api/simulation.md
+      - Figures and CLI: api/figures.md
       - Replay: api/replay.md
       - Studies: api/studies.md
       - Task space: api/task.md

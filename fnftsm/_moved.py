@@ -1,8 +1,9 @@
-"""Module paths that moved, importable one more release under their old name with a deprecation warning.
+"""Module paths and names that moved, importable one more release at their old place with a deprecation warning.
 
-A finder at the end of ``sys.meta_path`` serves each old name in :data:`MOVED` as a module that
+A finder at the end of ``sys.meta_path`` serves each old module of :data:`MOVED` as a module that
 holds the public names of its new modules, and warns (:class:`~fnftsm.errors.FnftsmDeprecationWarning`)
-at the import. No file stays at the old path.
+at the import; no file stays at the old path. :func:`moved_name` serves the names that left
+``fnftsm``'s own namespace (:data:`MOVED_NAMES`) the same way.
 """
 
 from __future__ import annotations
@@ -25,6 +26,41 @@ MOVED: dict[str, tuple[str, ...]] = {
     "fnftsm.report.cli": ("fnftsm.cli.report",),
     "fnftsm.tuning.cli": ("fnftsm.cli.tune", "fnftsm.cli.compare"),
 }
+
+
+#: Names ``import fnftsm`` exposed before its public surface shrank -> the module they live in.
+MOVED_NAMES: dict[str, str] = {
+    **dict.fromkeys(("ComputedTorque", "SlidingModeController", "boundary_layer_smc"), "fnftsm.control"),
+    **dict.fromkeys(("RandomPerturbation", "available_robots"), "fnftsm.dynamics"),
+    **dict.fromkeys(
+        (
+            "FnftsmWarning",
+            "NonFiniteError",
+            "ParameterError",
+            "RobotNotFoundError",
+            "ShapeError",
+            "SimulationDiverged",
+            "SimulationInterrupted",
+            "StabilityError",
+            "UnsupportedModelError",
+            "URDFError",
+        ),
+        "fnftsm.errors",
+    ),
+}
+
+
+def moved_name(package: str, name: str) -> object:
+    """``package.name`` for a name of :data:`MOVED_NAMES`, with a deprecation warning; else AttributeError."""
+    if package != "fnftsm" or name not in MOVED_NAMES:
+        raise AttributeError(f"module {package!r} has no attribute {name!r}")
+    home = MOVED_NAMES[name]
+    warnings.warn(
+        f"fnftsm.{name} moved to {home}.{name}; import it from there (the old name goes in the next release)",
+        FnftsmDeprecationWarning,
+        stacklevel=3,  # the user's line (through the package's __getattr__)
+    )
+    return getattr(importlib.import_module(home), name)
 
 
 class _MovedFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):

@@ -156,41 +156,39 @@ class Terminated(KeyboardInterrupt):
     signal_name = "SIGTERM"
 
 
-class OutputError(FnftsmError, OSError):
-    """An output file or directory cannot be written.
+class FileError(FnftsmError):
+    """A file or directory fnftsm cannot use: the path, what is wrong with it, and the fix.
+
+    The message is ``template`` filled with the fields, built once.
 
     Attributes:
         path: the file or directory.
         reason: what is wrong with it.
+        fix: how to get a valid one.
     """
+
+    template = "{path!r} {reason}; {fix}"
 
     def __init__(self, path: Any, reason: str, fix: str) -> None:
         self.path = str(path)
         self.reason = reason
         self.fix = fix
-        super().__init__(f"output {self.path!r} {reason}; {fix}")
+        super().__init__(self.template.format(path=self.path, reason=reason, fix=fix))
 
-    def __str__(self) -> str:
-        return f"output {self.path!r} {self.reason}; {self.fix}"
+    def __reduce__(self) -> tuple[Any, ...]:  # pickled with its fields (e.g. back from a worker process)
+        return type(self), (self.path, self.reason, self.fix)
 
 
-class InputFileError(FnftsmError, OSError):
-    """A file given as input is not a regular file, or is larger than fnftsm reads.
+class OutputError(FileError, OSError):
+    """An output file or directory cannot be written."""
 
-    Attributes:
-        path: the file.
-        reason: what is wrong with it.
-        fix: what to pass instead.
-    """
+    template = "output {path!r} {reason}; {fix}"
 
-    def __init__(self, path: Any, reason: str, fix: str) -> None:
-        self.path = str(path)
-        self.reason = reason
-        self.fix = fix
-        super().__init__(f"input {self.path!r} {reason}; {fix}")
 
-    def __str__(self) -> str:
-        return f"input {self.path!r} {self.reason}; {self.fix}"
+class InputFileError(FileError, OSError):
+    """A file given as input is not a regular file, or is larger than fnftsm reads."""
+
+    template = "input {path!r} {reason}; {fix}"
 
 
 class StudyStorageError(FnftsmError, OSError):
@@ -225,23 +223,8 @@ class MissingDependencyError(FnftsmError, ImportError):
         )
 
 
-class ReportInputError(FnftsmError, ValueError):
-    """An input of the HTML report holds nothing fnftsm wrote, or a file of it is unreadable.
-
-    Attributes:
-        path: the file or directory.
-        reason: what is wrong with it.
-        fix: how to get a valid input.
-    """
-
-    def __init__(self, path: Any, reason: str, fix: str) -> None:
-        self.path = str(path)
-        self.reason = reason
-        self.fix = fix
-        super().__init__(f"{self.path!r} {reason}; {fix}")
-
-    def __str__(self) -> str:
-        return f"{self.path!r} {self.reason}; {self.fix}"
+class ReportInputError(FileError, ValueError):
+    """An input of the HTML report holds nothing fnftsm wrote, or a file of it is unreadable."""
 
 
 def require(module: str, extra: str, feature: str, package: str | None = None) -> Any:
@@ -254,39 +237,22 @@ def require(module: str, extra: str, feature: str, package: str | None = None) -
         raise MissingDependencyError(package or module.split(".")[0], extra, feature) from exc
 
 
-class ResultFileError(FnftsmError, ValueError):
-    """A file is not a readable saved :class:`fnftsm.Result` (truncated, corrupt, foreign or oversized).
+class ResultFileError(FileError, ValueError):
+    """A file is not a readable saved :class:`fnftsm.Result` (truncated, corrupt, foreign or oversized)."""
 
-    Attributes:
-        path: the file.
-        reason: what is wrong with it.
-    """
+    template = "{path!r} is not a readable saved Result: {reason}; {fix}"
 
-    def __init__(self, path: Any, reason: str) -> None:
-        self.path = str(path)
-        self.reason = reason
-        super().__init__(f"{self.path!r} is not a readable saved Result: {reason}; load files written by Result.save")
-
-    def __str__(self) -> str:
-        return f"{self.path!r} is not a readable saved Result: {self.reason}; load files written by Result.save"
+    def __init__(self, path: Any, reason: str, fix: str = "load files written by Result.save") -> None:
+        super().__init__(path, reason, fix)
 
 
-class StudyFileError(FnftsmError, ValueError):
-    """A study file (``StudyResult.to_json`` output or a study journal) is missing, malformed or incomplete.
+class StudyFileError(FileError, ValueError):
+    """A study file (``StudyResult.to_json`` output or a study journal) is missing, malformed or incomplete."""
 
-    Attributes:
-        path: the file.
-        reason: what is wrong with it.
-    """
+    template = "study file {path!r} {reason}; {fix}"
 
     def __init__(self, path: Any, reason: str, fix: str = "pass a file written by StudyResult.to_json") -> None:
-        self.path = str(path)
-        self.reason = reason
-        self.fix = fix
-        super().__init__(f"study file {self.path!r} {reason}; {fix}")
-
-    def __str__(self) -> str:
-        return f"study file {self.path!r} {self.reason}; {self.fix}"
+        super().__init__(path, reason, fix)
 
 
 class ResourceLimitError(FnftsmError, MemoryError):

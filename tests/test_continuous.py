@@ -255,7 +255,7 @@ def test_batched_divergence_keeps_partial_result(two_link, fast):
     """A batched run that blows up raises SimulationDiverged with the partial result, as the reference does."""
     ctrl = boundary_layer_smc(two_link, None)
     ctrl.cont_fast = fast
-    with pytest.raises(fnftsm.SimulationDiverged) as info:
+    with pytest.raises(fnftsm.errors.SimulationDiverged) as info:
         simulate(
             two_link,
             ctrl,

@@ -135,19 +135,19 @@ def test_boundary_layer_by_hand():
 )
 def test_invalid_parameters_name_the_rule(two_link, kwargs, match):
     """Invalid parameters raise ParameterError (or ShapeError) messages that name the value and the rule."""
-    with pytest.raises((fnftsm.ParameterError, fnftsm.ShapeError), match=match):
+    with pytest.raises((fnftsm.errors.ParameterError, fnftsm.errors.ShapeError), match=match):
         method1(two_link, None, **kwargs)
 
 
 def test_gamma_rule(two_link):
     """Method 2 needs 1 < gamma < 2."""
-    with pytest.raises(fnftsm.ParameterError, match=r"gamma = 2\.5 must satisfy 1 < gamma < 2"):
+    with pytest.raises(fnftsm.errors.ParameterError, match=r"gamma = 2\.5 must satisfy 1 < gamma < 2"):
         method2(two_link, 1e-3, gamma=2.5)
 
 
 def test_method3_has_no_k3(two_link):
     """Method 3 refuses k3 (eq. 33 has none)."""
-    with pytest.raises(fnftsm.ParameterError, match="method3 has no k3"):
+    with pytest.raises(fnftsm.errors.ParameterError, match="method3 has no k3"):
         method3(two_link, 1e-3, k3=1.0)
 
 
@@ -156,16 +156,16 @@ def test_step_checks_shapes(two_link):
     c = method1(two_link, 1e-3)
     ref = PaperReference().evaluate(0.0)
     c.reset(0.0, PAPER_Q0, PAPER_V0, ref)
-    with pytest.raises(fnftsm.ShapeError, match=r"q must have shape \(2,\)"):
+    with pytest.raises(fnftsm.errors.ShapeError, match=r"q must have shape \(2,\)"):
         c.step(0.0, [0.0], PAPER_V0, ref)
-    with pytest.raises(fnftsm.NonFiniteError):
+    with pytest.raises(fnftsm.errors.NonFiniteError):
         c.step(0.0, PAPER_Q0, [np.nan, 0.0], ref)
 
 
 # ---------------------------------------------------------------- stability check
 def test_gl_method1_is_refused_with_numbers(two_link):
     """Method 1 with full-memory GL at h = 1e-3 is refused, and the message gives the numbers and a fix."""
-    with pytest.raises(fnftsm.StabilityError) as info:
+    with pytest.raises(fnftsm.errors.StabilityError) as info:
         method1(two_link, 1e-3, scheme="gl")
     msg = str(info.value)
     g = 1e-3**-0.9
@@ -178,7 +178,7 @@ def test_gl_method1_override_really_diverges(two_link):
     """With the override, method 1 on GL at h = 1e-3 diverges (within 50 ms) and keeps the partial run."""
     with pytest.warns(StabilityOverrideWarning):
         c = method1(two_link, 1e-3, scheme="gl", allow_unstable=True)
-    with pytest.raises(fnftsm.SimulationDiverged) as info:
+    with pytest.raises(fnftsm.errors.SimulationDiverged) as info:
         paper_run(two_link, c, duration=1.0)
     err = info.value
     assert err.time < 0.05
@@ -192,13 +192,13 @@ def test_band_limited_default_passes_and_wide_band_fails(two_link):
     c = method1(two_link, 1e-3)
     # the band is chosen for dt a w_h^0.9 = 1; the first-order-hold operator weighs u_n slightly less than w_h^0.9
     assert 0.95 < c.per_step_factor() <= 1.0
-    with pytest.raises(fnftsm.StabilityError):
+    with pytest.raises(fnftsm.errors.StabilityError):
         method1(two_link, 1e-3, band=(1e-3, 100.0))
 
 
 def test_ctc_stability_check(two_link):
     """Computed torque with dt * kd >= 2 is refused."""
-    with pytest.raises(fnftsm.StabilityError, match=r"dt \* gain"):
+    with pytest.raises(fnftsm.errors.StabilityError, match=r"dt \* gain"):
         ComputedTorque(two_link, 1e-2, kp=1e4, kd=250.0)
 
 
@@ -322,7 +322,7 @@ def test_inverse_inertia_observer_stable_on_light_joints(panda):
 
 def test_inverse_inertia_observer_refuses_per_joint_gains():
     """Per-joint c breaks eq. (19) for L = c M0^-1 and is refused."""
-    with pytest.raises(fnftsm.ParameterError, match="must be one scalar"):
+    with pytest.raises(fnftsm.errors.ParameterError, match="must be one scalar"):
         InverseInertiaObserver(2, [200.0, 20.0])
 
 
@@ -343,17 +343,19 @@ def test_refined_default_band_is_stable(two_link):
 
 def test_unknown_and_conflicting_scheme_options(two_link):
     """Unknown operator options and options that duplicate method parameters are errors."""
-    with pytest.raises(fnftsm.ParameterError, match=r"unknown parameter\(s\) foo: not a parameter of .* k1, .*hold"):
+    with pytest.raises(
+        fnftsm.errors.ParameterError, match=r"unknown parameter\(s\) foo: not a parameter of .* k1, .*hold"
+    ):
         method1(two_link, 1e-3, foo=1)
-    with pytest.raises(fnftsm.ParameterError, match="use oustaloup_order="):
+    with pytest.raises(fnftsm.errors.ParameterError, match="use oustaloup_order="):
         method1(two_link, 1e-3, N=7)
-    with pytest.raises(fnftsm.ParameterError, match="configure sampled-data operators"):
+    with pytest.raises(fnftsm.errors.ParameterError, match="configure sampled-data operators"):
         method1(two_link, None, hold="zoh")
 
 
 def test_stability_message_for_accurate_schemes(two_link):
     """For GL the message says no practical period helps (g grows like dt^-(1-alpha))."""
-    with pytest.raises(fnftsm.StabilityError, match="no practical control period"):
+    with pytest.raises(fnftsm.errors.StabilityError, match="no practical control period"):
         method1(two_link, 1e-3, scheme="gl")
 
 

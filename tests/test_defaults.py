@@ -101,7 +101,7 @@ def test_scaled_gains_run_where_the_paper_gains_diverge(ur5):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         paper = ComputedTorque(ur5, dt, observer=MomentumObserver(ur5.nv, 50.0), allow_unstable=True)
-        with pytest.raises(fnftsm.SimulationDiverged):
+        with pytest.raises(fnftsm.errors.SimulationDiverged):
             simulate(ur5, paper, ref, duration=3.96)
     sigma = gain_scale(ur5, dt).sigma
     ctrl = ComputedTorque(ur5, dt, observer=MomentumObserver(ur5.nv, 50.0 * sigma), **default_params(ur5, "ctc_pd", dt))
@@ -111,8 +111,8 @@ def test_scaled_gains_run_where_the_paper_gains_diverge(ur5):
 
 def test_unknown_method_lists_valid(two_link):
     """An unknown method name lists the valid ones; a bad dt is a ParameterError."""
-    with pytest.raises(fnftsm.ParameterError, match=r"method1.*bl_smc"):
+    with pytest.raises(fnftsm.errors.ParameterError, match=r"method1.*bl_smc"):
         default_params(two_link, "pid", 1e-3)
-    with pytest.raises(fnftsm.ParameterError, match="dt"):
+    with pytest.raises(fnftsm.errors.ParameterError, match="dt"):
         default_params(two_link, "method1", -1.0)
     assert default_params(two_link, "computed_torque", 1e-3) == PAPER_GAINS["ctc_pd"]

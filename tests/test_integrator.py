@@ -109,7 +109,7 @@ def test_implicit_friction_agrees_with_rk4_where_both_are_stable(panda):
 def test_stiff_friction_robot_runs_at_1khz(z1, make):
     """The Z1 at 1 kHz: explicit RK4 diverges within milliseconds, the implicit friction step runs and tracks."""
     ref = SinusoidReference(np.zeros(z1.nv), 0.2, 0.5)
-    with pytest.raises(fnftsm.SimulationDiverged):
+    with pytest.raises(fnftsm.errors.SimulationDiverged):
         simulate(z1, make(z1), ref, duration=0.2, integrator="rk4")
     res = simulate(z1, make(z1), ref, duration=1.0)
     assert res.metadata["integrator"] == "rk4_implicit_friction"
@@ -118,7 +118,7 @@ def test_stiff_friction_robot_runs_at_1khz(z1, make):
 
 def test_unknown_integrator_lists_the_valid_ones(two_link):
     """An unknown integrator name is a ParameterError naming the valid ones."""
-    with pytest.raises(fnftsm.ParameterError, match="rk4_implicit_friction"):
+    with pytest.raises(fnftsm.errors.ParameterError, match="rk4_implicit_friction"):
         simulate(two_link, method1(two_link, DT), PaperReference(), duration=0.01, integrator="euler")
 
 

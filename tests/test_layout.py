@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 import fnftsm
+from fnftsm import _moved
 from fnftsm._moved import MOVED
 from fnftsm.errors import FnftsmDeprecationWarning
 
@@ -194,3 +195,68 @@ def test_new_paths_do_not_warn() -> None:
         for targets in MOVED.values():
             for new in targets:
                 importlib.import_module(new)
+
+
+def test_public_surface_is_small_and_enough_for_a_first_run() -> None:
+    """`fnftsm.__all__` holds about ten names: enough to load a robot, build a controller, a reference and simulate."""
+    from fnftsm.reference import Reference
+
+    names = set(fnftsm.__all__) - {"__version__"}
+    assert len(names) <= 12 and {"FnftsmError", "load_robot", "simulate", "Result"} <= names
+    assert any(isinstance(getattr(fnftsm, n), type) and issubclass(getattr(fnftsm, n), Reference) for n in names)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", FnftsmDeprecationWarning)
+        for name in names:
+            getattr(fnftsm, name)
+    robot = fnftsm.load_robot("two_link")
+    ref = fnftsm.SinusoidReference([0.0, 0.0], amplitude=0.3, frequency=0.5)
+    result = fnftsm.simulate(robot, fnftsm.method1(robot, 1e-3), ref, duration=0.05)
+    assert isinstance(result, fnftsm.Result) and result.metadata["status"] == "complete"
+
+
+@pytest.mark.parametrize("name", sorted(_moved.MOVED_NAMES))
+def test_old_top_level_name_warns_and_still_works(name: str) -> None:
+    """A name that left `fnftsm`'s namespace still resolves, to the same object, with a deprecation warning."""
+    with pytest.warns(FnftsmDeprecationWarning, match=rf"fnftsm\.{name} moved to {_moved.MOVED_NAMES[name]}\.{name}"):
+        value = getattr(fnftsm, name)
+    assert value is getattr(importlib.import_module(_moved.MOVED_NAMES[name]), name)
+    assert name not in fnftsm.__all__
+    with pytest.raises(AttributeError, match="has no attribute 'no_such_name'"):
+        fnftsm.no_such_name  # noqa: B018
+
+
+#: The layers of docs/develop.md, bottom first: a component imports only from its own row's modules
+#: (its own package) and from the rows below.
+LAYERS: list[set[str]] = [
+    {"errors"},
+    {"_validation", "_io", "_limits", "_interrupts", "_progress", "_compiled", "_moved"},
+    {"fractional", "dynamics", "reference", "disturbance", "result"},
+    {"control", "metrics", "task"},
+    {"simulation", "figures"},
+    {"studies", "replay"},
+    {"paper"},
+    {"scenarios"},
+    {"report", "tuning"},
+    {"fnftsm"},
+    {"cli"},
+    {"__main__"},
+]
+
+
+def _component(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else "fnftsm"
+
+
+def test_components_import_only_the_layers_below() -> None:
+    """Every import goes down the layers of docs/develop.md (or stays inside its component)."""
+    row = {c: k for k, layer in enumerate(LAYERS) for c in layer}
+    graph = _graph()
+    assert {_component(m) for m in graph} == set(row), "a component is missing from LAYERS"
+    upward = sorted(
+        (m, d)
+        for m, deps in graph.items()
+        for d in deps
+        if _component(d) != _component(m) and row[_component(d)] >= row[_component(m)]
+    )
+    assert not upward, f"imports that do not go down the layers: {upward}"

@@ -40,7 +40,7 @@ def test_load_urdf_file(tmp_path):
 
 def test_unknown_name_lists_valid_names():
     """An unknown robot name raises RobotNotFoundError (a KeyError) listing valid names."""
-    with pytest.raises(fnftsm.RobotNotFoundError) as info:
+    with pytest.raises(fnftsm.errors.RobotNotFoundError) as info:
         fnftsm.load_robot("ur55")
     msg = str(info.value)
     assert "ur55" in msg and "two_link" in msg and "panda" in msg
@@ -50,7 +50,7 @@ def test_unknown_name_lists_valid_names():
 def test_missing_urdf_names_path(tmp_path):
     """A missing URDF file names the path."""
     path = tmp_path / "nothere.urdf"
-    with pytest.raises(fnftsm.URDFError, match=r"nothere\.urdf.*does not exist"):
+    with pytest.raises(fnftsm.errors.URDFError, match=r"nothere\.urdf.*does not exist"):
         fnftsm.load_robot(path)
 
 
@@ -58,7 +58,7 @@ def test_malformed_xml_names_parser_complaint(tmp_path):
     """Broken XML names the path and the parser's complaint."""
     path = tmp_path / "broken.urdf"
     path.write_text("<robot name='x'><link name='a'")
-    with pytest.raises(fnftsm.URDFError, match=r"broken.urdf.*malformed XML") as info:
+    with pytest.raises(fnftsm.errors.URDFError, match=r"broken.urdf.*malformed XML") as info:
         fnftsm.load_robot(path)
     assert isinstance(info.value, ValueError)
 
@@ -70,13 +70,13 @@ def test_invalid_urdf_names_urdfdom_complaint(tmp_path):
         "<robot name='x'><link name='a'/><link name='b'/><joint name='j' type='revolute'>"
         "<parent link='a'/><child link='b'/></joint></robot>"
     )
-    with pytest.raises(fnftsm.URDFError, match="does not specify limits"):
+    with pytest.raises(fnftsm.errors.URDFError, match="does not specify limits"):
         fnftsm.load_robot(path)
 
 
 def test_floating_base_refused():
     """A floating-base robot from example-robot-data is refused with a clear error."""
-    with pytest.raises(fnftsm.UnsupportedModelError, match="floating base"):
+    with pytest.raises(fnftsm.errors.UnsupportedModelError, match="floating base"):
         fnftsm.load_robot("solo12")
 
 
@@ -87,13 +87,13 @@ def test_no_actuated_joint_refused(tmp_path):
         "<robot name='r'><link name='a'/><link name='b'/><joint name='f' type='fixed'>"
         "<parent link='a'/><child link='b'/></joint></robot>"
     )
-    with pytest.raises(fnftsm.UnsupportedModelError, match="no actuated joint"):
+    with pytest.raises(fnftsm.errors.UnsupportedModelError, match="no actuated joint"):
         fnftsm.load_robot(path)
 
 
 def test_unknown_lock_joint(ur5):
     """Locking a joint that does not exist lists the joints."""
-    with pytest.raises(fnftsm.ParameterError, match="shoulder_pan_joint"):
+    with pytest.raises(fnftsm.errors.ParameterError, match="shoulder_pan_joint"):
         fnftsm.load_robot("ur5", lock=["elbow"])
 
 
@@ -116,7 +116,7 @@ def test_unknown_lock_joint(ur5):
 )
 def test_wrong_shapes_name_expected_and_received(two_link, method, args, bad):
     """Wrong shapes of q, v, tau, a name the expected and the received shape."""
-    with pytest.raises(fnftsm.ShapeError) as info:
+    with pytest.raises(fnftsm.errors.ShapeError) as info:
         getattr(two_link, method)(*args)
     assert bad in str(info.value)
 
@@ -124,11 +124,11 @@ def test_wrong_shapes_name_expected_and_received(two_link, method, args, bad):
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 def test_nonfinite_inputs_rejected(two_link, bad):
     """NaN and inf states are rejected where they would silently propagate."""
-    with pytest.raises(fnftsm.NonFiniteError, match="q contains NaN or inf"):
+    with pytest.raises(fnftsm.errors.NonFiniteError, match="q contains NaN or inf"):
         two_link.forward_dynamics([0.0, bad], [0.0, 0.0], [0.0, 0.0])
 
 
 def test_unknown_frame_lists_frames(two_link):
     """An unknown frame name lists the frames."""
-    with pytest.raises(fnftsm.ParameterError, match="tool"):
+    with pytest.raises(fnftsm.errors.ParameterError, match="tool"):
         two_link.frame_position([0.0, 0.0], "gripper")

@@ -58,11 +58,11 @@ def test_friction_and_armature(two_link):
 
 def test_random_perturbation_is_seeded_and_bounded(panda):
     """Seeded random perturbations are reproducible and stay within their bounds."""
-    rp = fnftsm.RandomPerturbation(mass=0.2, inertia=0.1, com=0.01, seed=7)
+    rp = fnftsm.dynamics.RandomPerturbation(mass=0.2, inertia=0.1, com=0.01, seed=7)
     a, b = fnftsm.perturb(panda, random=rp), fnftsm.perturb(panda, random=rp)
     q = panda.neutral()
     np.testing.assert_array_equal(a.mass_matrix(q), b.mass_matrix(q))
-    c = fnftsm.perturb(panda, random=fnftsm.RandomPerturbation(mass=0.2, seed=8))
+    c = fnftsm.perturb(panda, random=fnftsm.dynamics.RandomPerturbation(mass=0.2, seed=8))
     assert np.abs(a.mass_matrix(q) - c.mass_matrix(q)).max() > 0
     for d in a.perturbation[-1]["random_drawn"]:
         assert 0.8 <= d["mass_factor"] <= 1.2
@@ -75,7 +75,7 @@ def test_record_rebuilds_the_same_plant(two_link):
         two_link,
         payload=fnftsm.Payload("tool", 1.5, (0.0, 0.0, 0.1)),
         viscous=0.3,
-        random=fnftsm.RandomPerturbation(mass=0.1, seed=1),
+        random=fnftsm.dynamics.RandomPerturbation(mass=0.1, seed=1),
     )
     q, v = np.array([0.3, -0.4]), np.array([0.5, 0.1])
     r = perturb_from_record(two_link, p.perturbation)
@@ -93,10 +93,10 @@ def test_record_rebuilds_the_same_plant(two_link):
         (lambda: {"payload": fnftsm.Payload("hand", 1.0)}, "frame 'hand' is not in robot"),
         (lambda: {"viscous": [-1.0, 0.0]}, "viscous .* must be >= 0"),
         (lambda: {"mass_scale": {"link9": 1.1}}, "'link9' is neither a joint nor a link"),
-        (lambda: {"random": fnftsm.RandomPerturbation(mass=1.5)}, "RandomPerturbation.mass = 1.5"),
+        (lambda: {"random": fnftsm.dynamics.RandomPerturbation(mass=1.5)}, "RandomPerturbation.mass = 1.5"),
     ],
 )
 def test_bad_perturbations(two_link, kwargs, match):
     """Invalid perturbations raise ParameterError naming the value and the rule (payloads: when built)."""
-    with pytest.raises(fnftsm.ParameterError, match=match):
+    with pytest.raises(fnftsm.errors.ParameterError, match=match):
         fnftsm.perturb(two_link, **kwargs())

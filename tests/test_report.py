@@ -24,8 +24,8 @@ import pytest
 
 from fnftsm._io import atomic_write_json
 from fnftsm.errors import ParameterError, ReportInputError, ReportSizeWarning
+from fnftsm.figures.analysis import envelope, minmax_decimate, param_importances, pareto_mask, parse_trials
 from fnftsm.report import report_directory, write_report
-from fnftsm.report.analysis import envelope, minmax_decimate, param_importances, pareto_mask, parse_trials
 from fnftsm.report.page import fmt
 from fnftsm.result import Result
 from tests.test_replay import PageProbe, browser  # noqa: F401  (the module's Chromium fixture)

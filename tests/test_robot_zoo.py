@@ -42,7 +42,7 @@ REFUSAL = {
 def test_refused_models_say_cause_and_fix(name: str) -> None:
     """Floating-base and SDF models are refused at load, in one line naming the cause and the fix."""
     cause, fix = REFUSAL[CATALOG[name]]
-    with pytest.raises(fnftsm.UnsupportedModelError) as info:
+    with pytest.raises(fnftsm.errors.UnsupportedModelError) as info:
         fnftsm.load_robot(name, geometry=False)
     msg = str(info.value)
     assert cause in msg and fix in msg and "\n" not in msg

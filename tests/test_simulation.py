@@ -8,6 +8,7 @@ import pytest
 import fnftsm
 from fnftsm.control import ComputedTorque, method1
 from fnftsm.disturbance import ConstantDisturbance, MeasurementNoise, SinusoidalDisturbance
+from fnftsm.errors import ParameterError
 from fnftsm.reference import ConstantReference, PaperReference, SinusoidReference
 from fnftsm.simulation import simulate
 
@@ -80,9 +81,9 @@ def test_substeps_refine_the_plant(two_link):
 
 def test_divergence_keeps_partial_result_sampled(two_link):
     """A diverging sampled run raises SimulationDiverged with the time, the check and the run so far."""
-    with pytest.warns(fnftsm.FnftsmWarning):
+    with pytest.warns(fnftsm.errors.FnftsmWarning):
         ctrl = method1(two_link, 1e-3, scheme="gl", allow_unstable=True)
-    with pytest.raises(fnftsm.SimulationDiverged) as info:
+    with pytest.raises(fnftsm.errors.SimulationDiverged) as info:
         simulate(two_link, ctrl, PaperReference(), duration=2.0, q0=[0, 1], v0=[3, 0], max_speed=100.0)
     err = info.value
     assert "max_speed" in err.check or "non-finite" in err.check
@@ -95,7 +96,7 @@ def test_divergence_keeps_partial_result_continuous(two_link):
     """A continuous run that blows up stops at the event with the computed part returned."""
     ctrl = ComputedTorque(two_link, None, kp=400.0, kd=40.0)
     # a huge constant disturbance the PD loop cannot hold: the arm spins up past max_speed
-    with pytest.raises(fnftsm.SimulationDiverged) as info:
+    with pytest.raises(fnftsm.errors.SimulationDiverged) as info:
         simulate(
             two_link,
             ctrl,
@@ -144,13 +145,13 @@ def test_bad_arguments(two_link, kwargs, match):
     """Bad simulate() arguments raise ParameterError naming the value and the rule."""
     kwargs.setdefault("duration", 0.1)
     ctrl = ComputedTorque(two_link, None if kwargs.get("mode") == "continuous" else 1e-3)
-    with pytest.raises(fnftsm.ParameterError, match=match):
+    with pytest.raises(fnftsm.errors.ParameterError, match=match):
         simulate(two_link, ctrl, PaperReference(), **kwargs)
 
 
 def test_mismatched_plant(two_link, ur5):
     """A plant and a controller built for different robots are refused."""
-    with pytest.raises(fnftsm.ParameterError, match="build both from the same robot"):
+    with pytest.raises(fnftsm.errors.ParameterError, match="build both from the same robot"):
         simulate(ur5, ComputedTorque(two_link, 1e-3), PaperReference(), duration=0.1)
 
 
@@ -193,13 +194,13 @@ def test_shared_plant_and_controller_model(two_link):
 
 def test_continuous_controller_refused_in_sampled_mode(two_link):
     """A controller built with dt=None cannot run sampled (its operators have no period)."""
-    with pytest.raises(fnftsm.ParameterError, match="built for continuous time"):
+    with pytest.raises(fnftsm.errors.ParameterError, match="built for continuous time"):
         simulate(two_link, method1(two_link, None), PaperReference(), duration=0.1, dt=1e-3)
 
 
 def test_sampled_controller_in_continuous_mode_warns(two_link):
     """A controller built for a period and simulated in continuous time warns about its band."""
-    with pytest.warns(fnftsm.FnftsmWarning, match="built for sampled data"):
+    with pytest.warns(fnftsm.errors.FnftsmWarning, match="built for sampled data"):
         simulate(two_link, ComputedTorque(two_link, 1e-3), PaperReference(), duration=0.05, mode="continuous")
 
 
@@ -228,7 +229,7 @@ def test_scalar_disturbance_function_acts_on_every_joint(two_link):
 
 def test_bad_disturbance_shape(two_link):
     """A disturbance returning the wrong shape is refused before the run."""
-    with pytest.raises(fnftsm.ShapeError, match=r"disturbance\(t, q, v\) must have shape \(2,\)"):
+    with pytest.raises(fnftsm.errors.ShapeError, match=r"disturbance\(t, q, v\) must have shape \(2,\)"):
         simulate(
             two_link,
             ComputedTorque(two_link, 1e-3),
@@ -241,7 +242,7 @@ def test_bad_disturbance_shape(two_link):
 def test_continuous_nan_keeps_partial_result(two_link):
     """A continuous run whose dynamics turn NaN raises SimulationDiverged with the logged part kept."""
     ctrl = ComputedTorque(two_link, None)
-    with pytest.raises(fnftsm.SimulationDiverged) as info:
+    with pytest.raises(fnftsm.errors.SimulationDiverged) as info:
         simulate(
             two_link,
             ctrl,
@@ -276,7 +277,24 @@ def test_keyboard_interrupt_keeps_partial_result(two_link):
 
 
 class _Logged(ComputedTorque):
-    """A controller that declares one more signal (its own sampled step: it runs the composed parts)."""
+    """A controller that declares one more signal, set in both modes (its own sampled step: composed parts)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.signal_names = (*self.signal_names, "kp_e")
+
+    def _step(self, t, q, v, ref, lim):
+        tau = super()._step(t, q, v, ref, lim)
+        self.signals["kp_e"] = self.surface.kp * (ref[0] - q)
+        return tau
+
+    def cont_law(self, x, e, de, a_ref, v, M0, C0, G0):
+        tau, dx, signals = super().cont_law(x, e, de, a_ref, v, M0, C0, G0)
+        return tau, dx, {**signals, "kp_e": self.surface.kp * e}
+
+
+class _Forgetful(ComputedTorque):
+    """Declares a signal that only its sampled step sets."""
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
@@ -288,13 +306,27 @@ class _Logged(ComputedTorque):
         return tau
 
 
-def test_declared_signals_reach_the_result(two_link):
-    """Every signal a controller declares in signal_names is logged: fields by name, the rest in signals."""
-    ctrl = _Logged(two_link, 1e-3)
-    assert ctrl.path == "composed" and "_step" in ctrl.path_reason
-    res = simulate(two_link, ctrl, SinusoidReference(np.zeros(2), 0.2, 0.5), duration=0.05)
+@pytest.mark.parametrize("mode", ["sampled", "continuous"])
+def test_declared_signals_reach_the_result(two_link, mode):
+    """Every signal a controller declares is logged the same way in both modes: fields by name, the rest in signals.
+
+    A custom controller's own signal (``kp_e``) is kept in continuous mode too, and only declared ones are.
+    """
+    ctrl = _Logged(two_link, 1e-3 if mode == "sampled" else None)
+    if mode == "sampled":
+        assert ctrl.path == "composed" and "_step" in ctrl.path_reason
+    ref = SinusoidReference(np.zeros(2), 0.2, 0.5)
+    res = simulate(two_link, ctrl, ref, duration=0.05, mode=mode)
     np.testing.assert_allclose(res.signals["kp_e"], 400.0 * res.e, rtol=1e-12, atol=1e-12)
     assert set(res.signals) == {"kp_e", "u"}
+    assert np.all(res.s == 0.0) and res.tau_cmd.shape == res.tau.shape  # s is not declared: zeros
+
+
+def test_continuous_run_refuses_an_undeclared_signal_at_once(two_link):
+    """A signal declared but never set by the continuous-time law is refused before integrating, by name."""
+    ctrl = _Forgetful(two_link, None)
+    with pytest.raises(ParameterError, match=r"declares the signals kp_e in signal_names.*mode='sampled'"):
+        simulate(two_link, ctrl, SinusoidReference(np.zeros(2), 0.2, 0.5), duration=0.05, mode="continuous")
 
 
 def test_step_unchecked_uses_the_limit_it_is_given(two_link):

@@ -192,7 +192,7 @@ def test_lock_glob_patterns_equal_explicit_names():
     a = fnftsm.load_robot("panda", lock=["panda_finger_*"], geometry=False)
     b = fnftsm.load_robot("panda", lock=["panda_finger_joint1", "panda_finger_joint2"], geometry=False)
     assert a.spec["lock"] == b.spec["lock"]
-    with pytest.raises(fnftsm.ParameterError, match=r"'wrist_\*'.*glob.*panda_joint1"):
+    with pytest.raises(fnftsm.errors.ParameterError, match=r"'wrist_\*'.*glob.*panda_joint1"):
         fnftsm.load_robot("panda", lock=["wrist_*"], geometry=False)
 
 
@@ -215,7 +215,7 @@ def test_rebuild_keeps_an_empty_lock():
 @pytest.mark.parametrize("spec", [None, 3, ""])
 def test_load_robot_bad_spec(spec):
     """load_robot(None), a number or an empty string is a ParameterError naming what to pass."""
-    with pytest.raises(fnftsm.ParameterError, match="robot"):
+    with pytest.raises(fnftsm.errors.ParameterError, match="robot"):
         fnftsm.load_robot(spec)  # type: ignore[arg-type]
 
 
@@ -313,14 +313,14 @@ def test_random_perturbation_rejects_nan_and_bad_seed():
         ({"seed": 1.5}, "seed"),
         ({"seed": -1}, "seed"),
     ]:
-        with pytest.raises(fnftsm.ParameterError, match=pattern):
-            fnftsm.RandomPerturbation(**kwargs)
+        with pytest.raises(fnftsm.errors.ParameterError, match=pattern):
+            fnftsm.dynamics.RandomPerturbation(**kwargs)
 
 
 def test_payload_checked_at_construction():
     """A payload with a negative, zero or NaN mass, or a NaN offset, is refused when it is built."""
     for mass in (-1.0, 0.0, float("nan")):
-        with pytest.raises(fnftsm.ParameterError, match=re.escape("Payload.mass")):
+        with pytest.raises(fnftsm.errors.ParameterError, match=re.escape("Payload.mass")):
             fnftsm.Payload("tool", mass)
     with pytest.raises(FnftsmError, match=r"Payload\.offset"):
         fnftsm.Payload("tool", 1.0, (0.0, float("nan"), 0.0))

@@ -180,14 +180,11 @@ def main(argv: list[str] | None = None) -> int:
 def entry() -> int:
     """The process entry point (``python -m fnftsm`` and the ``fnftsm`` script): :func:`main`, then a quick exit.
 
-    When the command has returned, everything it wrote is closed, fsynced and renamed
-    (:mod:`fnftsm._io`), its worker processes are stopped, and Python runs the exit handlers
-    (logging, weak-reference finalizers, multiprocessing, numba's and llvmlite's shutdown flags).
-    What is left of interpreter shutdown is freeing the objects of the loaded modules: with numba's
-    compiler loaded, ~0.4 s of CPU on a 0.01 s run (``python benchmarks/bench_startup.py``). An exit
-    handler registered here, before the command registers any, runs after all the others: it flushes
-    stdout and stderr and ends the process with the command's exit status. Call :func:`main` (never
-    this) to run a command inside a Python process.
+    An exit handler registered here, before the command registers any, runs after all the others
+    (the command's files are closed and renamed, its workers stopped): it flushes stdout and stderr
+    and ends the process with the command's exit status, skipping the freeing of the loaded modules'
+    objects (docs/simulation.md, "Start-up of a process"). Call :func:`main` (never this) to run a command inside
+    a Python process.
     """
     import atexit
     import os

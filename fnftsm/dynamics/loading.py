@@ -250,7 +250,7 @@ def load_robot(
     if not isinstance(spec, (str, os.PathLike)):
         raise ParameterError(
             f"robot spec = {spec!r} must be a robot name or a URDF path (str or os.PathLike); names are listed by "
-            "fnftsm.available_robots() and `python -m fnftsm robots`"
+            "fnftsm.dynamics.available_robots() and `python -m fnftsm robots`"
         )
     text = os.fspath(spec)
     if not text.strip():

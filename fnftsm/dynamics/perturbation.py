@@ -166,7 +166,7 @@ def perturb(
 
     if random is not None:
         if not isinstance(random, RandomPerturbation):
-            raise ParameterError(f"random={random!r} must be a fnftsm.RandomPerturbation")
+            raise ParameterError(f"random={random!r} must be a fnftsm.dynamics.RandomPerturbation")
         rng = np.random.default_rng(random.seed)
         drawn = []
         for jid in range(1, model.njoints):

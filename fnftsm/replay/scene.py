@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from fnftsm.dynamics import RobotModel, rebuild_robot
 from fnftsm.dynamics import visual as vz
 from fnftsm.errors import FnftsmError, ParameterError
+from fnftsm.figures.base import DEFAULT_COLORS
 from fnftsm.replay.errors import ReplayGeometryWarning, ReplayWarning
 from fnftsm.replay.resample import frame_times, resample_configurations
 from fnftsm.result import Result
@@ -38,20 +39,6 @@ from fnftsm.result import Result
 __all__ = ["DEFAULT_COLORS", "REFERENCE_STYLES", "ReplayScene", "parse_color"]
 
 FloatArray = NDArray[np.float64]
-
-#: Colours given to results in order (matplotlib's tab10), as "#rrggbb".
-DEFAULT_COLORS: tuple[str, ...] = (
-    "#1f77b4",
-    "#ff7f0e",
-    "#2ca02c",
-    "#d62728",
-    "#9467bd",
-    "#8c564b",
-    "#e377c2",
-    "#7f7f7f",
-    "#bcbd22",
-    "#17becf",
-)
 
 #: Ways of drawing the reference.
 REFERENCE_STYLES: tuple[str, ...] = ("ghost", "markers")

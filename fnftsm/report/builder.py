@@ -20,7 +20,7 @@ from typing import Any
 
 from fnftsm._io import atomic_group, check_writable, read_input
 from fnftsm.errors import FnftsmError, InputFileError, ParameterError, ReportSizeWarning
-from fnftsm.report import figures as F
+from fnftsm.figures.base import require_matplotlib
 from fnftsm.report.context import (
     _PLACEHOLDER,
     _Context,
@@ -210,7 +210,7 @@ def write_report(
     if not inputs:
         raise ParameterError("no input given; pass at least one output directory of an fnftsm command")
     sources = load_sources(inputs, exclude=[target])  # bad input fails before anything is created
-    F.require_matplotlib()  # and so do a missing matplotlib and an unwritable output, before the work
+    require_matplotlib()  # and so do a missing matplotlib and an unwritable output, before the work
     check_writable(target.parent)
 
     ctx = _Context(fps=float(fps), replay_mode=replays)

@@ -8,8 +8,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from fnftsm.figures import runs as charts
+from fnftsm.figures.analysis import as_float
+from fnftsm.figures.base import DEFAULT_COLORS, Series
 from fnftsm.report import figures as F
-from fnftsm.report.analysis import as_float
 from fnftsm.report.page import Cell, callout, esc, figure, fmt
 from fnftsm.result import Result
 
@@ -81,8 +83,6 @@ class _Context:
     figures: int = 0
 
     def color(self, label: str) -> str:
-        from fnftsm.replay.scene import DEFAULT_COLORS
-
         if label not in self.colors:
             self.colors[label] = DEFAULT_COLORS[len(self.colors) % len(DEFAULT_COLORS)]
         return self.colors[label]
@@ -161,31 +161,34 @@ def _run_settings(result: Result) -> list[tuple[str, Any]]:
     return items
 
 
-def _series(ctx: _Context, results: dict[str, Result]) -> list[F.Series]:
-    return [F.Series(label, ctx.color(label), r) for label, r in results.items()]
+def _series(ctx: _Context, results: dict[str, Result]) -> list[Series]:
+    return [Series(label, ctx.color(label), r) for label, r in results.items()]
 
 
-def _run_figures(ctx: _Context, series: list[F.Series], tol: float = 0.01) -> str:
+def _run_figures(ctx: _Context, series: list[Series], tol: float = 0.01) -> str:
     return _figures(
         [
-            F.tracking(ctx.key("tracking"), series),
-            F.error(ctx.key("error"), series, tol),
-            F.torque(ctx.key("torque"), series),
-            F.sliding(ctx.key("sliding"), series),
-            F.observer(ctx.key("observer"), series),
-            F.phase(ctx.key("phase"), series),
+            F.plot(ctx.key("tracking"), charts.tracking(series)),
+            F.plot(ctx.key("error"), charts.error(series, tol)),
+            F.plot(ctx.key("torque"), charts.torque(series)),
+            F.plot(ctx.key("sliding"), charts.sliding(series)),
+            F.plot(ctx.key("observer"), charts.observer(series)),
+            F.plot(ctx.key("phase"), charts.phase(series)),
             *_task_figures(ctx, series),
         ]
     )
 
 
-def _task_figures(ctx: _Context, series: list[F.Series]) -> list[Any]:
+def _task_figures(ctx: _Context, series: list[Series]) -> list[Any]:
     """Tool error over time and the path from above, for runs that followed a tool path."""
     if not any((s.result.metadata.get("reference") or {}).get("type") == "TaskReference" for s in series):
         return []
-    from fnftsm.report import task_figures as T
+    from fnftsm.figures import task
 
-    return [T.task_error(ctx.key("task_error"), series), T.task_top_view(ctx.key("task_path"), series)]
+    return [
+        F.plot(ctx.key("task_error"), task.task_error(series)),
+        F.plot(ctx.key("task_path"), task.task_top_view(series)),
+    ]
 
 
 def _note_run(ctx: _Context, where: str, result: Result) -> None:

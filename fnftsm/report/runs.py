@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from fnftsm.report import figures as F
+from fnftsm.figures.base import Series, joint_names
 from fnftsm.report.context import (
     _Context,
     _note_run,
@@ -62,7 +62,7 @@ def _run_section(ctx: _Context, src: RunSource) -> Section:
     label = _run_label(r, src.path.name)
     color = ctx.color(label)
     title = f"Run: {r.metadata.get('robot', '?')}, {label}"
-    names = F.joint_names(r)
+    names = joint_names(r)
     body = (
         f'<p>{badge(r.metadata.get("status", "complete"))} <span class="swatch" style="background:{esc(color)}"></span>'
     )
@@ -84,7 +84,7 @@ def _run_section(ctx: _Context, src: RunSource) -> Section:
             body += _metrics_table(computed, names, f"{src.path} (computed from the run)")
     anchor = ctx.anchor(title)
     children = [
-        Section(ctx.anchor(title + " figures"), "Figures", _run_figures(ctx, [F.Series(label, color, r)]), 3),
+        Section(ctx.anchor(title + " figures"), "Figures", _run_figures(ctx, [Series(label, color, r)]), 3),
     ]
     rp = ctx.replay(_Replay(f"Replay of {label}", [r], [label], [color]))
     if rp:

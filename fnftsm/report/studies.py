@@ -9,8 +9,9 @@ from typing import Any
 import numpy as np
 
 from fnftsm.errors import FnftsmError
-from fnftsm.report import study_figures as SF
-from fnftsm.report.analysis import as_float, param_importances, parse_trials
+from fnftsm.figures import studies as SF
+from fnftsm.figures.analysis import as_float, param_importances, parse_trials
+from fnftsm.report import figures as F
 from fnftsm.report.context import (
     _SCORE_FIELDS,
     _Context,
@@ -159,13 +160,15 @@ def _study_section(ctx: _Context, src: StudySource) -> Section:
         if rmse in vals and "chattering_Nm_per_s" in vals:
             points[lab] = (ctx.color(lab), _worst(vals["chattering_Nm_per_s"]), _worst(vals[rmse]))
     plots = [
-        SF.study_distributions(ctx.key("distributions"), values, t0),
-        SF.tradeoff(
+        F.plot(ctx.key("distributions"), SF.study_distributions(values, t0)),
+        F.plot(
             ctx.key("tradeoff"),
-            points,
-            "Tracking against chattering",
-            f"Each point is one complete run (worst joint of each metric; RMSE after {t0} s). The line is the "
-            "Pareto front over all runs: no run below and left of it.",
+            SF.tradeoff(
+                points,
+                "Tracking against chattering",
+                f"Each point is one complete run (worst joint of each metric; RMSE after {t0} s). The line is the "
+                "Pareto front over all runs: no run below and left of it.",
+            ),
         ),
     ]
     children.insert(0, Section(ctx.anchor(title + " figures"), "Figures", _figures(plots), 3))
@@ -308,9 +311,12 @@ def _tune_section(ctx: _Context, src: TuneSource) -> Section:
             )
         imp = param_importances(trials)
         plots = [
-            SF.history(ctx.key("history"), trials, minimize),
-            SF.importances(ctx.key("importances"), imp, trials.objectives[0] if trials.objectives else "objective"),
-            SF.trial_front(ctx.key("trial-front"), trials),
+            F.plot(ctx.key("history"), SF.history(trials, minimize)),
+            F.plot(
+                ctx.key("importances"),
+                SF.importances(imp, trials.objectives[0] if trials.objectives else "objective"),
+            ),
+            F.plot(ctx.key("trial-front"), SF.trial_front(trials)),
         ]
         children.append(Section(ctx.anchor(title + " trials"), "Trials", tb + _figures(plots), 3))
     for r in src.replays:
@@ -394,8 +400,10 @@ def _compare_section(ctx: _Context, src: CompareSource) -> Section:
         )
         intro = f"<ul>{verdicts}</ul>" if verdicts else ""
         children.append(Section(ctx.anchor(f"{title} {robot}"), robot, intro + table(header, rows), 3))
-    plots = [SF.compare_tradeoff(ctx.key("compare"), rows_all, ctx.colors, data.get("budgets") or {},
-                                 str(settings.get("budget", "chattering=auto")).partition("=")[0])]  # fmt: skip
+    from fnftsm.tuning.comparison import fronts_chart
+
+    metric = str(settings.get("budget", "chattering=auto")).partition("=")[0]
+    plots = [F.plot(ctx.key("compare"), fronts_chart(rows_all, ctx.colors, data.get("budgets") or {}, metric))]
     children.append(Section(ctx.anchor(title + " figures"), "Figures", _figures(plots), 3))
     for file in src.replays:
         rp = ctx.replay(_Replay(f"Replay {file.name}", file=file))

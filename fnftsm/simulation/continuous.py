@@ -17,10 +17,10 @@ from numpy.typing import NDArray
 
 from fnftsm._interrupts import STOP
 from fnftsm._progress import Progress
-from fnftsm.errors import SimulationInterrupted
+from fnftsm.errors import ParameterError, SimulationInterrupted
 from fnftsm.result import Result
 from fnftsm.simulation.diagnosis import diverged_error, first_divergence
-from fnftsm.simulation.run import Run
+from fnftsm.simulation.run import Run, split_signals
 
 __all__ = ["batched_rhs", "log_batched", "log_single", "simulate_continuous", "single_rhs"]
 
@@ -53,6 +53,13 @@ def simulate_continuous(run: Run, log_dt: float, method: str, rtol: float, atol:
     # The integrator works on joint coordinates theta (nv), unwrapped for continuous joints.
     theta0 = plant.coordinates(q_init)
     xc0 = ctrl.cont_init(t0, q_init, v_init, ref_at(t0))
+    ctrl.cont_step(t0, xc0, q_init, v_init, ref_at(t0))
+    missing = [name for name in ctrl.signal_names if name not in ctrl.signals]
+    if missing:
+        raise ParameterError(
+            f"{ctrl.name} declares the signals {', '.join(missing)} in signal_names, but its continuous-time law "
+            "(cont_step) does not set them in .signals; set them there or simulate with mode='sampled'"
+        )
     y0 = np.concatenate([theta0, v_init, xc0])
     t_end = t0 + duration
     bar = Progress(100, progress, f"simulate {ctrl.name} (continuous)", "%")
@@ -140,7 +147,8 @@ def simulate_continuous(run: Run, log_dt: float, method: str, rtol: float, atol:
     with np.errstate(over="ignore", invalid="ignore"):  # samples past a divergence may overflow
         log = (log_batched if batched else log_single)(run, T, Y, ref_at)
     m = T.size
-    Q, TAU, TAUC, QR, VR, AR, E, TD, TH, S, extra = (log[k_] for k_ in _LOG_KEYS)
+    Q, TAU, QR, VR, AR, E, TD = (log[k_] for k_ in _LOG_KEYS)
+    TAUC, TH, S, extra = split_signals(log["signals"], TAU)
     V = Y[:, nv : 2 * nv].copy() if m else np.zeros((0, nv))
     if failure is None:
         k_bad = first_divergence(Q, V, TAU, max_speed, plant)
@@ -176,8 +184,8 @@ def simulate_continuous(run: Run, log_dt: float, method: str, rtol: float, atol:
     return result
 
 
-_LOG_KEYS = ("q", "tau", "tau_cmd", "q_ref", "v_ref", "a_ref", "e", "tau_dist", "tau_hat", "s", "extra")
-_EXTRA_SIGNALS = ("dalpha_e", "bracket", "u")
+#: The arrays a log holds besides the controller's declared signals (``"signals"``: name -> (N, nv)).
+_LOG_KEYS = ("q", "tau", "q_ref", "v_ref", "a_ref", "e", "tau_dist")
 
 
 def single_rhs(run: Run, ref_at: Callable[[float], Any], bar: Progress) -> tuple[Any, list[int]]:
@@ -262,24 +270,19 @@ def log_single(run: Run, T: FloatArray, Y: FloatArray, ref_at: Callable[[float],
     plant, ctrl, dist = run.plant, run.ctrl, run.dist
     nv, nq, euclid, cfg = plant.nv, plant.nq, plant.is_euclidean, plant.configuration
     m = T.size
-    out: dict[str, Any] = {key: np.zeros((m, nq if key in ("q", "q_ref") else nv)) for key in _LOG_KEYS[:-1]}
-    extra: dict[str, FloatArray] = {}
+    out: dict[str, Any] = {key: np.zeros((m, nq if key in ("q", "q_ref") else nv)) for key in _LOG_KEYS}
+    logged = {key: np.zeros((m, nv)) for key in ctrl.signal_names}
     for k in range(m):
         theta, v, xc = Y[k, :nv], Y[k, nv : 2 * nv], Y[k, 2 * nv :]
         q = theta.copy() if euclid else cfg(theta)
         ref = ref_at(T[k])
         tau, _ = ctrl.cont_step(T[k], xc, q, v, ref)
-        sig = ctrl.signals
-        out["tau_cmd"][k] = sig.get("tau_cmd", tau)
         out["q"][k], out["tau"][k], out["q_ref"][k], out["v_ref"][k], out["a_ref"][k] = q, tau, ref[0], ref[1], ref[2]
         out["e"][k] = plant.difference_unchecked(q, ref[0])
         out["tau_dist"][k] = dist(T[k], q, v)
-        out["tau_hat"][k] = sig.get("tau_hat", 0.0)
-        out["s"][k] = sig.get("s", 0.0)
-        for key in _EXTRA_SIGNALS:
-            if key in sig:
-                extra.setdefault(key, np.zeros((m, nv)))[k] = sig[key]
-    out["extra"] = extra
+        for key, column in logged.items():
+            column[k] = ctrl.signals[key]
+    out["signals"] = logged
     return out
 
 
@@ -297,7 +300,6 @@ def log_batched(run: Run, T: FloatArray, Y: FloatArray, ref_at: Callable[[float]
         QR = np.array([cfg(row) for row in QR])
     tau, _ = ctrl.cont_step_many(T, np.ascontiguousarray(X), Q, V, (QR, VR, AR))
     sig = ctrl.signals
-    zero = np.zeros((m, nv))
     if euclid:
         E = QR - Q
     else:
@@ -309,13 +311,10 @@ def log_batched(run: Run, T: FloatArray, Y: FloatArray, ref_at: Callable[[float]
     return {
         "q": Q,
         "tau": tau,
-        "tau_cmd": np.asarray(sig.get("tau_cmd", tau)),
         "q_ref": QR,
         "v_ref": VR,
         "a_ref": AR,
         "e": E,
         "tau_dist": TD,
-        "tau_hat": np.broadcast_to(sig.get("tau_hat", zero), (m, nv)).copy(),
-        "s": np.broadcast_to(sig.get("s", zero), (m, nv)).copy(),
-        "extra": {key: np.asarray(sig[key]) for key in _EXTRA_SIGNALS if key in sig},
+        "signals": {key: np.broadcast_to(sig[key], (m, nv)).copy() for key in ctrl.signal_names},
     }

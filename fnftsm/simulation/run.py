@@ -17,9 +17,12 @@ from fnftsm.errors import ParameterError
 from fnftsm.reference import Reference
 from fnftsm.result import package_versions
 
-__all__ = ["Run", "as_disturbance", "run_metadata", "torque_limit_of"]
+__all__ = ["FIELD_SIGNALS", "Run", "as_disturbance", "run_metadata", "split_signals", "torque_limit_of"]
 
 FloatArray = NDArray[np.float64]
+
+#: Result fields filled from controller signals of the same name (every other signal goes to Result.signals).
+FIELD_SIGNALS = ("tau_cmd", "tau_hat", "s")
 
 
 @dataclass(frozen=True)
@@ -109,3 +112,27 @@ def run_metadata(
         "versions": _versions(),
         "status": "complete",
     }
+
+
+def split_signals(
+    logged: dict[str, FloatArray], tau: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, dict[str, FloatArray]]:
+    """A run's logged controller signals (name -> (N, nv), the names it declares) as the Result stores them.
+
+    Both modes route them here: the :data:`FIELD_SIGNALS` go to the fields of the same name, every other
+    declared signal to ``Result.signals``. A field the controller does not declare is ``tau`` for
+    ``tau_cmd`` (nothing saturated the request) and zeros for ``tau_hat`` and ``s``.
+
+    Returns:
+        ``(tau_cmd, tau_hat, s, signals)``.
+    """
+    rest = dict(logged)
+    tau_cmd = rest.pop("tau_cmd", tau)
+    tau_hat = rest.pop("tau_hat", None)
+    s = rest.pop("s", None)
+    return (
+        tau_cmd,
+        np.zeros_like(tau) if tau_hat is None else tau_hat,
+        np.zeros_like(tau) if s is None else s,
+        rest,
+    )

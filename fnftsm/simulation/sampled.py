@@ -20,17 +20,14 @@ from fnftsm.disturbance import MeasurementNoise
 from fnftsm.errors import ParameterError, SimulationInterrupted
 from fnftsm.result import Result
 from fnftsm.simulation.diagnosis import MAX_COORDINATE, diverged, diverged_error
-from fnftsm.simulation.run import Run
+from fnftsm.simulation.run import Run, split_signals
 
 if TYPE_CHECKING:  # the integrator compiles with numba: imported when a sampled run starts, not by `import fnftsm`
     from fnftsm.dynamics.integrator import PlantIntegrator
 
-__all__ = ["FIELD_SIGNALS", "plant_integrator", "sampled_result", "simulate_sampled"]
+__all__ = ["plant_integrator", "sampled_result", "simulate_sampled"]
 
 FloatArray = NDArray[np.float64]
-
-#: Result fields filled from controller signals of the same name (every other signal goes to Result.signals).
-FIELD_SIGNALS = ("tau_cmd", "tau_hat", "s")
 
 
 def plant_integrator(run: Run, h: float, substeps: int, scheme: str) -> PlantIntegrator:
@@ -184,20 +181,20 @@ def sampled_result(
         TD = plant_step.grid[0][: (kd - 1) * substeps + 1 : substeps].copy() if kd else np.zeros((0, nv))
     else:
         TD = np.array([dist(T[i], Q[i], V[i]) for i in range(kd)]).reshape(kd, nv)
-    zeros = np.zeros((kd, nv))
+    tau_cmd, tau_hat, s, signals = split_signals(sig, TAU)
     return Result(
         t=T[:kd],
         q=Q,
         v=V,
         tau=TAU,
-        tau_cmd=sig.pop("tau_cmd", TAU),  # nothing saturates the request: tau_cmd is tau
+        tau_cmd=tau_cmd,
         q_ref=QR[:kd],
         v_ref=VR[:kd],
         a_ref=AR[:kd],
         e=E,
         tau_dist=TD,
-        tau_hat=sig.pop("tau_hat", zeros),
-        s=sig.pop("s", zeros),
-        signals=sig,
+        tau_hat=tau_hat,
+        s=s,
+        signals=signals,
         metadata=run.meta,
     )

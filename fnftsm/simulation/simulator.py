@@ -84,10 +84,8 @@ def simulate(
         noise: Gaussian measurement noise on q and v (sampled mode only).
         delay: measurement delay in whole control periods (sampled mode only).
         log_dt: logging period [s] (continuous mode; default 1e-3 s).
-        method: ``solve_ivp`` method (continuous mode). Default BDF: the Oustaloup filters (poles
-            up to ~1e3 rad/s) and method 1's velocity gain (a w_h^0.9 ~ 3e4 1/s) make the paper
-            case stiff; on it BDF needs ~2e4 right-hand sides per 10 s where RK45 needs ~6e5 and
-            LSODA ~1.3e5, for the same Table 1 numbers (0.3 % apart at rtol 1e-6).
+        method: ``solve_ivp`` method (continuous mode); BDF by default, as the paper case is stiff
+            (docs/simulation.md).
         rtol: relative tolerance (continuous mode).
         atol: absolute tolerance (continuous mode).
         max_speed: divergence bound on |v| [rad/s].
@@ -161,10 +159,6 @@ def simulate(
                     f"dt = {h!r} differs from the controller's period {controller.dt!r}; the controller's operators "
                     "are built for its own period: rebuild it with this dt"
                 )
-            if int(substeps) != substeps or substeps < 1:
-                raise ParameterError(f"substeps = {substeps!r} must be a positive integer")
-            if int(delay) != delay or delay < 0:
-                raise ParameterError(f"delay = {delay!r} must be a non-negative integer number of control periods")
             plant_step = plant_integrator(run, h, int(substeps), integrator)
             meta.update(
                 dt_s=h,

@@ -36,12 +36,14 @@ import numpy as np
 from fnftsm._interrupts import STOP
 from fnftsm._io import atomic_write, atomic_write_json, check_writable
 from fnftsm.errors import ParameterError
+from fnftsm.figures.base import Chart, figure, hide_unused, legend
 from fnftsm.scenarios import Scenario, get_scenario, scenario_seeds
 from fnftsm.studies.case import Case, jsonable
 from fnftsm.tuning.budgets import BUDGET_METRICS, Budget, BudgetSpec, parse_budget
 from fnftsm.tuning.evaluator import Batch, Evaluator
 from fnftsm.tuning.fronts import hypervolume, pareto_front, reference_point
 from fnftsm.tuning.objectives import OBJECTIVES, aggregate, case_values
+from fnftsm.tuning.outputs import save_png
 from fnftsm.tuning.statistics import cell_summary, cell_verdicts
 from fnftsm.tuning.study import SCORE_FIELDS, Tuner, case_summary, heldout_score, storage_url
 
@@ -634,29 +636,48 @@ def draw_fronts(ax: Any, rows: Sequence[Mapping[str, Any]], budgets: Sequence[fl
     ax.set_ylabel("tracking, held-out median")
 
 
+def fronts_chart(
+    rows: Sequence[Mapping[str, Any]], colors: Mapping[str, str], budgets: Mapping[str, Any], metric: str
+) -> Chart | None:
+    """Per robot, one panel of :func:`draw_fronts` (the report's figure and ``<robot>_fronts.png``), or None."""
+    robots = list(dict.fromkeys(str(r["robot"]) for r in rows))
+    if not robots or metric not in BUDGET_METRICS:
+        return None
+    ncols = min(2, len(robots))
+    nrows = math.ceil(len(robots) / ncols)
+    with figure(nrows, ncols, 0.8 + 3.4 * nrows) as (fig, axes):
+        for k, robot in enumerate(robots):
+            ax = axes.flat[k]
+            mine = [r for r in rows if str(r["robot"]) == robot and "feasible" in r]
+            draw_fronts(ax, mine, [float(b) for b in budgets.get(robot, [])], metric, colors)
+            ax.set_title(robot)
+        hide_unused(axes, len(robots))
+        legend(fig, axes)
+        return Chart(
+            fig,
+            f"Held-out fronts: tracking against {metric}",
+            "Held-out medians per robot: hollow markers are the factory's default gains, filled ones the gains "
+            "tuned at each budget (dashed lines), the step line each method's front (its non-dominated points).",
+        )
+
+
 def write_fronts_figure(
     path: Path, robot: str, rows: Sequence[Mapping[str, Any]], budgets: Sequence[float], metric: str
 ) -> bool:
-    """``<robot>_fronts.png``: :func:`draw_fronts` (False when matplotlib is not installed)."""
+    """``<robot>_fronts.png``: :func:`fronts_chart` of one robot (False when matplotlib is not installed)."""
+    from fnftsm.errors import MissingDependencyError
+    from fnftsm.figures.base import DEFAULT_COLORS, require_matplotlib
+
     try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+        require_matplotlib()
+    except MissingDependencyError:
         return False
-    from fnftsm._io import atomic_path
-
-    fig, ax = plt.subplots(figsize=(6.4, 4.6))
-    draw_fronts(ax, rows, budgets, metric)
-    ax.set_title(f"{robot}: held-out fronts (o default gains, filled: tuned at each budget; dashed: budgets)",
-                 fontsize=8)  # fmt: skip
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return True
+    methods = dict.fromkeys(str(r["method"]) for r in rows)
+    colors = {m: DEFAULT_COLORS[i % len(DEFAULT_COLORS)] for i, m in enumerate(methods)}
+    chart = fronts_chart([{**r, "robot": robot} for r in rows], colors, {robot: list(budgets)}, metric)
+    if chart is not None:
+        save_png(chart.figure, path)
+    return chart is not None
 
 
 def _replay(path: Path, robot: str, rows: Sequence[Mapping[str, Any]], seed: int,

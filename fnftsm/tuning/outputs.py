@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import csv
 import io
-import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -23,7 +22,7 @@ from typing import Any
 from fnftsm._io import atomic_path, atomic_write
 from fnftsm.tuning.objectives import ObjectiveSpec
 
-__all__ = ["trial_state", "write_figures", "write_trials_csv"]
+__all__ = ["save_png", "trial_state", "write_figures", "write_trials_csv"]
 
 
 def trial_state(trial: Any) -> str:
@@ -61,98 +60,35 @@ def write_trials_csv(path: Path, trials: Sequence[Any], spec: ObjectiveSpec, par
     return atomic_write(path, buf.getvalue())
 
 
-def _save(fig: Any, path: Path) -> Path:
+def save_png(fig: Any, path: Path, dpi: int = 110) -> Path:
+    """Write a figure of the figure layer as PNG, atomically."""
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+        fig.savefig(tmp, dpi=dpi, format="png")
     return path
 
 
-def write_figures(out: Path, study: Any, spec: ObjectiveSpec) -> list[str]:
-    """``history.png`` (values and best so far), ``importances.png`` and, with several objectives, ``pareto.png``.
+def write_figures(out: Path, spec: ObjectiveSpec, param_names: Sequence[str]) -> list[str]:
+    """``history.png``, ``importances.png`` and, with several objectives, ``pareto.png`` of ``out/trials.csv``.
+
+    The figures are the report's (:mod:`fnftsm.figures.studies`), drawn from the trials file just written.
 
     Returns:
         The file names written (none without matplotlib; importances need two complete trials).
     """
+    from fnftsm.errors import MissingDependencyError
+    from fnftsm.figures import studies as charts
+    from fnftsm.figures.analysis import param_importances, parse_trials
+    from fnftsm.figures.base import require_matplotlib
+
     try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+        require_matplotlib()
+    except MissingDependencyError:
         return []
-    complete = [t for t in study.get_trials(deepcopy=False) if t.state.name == "COMPLETE"]
-    written = []
-    names = spec.value_names
-    fig, axes = plt.subplots(len(names), 1, figsize=(7, 2.8 * len(names)), squeeze=False)
-    for i, (ax, name) in enumerate(zip(axes[:, 0], names, strict=True)):
-        ok = [all(c <= 0 for c in getattr(t, "constraints", {}).values()) for t in complete]
-        xs = [t.number for t in complete]
-        ys = [t.values[i] for t in complete]
-        ax.plot(
-            [x for x, k in zip(xs, ok, strict=True) if k],
-            [y for y, k in zip(ys, ok, strict=True) if k],
-            "o",
-            ms=4,
-            alpha=0.7,
-            label="trial",
-        )
-        if not all(ok):
-            ax.plot(
-                [x for x, k in zip(xs, ok, strict=True) if not k],
-                [y for y, k in zip(ys, ok, strict=True) if not k],
-                "x",
-                color="0.5",
-                ms=5,
-                label="breaks a constraint",
-            )
-        best, run = [], math.inf
-        for y, k in zip(ys, ok, strict=True):
-            run = min(run, y) if k else run
-            best.append(run)
-        if xs:
-            ax.step(xs, best, where="post", color="C3", label="best so far (within the constraints)")
-        if ys and min(ys) > 0:
-            ax.set_yscale("log")
-        ax.set_xlabel("trial")
-        ax.set_ylabel(name)
-        ax.legend(loc="upper right", fontsize=8)
-    axes[0, 0].set_title(f"optimisation history: {study.study_name}")
-    fig.tight_layout()
-    written.append(_save(fig, out / "history.png").name)
-    plt.close(fig)
-    if len(complete) >= 2:
-        import warnings
-
-        import optuna
-
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # optuna's notes on the evaluator's conventions
-                imp = optuna.importance.get_param_importances(study, target=(lambda t: t.values[0]))
-        except (RuntimeError, ValueError, ZeroDivisionError):  # e.g. no variation among the trials
-            imp = {}
-        if imp:
-            fig, ax = plt.subplots(figsize=(6, 0.4 * len(imp) + 1.2))
-            ax.barh(list(imp)[::-1], list(imp.values())[::-1])
-            ax.set_xlabel(f"importance for {names[0]} (optuna.importance)")
-            fig.tight_layout()
-            written.append(_save(fig, out / "importances.png").name)
-            plt.close(fig)
-    if spec.multi and complete:
-        front = {t.number for t in study.best_trials}
-        fig, ax = plt.subplots(figsize=(6, 4.5))
-        xs = [t.values[0] for t in complete]
-        ys = [t.values[1] for t in complete]
-        ax.scatter(xs, ys, s=14, c="0.6", label="trials")
-        pf = sorted((t.values[0], t.values[1]) for t in complete if t.number in front)
-        ax.plot([p[0] for p in pf], [p[1] for p in pf], "o-", color="C3", label="Pareto front")
-        ax.set_xlabel(names[0])
-        ax.set_ylabel(names[1])
-        if min(xs) > 0 and min(ys) > 0:
-            ax.set_xscale("log")
-            ax.set_yscale("log")
-        ax.legend()
-        fig.tight_layout()
-        written.append(_save(fig, out / "pareto.png").name)
-        plt.close(fig)
-    return written
+    rows = list(csv.DictReader(io.StringIO((out / "trials.csv").read_text(encoding="utf-8"))))
+    trials = parse_trials(rows, spec.value_names, param_names)
+    drawn = {
+        "history.png": charts.history(trials),
+        "importances.png": charts.importances(param_importances(trials), spec.value_names[0]),
+        "pareto.png": charts.trial_front(trials),
+    }
+    return [save_png(chart.figure, out / name).name for name, chart in drawn.items() if chart is not None]

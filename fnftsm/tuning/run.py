@@ -105,7 +105,7 @@ def _tune(
     param_names = tuner.space.names if tuner.space is not None else []
     write_trials_csv(out / "trials.csv", all_trials, tuner.objective_spec, param_names)
     if figures:
-        result["tuning"]["figures"] = write_figures(out, study, tuner.objective_spec)
+        result["tuning"]["figures"] = write_figures(out, tuner.objective_spec, param_names)
     atomic_write_json(out / "best.json", result)
     return result, {"default": default_records, "tuned": tuned_records}
 

@@ -1,16 +1,18 @@
-"""The report's figures of studies, tuning trials and comparisons (drawn as in :mod:`fnftsm.report.figures`)."""
+"""Figures of studies and tuning trials (drawn as :mod:`fnftsm.figures.runs`, returning a Chart).
+
+The comparison's fronts are drawn with these helpers by :func:`fnftsm.tuning.comparison.fronts_chart`.
+"""
 
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 
-from fnftsm.report.analysis import Trials, pareto_mask, running_best
-from fnftsm.report.figures import FloatArray, Plot, _figure, _hide_unused, _legend, _log, _plot
+from fnftsm.figures.analysis import Trials, pareto_mask, running_best
+from fnftsm.figures.base import Chart, FloatArray, figure, hide_unused, legend, log_axis
 
-__all__ = ["compare_tradeoff", "history", "importances", "study_distributions", "tradeoff", "trial_front"]
+__all__ = ["history", "importances", "study_distributions", "tradeoff", "trial_front"]
 
 # ----------------------------------------------------------------------------- studies
 
@@ -23,11 +25,10 @@ STUDY_METRICS: tuple[tuple[str, str, bool], ...] = (
 )
 
 
-def study_distributions(key: str, values: dict[str, tuple[str, dict[str, FloatArray]]], t0: str) -> Plot | None:
+def study_distributions(values: dict[str, tuple[str, dict[str, FloatArray]]], t0: str) -> Chart | None:
     """Box plots with the individual runs, per metric and joint, one box per study.
 
     Args:
-        key: figure key.
         values: per study label, ``(colour, {metric key: values (n_runs, nv)})``.
         t0: the metric window's start, as in the metric names [s].
     """
@@ -40,7 +41,7 @@ def study_distributions(key: str, values: dict[str, tuple[str, dict[str, FloatAr
         return None
     rng = np.random.default_rng(0)  # jitter of the points only
     nrows, ncols = math.ceil(len(metrics) / 2), min(2, len(metrics))
-    with _figure(key, nrows, ncols, 1.0 + 2.6 * nrows) as (fig, axes):
+    with figure(nrows, ncols, 1.0 + 2.6 * nrows) as (fig, axes):
         for k, (metric, label, log) in enumerate(metrics):
             ax = axes.flat[k]
             nv = max(v[metric].shape[1] for _, v in values.values() if metric in v)
@@ -79,24 +80,22 @@ def study_distributions(key: str, values: dict[str, tuple[str, dict[str, FloatAr
             ax.set_xlim(-0.6, nv - 0.4)
             ax.grid(True, axis="x", alpha=0)
             if log:
-                _log(ax)
+                log_axis(ax)
             ax.set_ylabel(label)
-        _hide_unused(axes, len(metrics))
-        _legend(fig, axes)
-        return _plot(
-            key,
+        hide_unused(axes, len(metrics))
+        legend(fig, axes)
+        return Chart(
+            fig,
             "Distributions over the runs",
             "Each point is one run; boxes span the quartiles, whiskers 1.5 times the interquartile range, "
             "the thick line is the median. Diverged runs have no metrics and are listed in the table.",
-            fig,
         )
 
 
-def tradeoff(key: str, points: dict[str, tuple[str, FloatArray, FloatArray]], title: str, caption: str) -> Plot | None:
+def tradeoff(points: dict[str, tuple[str, FloatArray, FloatArray]], title: str, caption: str) -> Chart | None:
     """Tracking against chattering, one colour per group, with the Pareto front of all points.
 
     Args:
-        key: figure key.
         points: per label, ``(colour, chattering [N m/s], tracking RMSE [rad])``.
         title: figure title.
         caption: figure caption.
@@ -105,7 +104,7 @@ def tradeoff(key: str, points: dict[str, tuple[str, FloatArray, FloatArray]], ti
     ally = np.concatenate([p[2] for p in points.values()]) if points else np.empty(0)
     if not np.any(np.isfinite(allx) & np.isfinite(ally)):
         return None
-    with _figure(key, 1, 1, 4.2) as (fig, axes):
+    with figure(1, 1, 4.2) as (fig, axes):
         ax = axes.flat[0]
         for label, (color, x, y) in points.items():
             ax.plot(x, y, "o", color=color, ms=5, alpha=0.75, label=label)
@@ -121,24 +120,24 @@ def tradeoff(key: str, points: dict[str, tuple[str, FloatArray, FloatArray]], ti
         )
         positive = (allx > 0) & (ally > 0)
         if np.any(positive):
-            _log(ax, "x")
-            _log(ax, "y")
+            log_axis(ax, "x")
+            log_axis(ax, "y")
         ax.set_xlabel("chattering, worst joint [N m/s]")
         ax.set_ylabel("tracking RMSE, worst joint [rad]")
-        _legend(fig, axes)
-        return _plot(key, title, caption, fig)
+        legend(fig, axes)
+        return Chart(fig, title, caption)
 
 
 # ----------------------------------------------------------------------------- tuning
 
 
-def history(key: str, trials: Trials, minimize: bool = True) -> Plot | None:
+def history(trials: Trials, minimize: bool = True) -> Chart | None:
     """Objective value of each trial, the best so far, and the failed or infeasible trials."""
     if trials.values.shape[1] == 0 or trials.number.size == 0:
         return None
     nobj = trials.values.shape[1]
     ok = trials.complete
-    with _figure(key, 1, nobj, 3.8) as (fig, axes):
+    with figure(1, nobj, 3.8) as (fig, axes):
         for k in range(nobj):
             ax = axes.flat[k]
             v = trials.values[:, k]
@@ -158,44 +157,42 @@ def history(key: str, trials: Trials, minimize: bool = True) -> Plot | None:
                 )
             finite = v[ok][np.isfinite(v[ok])]
             if finite.size and np.all(finite > 0) and finite.max() / finite.min() > 20:
-                _log(ax)
+                log_axis(ax)
             ax.set_xlabel("trial number")
             ax.set_ylabel(f"objective: {trials.objectives[k]}")
-        _legend(fig, axes)
-        return _plot(
-            key,
+        legend(fig, axes)
+        return Chart(
+            fig,
             "Optimisation history",
             "Objective of each trial in the order they ran"
             + (", and the best so far." if nobj == 1 else "; one panel per objective.")
             + " Failed or infeasible trials (×) are drawn at the top of the range.",
-            fig,
         )
 
 
-def importances(key: str, items: list[tuple[str, float, str]], objective: str) -> Plot | None:
+def importances(items: list[tuple[str, float, str]], objective: str) -> Chart | None:
     """Horizontal bars of the parameter importances."""
     if not items:
         return None
     names = [f"{n} ({m})" for n, _, m in items][::-1]
     left = 0.3 + 0.075 * max(len(n) for n in names)  # [in], about a character's width at 9 pt
-    with _figure(key, 1, 1, 0.9 + 0.32 * len(items), left=left) as (fig, axes):
+    with figure(1, 1, 0.9 + 0.32 * len(items), left=left) as (fig, axes):
         ax = axes.flat[0]
         ax.barh(names, [v for _, v, _ in items][::-1], color="#1f77b4")
         ax.set_xlim(0, 1)
         ax.set_xlabel(f"importance for {objective} [-]")
         ax.grid(True, axis="y", alpha=0)
-        return _plot(
-            key,
+        return Chart(
+            fig,
             "Parameter importances",
             "How strongly each parameter goes with the objective over the complete trials: |rho| is the "
             "absolute Spearman rank correlation (numeric parameters), eta the correlation ratio of the "
             "objective's ranks between categories. A sensitivity over the sampled trials, not a variance "
             "decomposition.",
-            fig,
         )
 
 
-def trial_front(key: str, trials: Trials) -> Plot | None:
+def trial_front(trials: Trials) -> Chart | None:
     """The first two objectives of every complete trial with their Pareto front (multi-objective studies)."""
     if trials.values.shape[1] < 2:
         return None
@@ -204,42 +201,7 @@ def trial_front(key: str, trials: Trials) -> Plot | None:
     if x.size == 0:
         return None
     return tradeoff(
-        key,
         {"trial": ("#1f77b4", x, y)},
         "Pareto front of the trials",
         f"Each point is a complete trial: {trials.objectives[0]} against {trials.objectives[1]}.",
     )
-
-
-# ----------------------------------------------------------------------------- compare
-
-
-def compare_tradeoff(
-    key: str, rows: list[dict[str, Any]], colors: dict[str, str], budgets: dict[str, Any], metric: str
-) -> Plot | None:
-    """Per robot: every method's held-out front, the default gains hollow, the budgets dashed.
-
-    Drawn by :func:`fnftsm.tuning.comparison.draw_fronts`, which also draws ``compare``'s ``<robot>_fronts.png``.
-    """
-    from fnftsm.tuning.comparison import draw_fronts
-
-    robots = list(dict.fromkeys(str(r["robot"]) for r in rows))
-    if not robots or metric not in {"chattering", "effort", "peak_torque", "saturation"}:
-        return None
-    ncols = min(2, len(robots))
-    nrows = math.ceil(len(robots) / ncols)
-    with _figure(key, nrows, ncols, 0.8 + 3.4 * nrows) as (fig, axes):
-        for k, robot in enumerate(robots):
-            ax = axes.flat[k]
-            mine = [r for r in rows if str(r["robot"]) == robot and "feasible" in r]
-            draw_fronts(ax, mine, [float(b) for b in budgets.get(robot, [])], metric, colors)
-            ax.set_title(robot)
-        _hide_unused(axes, len(robots))
-        _legend(fig, axes)
-        return _plot(
-            key,
-            f"Held-out fronts: tracking against {metric}",
-            "Held-out medians per robot: hollow markers are the factory's default gains, filled ones the gains "
-            "tuned at each budget (dashed lines), the step line each method's front (its non-dominated points).",
-            fig,
-        )

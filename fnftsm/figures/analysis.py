@@ -1,6 +1,6 @@
-"""Numbers the report derives from its inputs: decimated curves, Pareto fronts, tuning trials, importances.
+"""The numbers figures draw: decimated curves, Pareto fronts, tuning trials, importances.
 
-Nothing here plots; :mod:`fnftsm.report.figures` draws what these functions return.
+Nothing here plots; :mod:`fnftsm.figures.runs` and :mod:`fnftsm.figures.studies` draw what it returns.
 """
 
 from __future__ import annotations
