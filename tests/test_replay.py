@@ -23,7 +23,8 @@ import numpy as np
 import pytest
 
 import fnftsm
-from fnftsm.cli.replay import add_replay_arguments, replay_option_help, run_replay
+from fnftsm.cli._common import replay_option_help
+from fnftsm.cli.replay import add_replay_arguments, run_replay
 from fnftsm.dynamics import visual
 from fnftsm.errors import FnftsmError, ParameterError
 from fnftsm.replay import (

@@ -7,11 +7,21 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
 
-__all__ = ["EXIT_SIGNAL", "add_progress_option", "interrupt_status", "one_line_warnings", "print_error", "strict_json"]
+__all__ = [
+    "EXIT_SIGNAL",
+    "add_progress_option",
+    "add_replay_option",
+    "interrupt_status",
+    "one_line_warnings",
+    "print_error",
+    "replay_option_help",
+    "strict_json",
+]
 
 #: Exit status after a signal: 128 + its number, as a shell reports it.
 EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143, "KeyboardInterrupt": 130}
@@ -25,6 +35,19 @@ def add_progress_option(parser: argparse.ArgumentParser, what: str = "progress")
         default=sys.stderr.isatty(),
         help=f"show {what} (default: when run in a terminal)",
     )
+
+
+def replay_option_help() -> str:
+    """Help text of the ``--replay PATH`` option of the commands that write a run (they call ``record_replay``)."""
+    return (
+        "also write a standalone HTML replay of the run(s) to PATH (Meshcat viewer, plays offline; "
+        "see fnftsm.replay.record_replay)"
+    )
+
+
+def add_replay_option(parser: argparse.ArgumentParser) -> None:
+    """``--replay PATH``: a Meshcat HTML replay of what the command ran."""
+    parser.add_argument("--replay", type=Path, default=None, metavar="PATH", help=replay_option_help())
 
 
 def interrupt_status(exc: BaseException) -> tuple[str, int]:

@@ -1,8 +1,8 @@
 """``python -m fnftsm replay RUN.npz [RUN2.npz ...] --out replay.html``: saved runs into a Meshcat replay.
 
 The entry point adds the options with :func:`add_replay_arguments` and runs :func:`run_replay`.
-Other commands that offer ``--replay PATH`` call :func:`fnftsm.replay.record_replay` on their
-results (see :func:`replay_option_help`).
+Other commands that offer ``--replay PATH`` (:func:`fnftsm.cli._common.add_replay_option`) call
+:func:`fnftsm.replay.record_replay` on their results.
 This module imports neither meshcat nor Pinocchio until a replay actually runs.
 """
 
@@ -16,20 +16,12 @@ import warnings
 from pathlib import Path
 from typing import Any, TextIO
 
-__all__ = ["add_replay_arguments", "replay_option_help", "run_replay"]
+__all__ = ["add_replay_arguments", "run_replay"]
 
 #: Exit codes of :func:`run_replay`.
 EXIT_OK = 0
 EXIT_ERROR = 1
 EXIT_USAGE = 2
-
-
-def replay_option_help() -> str:
-    """Help text for a ``--replay PATH`` option of other commands (which call ``record_replay``)."""
-    return (
-        "also write a standalone HTML replay of the run(s) to PATH (Meshcat viewer, plays offline; "
-        "see fnftsm.replay.record_replay)"
-    )
 
 
 def add_replay_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:

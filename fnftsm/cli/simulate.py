@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from fnftsm.cli._common import EXIT_SIGNAL, add_progress_option, strict_json
+from fnftsm.cli._common import EXIT_SIGNAL, add_progress_option, add_replay_option, strict_json
 from fnftsm.control.registry import controller_names
 
 __all__ = ["CONTROLLERS", "INTERRUPTED_NAMES", "add_simulate_arguments", "run_simulate"]
@@ -146,7 +146,7 @@ def add_simulate_arguments(parser: argparse.ArgumentParser) -> argparse.Argument
         "--allow-unstable", action="store_true", help="run a configuration that fails the sampled-data stability check"
     )
     parser.add_argument("--out", type=Path, required=True, help="output directory (metrics.json, run.npz)")
-    parser.add_argument("--replay", type=Path, default=None, help="also write a Meshcat HTML replay to this path")
+    add_replay_option(parser)
     add_progress_option(parser, "progress of the run")
     return parser
 

@@ -11,7 +11,7 @@ import os
 from pathlib import Path
 
 from fnftsm._io import check_writable
-from fnftsm.cli._common import add_progress_option
+from fnftsm.cli._common import add_progress_option, add_replay_option
 from fnftsm.errors import ParameterError
 from fnftsm.paper import INITIAL_STATE_READINGS, ranking_holds, report, run_tables, save_table1_outputs
 
@@ -52,7 +52,7 @@ def add_table1_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
     )
     parser.add_argument("--quick", action="store_true", help="a 3 s run for CI (the ranking is still checked)")
     parser.add_argument("--no-realistic", action="store_true", help="skip the realistic-conditions table")
-    parser.add_argument("--replay", type=Path, default=None, help="write a Meshcat HTML replay of the three methods")
+    add_replay_option(parser)
     add_progress_option(parser, "progress of each run")
     return parser
 

@@ -147,9 +147,7 @@ def check_run(
 
 
 #: A sampled loop is warned about when dt times the plant's fastest gravity rate exceeds this (fewer than
-#: four control periods per plant time scale 1/omega), and refused past 1: the paper case at dt = 0.1 s
-#: tracks 30 times worse than at 1 ms, diverges from dt = 0.2 s, and at dt = 0.3 s over 0.9 s ends
-#: "complete" with 6-12 rad RMSE.
+#: four control periods per plant time scale 1/omega), and refused past 1 (docs/simulation.md).
 TIME_SCALE_FACTOR = 0.25
 
 
