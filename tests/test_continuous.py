@@ -206,12 +206,16 @@ def test_batched_log_equals_reference_log(two_link):
     ref_at = PaperReference().evaluate
     log_b = log_batched(run, r.t, Y, ref_at)
     log_1 = log_single(run, r.t, Y, ref_at)
-    assert set(log_b["extra"]) == set(log_1["extra"]) == {"dalpha_e", "bracket", "u"}
-    for key in ("q", "tau", "tau_cmd", "q_ref", "v_ref", "a_ref", "e", "tau_dist", "tau_hat", "s"):
+    declared = {"tau_cmd", "tau_hat", "s", "u", "dalpha_e", "bracket"}  # method 1's signal_names, both logs
+    assert set(log_b["signals"]) == set(log_1["signals"]) == set(ctrl.signal_names) == declared
+    for key in ("q", "tau", "q_ref", "v_ref", "a_ref", "e", "tau_dist"):
         # evaluate_many (numpy sin/cos over arrays) and evaluate (math.sin) may differ by an ulp
         np.testing.assert_allclose(log_b[key], log_1[key], rtol=1e-10, atol=1e-10 * np.abs(log_1[key]).max())
-    for key in log_1["extra"]:
-        np.testing.assert_allclose(log_b["extra"][key], log_1["extra"][key], rtol=1e-10, atol=1e-6)
+    for key in ("tau_cmd", "tau_hat", "s"):
+        got, want = log_b["signals"][key], log_1["signals"][key]
+        np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10 * np.abs(want).max())
+    for key in ("u", "dalpha_e", "bracket"):
+        np.testing.assert_allclose(log_b["signals"][key], log_1["signals"][key], rtol=1e-10, atol=1e-6)
 
 
 @pytest.mark.parametrize("name", ["method1", "method2"])
