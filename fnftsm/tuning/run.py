@@ -105,10 +105,11 @@ def _tune(
     STOP.check()  # a signal during the held-out runs: no file is written from an incomplete evaluation
     param_names = tuner.space.names if tuner.space is not None else []
     # trials.csv, the figures and best.json describe one state of the study: all new or all old (a full disk)
+    text = trials_csv(all_trials, tuner.objective_spec, param_names)
     with atomic_group(out) as group:
-        group.write("trials.csv", trials_csv(all_trials, tuner.objective_spec, param_names))
+        group.write("trials.csv", text)
         if figures:
-            result["tuning"]["figures"] = write_figures(out, study, tuner.objective_spec, group)
+            result["tuning"]["figures"] = write_figures(out, tuner.objective_spec, param_names, text, group)
         group.write_json("best.json", result)
     return result, {"default": default_records, "tuned": tuned_records}
 
