@@ -96,6 +96,21 @@ def test_study_created_differently_is_refused(tmp_path):
         Tuner("two_link", "ctc_pd", SHORT, plants=1, storage=url, objective="iae").open_study()
 
 
+def test_study_of_an_older_version_resumes(tmp_path):
+    """A study stored before the scenario gained fields (``path``, ``frame``) resumes; another value is refused."""
+    url = storage_url(None, tmp_path)
+    tuner = Tuner("two_link", "ctc_pd", SHORT, plants=1, storage=url)
+    study = tuner.open_study()
+    old = dict(study.user_attrs["fnftsm"])
+    old["scenario"] = {k: v for k, v in old["scenario"].items() if k not in ("path", "frame")}
+    study.set_user_attr("fnftsm", old)
+    tuner.open_study()  # the fields it lacks were unset when it was made: the same study
+    old["scenario"]["duration"] = 99.0
+    study.set_user_attr("fnftsm", old)
+    with pytest.raises(StudyMismatchError, match="created with another scenario"):
+        tuner.open_study()
+
+
 def test_bad_input_is_named():
     """Unknown objectives and scenarios list the valid ones; bad storage URLs are clear errors."""
     with pytest.raises(ParameterError, match="objective 'rsme' is unknown; valid objectives: rmse, iae"):

@@ -98,6 +98,19 @@ def _check_sqlite_directory(url: str) -> None:
     check_writable(path.parent)
 
 
+def _upgraded(stored: dict[str, Any], ident: dict[str, Any]) -> dict[str, Any]:
+    """A stored identity with the scenario fields added since it was written, at their default (``None``).
+
+    A study created before a scenario field existed (e.g. ``path`` and ``frame`` of task-space references)
+    ran with that field unset: it resumes. Any other difference is a mismatch.
+    """
+    scen, cur = stored.get("scenario"), ident.get("scenario")
+    if not (isinstance(scen, dict) and isinstance(cur, dict)):
+        return stored
+    added = {k: None for k, v in cur.items() if k not in scen and v is None}
+    return {**stored, "scenario": {**scen, **added}} if added else stored
+
+
 def _worst(values: Any) -> float | None:
     vals = [float(v) for v in values if v is not None]
     return max(vals) if vals and len(vals) == len(values) and all(math.isfinite(v) for v in vals) else None
@@ -283,7 +296,8 @@ class Tuner:
                     "--study-name or --storage"
                 )
             study.set_user_attr("fnftsm", ident)
-        elif stored != ident:
+        elif _upgraded(stored, ident) != ident:
+            stored = _upgraded(stored, ident)
             diff = sorted(k for k in set(stored) | set(ident) if stored.get(k) != ident.get(k))
             raise StudyMismatchError(
                 f"study {self.study_name!r} in {self.storage!r} was created with another {', '.join(diff)} "
@@ -321,10 +335,14 @@ class Tuner:
         return trial.state.name in {"COMPLETE", "WAITING", "RUNNING"} or "infeasible" in trial.user_attrs
 
     def _budget(self, study: Any) -> tuple[int, int]:
-        """``(finished, pending)`` over every driver of the study: trials that count, and ones asked or queued."""
+        """``(finished, pending)`` over every driver of the study: trials that count, and ones running.
+
+        A queued (``WAITING``) trial is not pending: it runs only when a driver asks for it, so counting it
+        left a driver waiting forever for its own enqueued default-gains trial (``--trials 1``).
+        """
         trials = study.get_trials(deepcopy=False)
         finished = len(self.finished(study))
-        pending = sum(1 for t in trials if t.state.name in {"RUNNING", "WAITING"})
+        pending = sum(1 for t in trials if t.state.name == "RUNNING")
         return finished, pending
 
     def _admitted(self, study: Any, trial: Any, trials: int) -> bool:
