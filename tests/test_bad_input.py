@@ -29,6 +29,7 @@ import numpy as np
 import pytest
 
 import fnftsm
+import fnftsm.errors
 from fnftsm.errors import InputFileError, PhysicalModelError, URDFError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -317,7 +318,7 @@ API_CASES = [
 def test_python_api_errors_name_the_value(two_link: fnftsm.RobotModel, case: str) -> None:
     """Each argument of the issue's list raises one ParameterError naming the value and the fix (no bare errors)."""
     call, match = _api_cases(two_link)[case]
-    with pytest.raises(fnftsm.ParameterError, match=match) as info:
+    with pytest.raises(fnftsm.errors.ParameterError, match=match) as info:
         call()
     assert "\n" not in str(info.value)
 
@@ -355,7 +356,7 @@ def test_scenario_fields_of_the_wrong_type(tmp_path: Path, case: str) -> None:
     text, match = SCENARIO_CASES[case]
     path = tmp_path / "s.toml"
     path.write_text(text)
-    with pytest.raises(fnftsm.ParameterError, match=match):
+    with pytest.raises(fnftsm.errors.ParameterError, match=match):
         load_scenario(path)
 
 
@@ -501,12 +502,12 @@ def test_params_tuned_on_another_robot_are_refused(tmp_path: Path) -> None:
     from fnftsm.control.registry import load_params
 
     best = _best_json(tmp_path / "best.json", "ur5")
-    with pytest.raises(fnftsm.ParameterError, match=r"tuned on robot 'ur5', not 'two_link'.*copy its 'params'"):
+    with pytest.raises(fnftsm.errors.ParameterError, match=r"tuned on robot 'ur5', not 'two_link'.*copy its 'params'"):
         load_params(best, "ctc_pd", "two_link")
     assert load_params(best, "ctc_pd", "ur5") == {"kp": 100.0}
     (tmp_path / "plain.json").write_text('{"kp": 100.0}')
     assert load_params(tmp_path / "plain.json", "ctc_pd", "two_link") == {"kp": 100.0}  # the explicit override
-    with pytest.raises(fnftsm.ParameterError, match="tuned on robot 'ur5'"):
+    with pytest.raises(fnftsm.errors.ParameterError, match="tuned on robot 'ur5'"):
         from fnftsm.studies import Case
 
         Case(controller="ctc_pd", robot="two_link", params=str(best))

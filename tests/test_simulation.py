@@ -319,7 +319,8 @@ def test_declared_signals_reach_the_result(two_link, mode):
     res = simulate(two_link, ctrl, ref, duration=0.05, mode=mode)
     np.testing.assert_allclose(res.signals["kp_e"], 400.0 * res.e, rtol=1e-12, atol=1e-12)
     assert set(res.signals) == {"kp_e", "u"}
-    assert np.all(res.s == 0.0) and res.tau_cmd.shape == res.tau.shape  # s is not declared: zeros
+    assert "s" in ctrl.signal_names and not np.all(res.s == 0.0)  # computed torque's PD surface is declared
+    assert res.tau_cmd.shape == res.tau.shape
 
 
 def test_continuous_run_refuses_an_undeclared_signal_at_once(two_link):

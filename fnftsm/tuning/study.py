@@ -89,7 +89,10 @@ def _check_sqlite_directory(url: str) -> None:
     """An SQLite storage's directory must exist and be writable: it is never created (a typo made a tree)."""
     if not url.startswith("sqlite:///") or len(url) == len("sqlite:///"):
         return
-    path = Path(url[len("sqlite:///") :].split("?", 1)[0])
+    name = url[len("sqlite:///") :].split("?", 1)[0]
+    if name.startswith("file:"):  # an SQLite URI filename (``sqlite:///file:PATH?mode=ro&uri=true``)
+        name = name[len("file:") :]
+    path = Path(name)
     if not path.parent.is_dir():
         raise StudyStorageError(
             f"storage {str(path)!r}: its directory {str(path.parent)!r} does not exist (fnftsm never creates it); "
