@@ -88,8 +88,12 @@ def process_pool(workers: int | None) -> concurrent.futures.ProcessPoolExecutor:
 
 
 def close_pool(pool: concurrent.futures.ProcessPoolExecutor, *, kill: bool = False) -> None:
-    """Shut ``pool`` down; ``kill``: first SIGKILL its workers (stopping early: a running case is not waited for)."""
-    if kill:
+    """Shut ``pool`` down; ``kill``: first SIGKILL its workers (stopping early: a running case is not waited for).
+
+    A broken pool (a worker died) has its workers killed too: a survivor still sending a result that the
+    pool no longer reads blocks on the full pipe, and waiting for it hangs the shutdown.
+    """
+    if kill or getattr(pool, "_broken", False):
         for proc in list((getattr(pool, "_processes", None) or {}).values()):  # no public API before 3.14
             with contextlib.suppress(Exception):
                 proc.kill()

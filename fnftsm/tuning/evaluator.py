@@ -221,8 +221,13 @@ class Evaluator:
             self._launch(task)
 
     def _new_pool(self) -> None:
-        """A worker died and broke the pool: start a new one and run every unfinished case in flight on it again."""
-        self._close()
+        """A worker died and broke the pool: start a new one and run every unfinished case in flight on it again.
+
+        The broken pool's surviving workers are killed, not awaited: one still sending a result that the
+        pool no longer reads blocks on the full pipe, and waiting for it hung the shutdown (one run in a few
+        of ``test_lost_worker_is_replaced``). Every case they held runs again on the new pool.
+        """
+        self._close(kill=True)
         self._generation += 1
         self._start()
         for other in list(self._live):
