@@ -129,7 +129,10 @@ class SimulationDiverged(FnftsmError, RuntimeError):
 class SimulationInterrupted(FnftsmError, KeyboardInterrupt):
     """A simulation was stopped by SIGINT or SIGTERM; the part computed so far is kept.
 
-    Derives from ``KeyboardInterrupt`` so that ``except Exception`` does not swallow it.
+    Both a ``KeyboardInterrupt`` (so ``except KeyboardInterrupt``, the CLI's exit 130/143 and the executors'
+    stop treat it as the interrupt it is) and an :class:`FnftsmError`. ``FnftsmError`` derives from
+    ``Exception``, so ``except Exception`` and ``except FnftsmError`` catch it too: code that must let an
+    interrupt through catches ``KeyboardInterrupt`` first and re-raises it, as fnftsm's executors and CLI do.
 
     Attributes:
         time: simulated time of the last completed sample [s].

@@ -47,3 +47,21 @@ def test_file_errors_are_caught_as_their_builtins() -> None:
         raise InputFileError("i", "is a FIFO", "pass a regular file")
     with pytest.raises(ValueError, match="'r' holds nothing"):
         raise ReportInputError("r", "holds nothing fnftsm wrote", "pass an output directory")
+
+
+def test_simulation_interrupted_is_an_interrupt_and_an_fnftsm_error() -> None:
+    """SimulationInterrupted is caught by ``except KeyboardInterrupt``, ``except FnftsmError`` and ``except Exception``.
+
+    What its docstring states (it used to claim that ``except Exception`` does not catch it): a handler that
+    must let interrupts through has to catch ``KeyboardInterrupt`` first.
+    """
+    from fnftsm.errors import SimulationInterrupted
+
+    caught = []
+    for handler in (KeyboardInterrupt, FnftsmError, Exception):
+        try:
+            raise SimulationInterrupted(1.5, "SIGTERM")
+        except handler as exc:  # an uncaught one would end the test with an error
+            caught.append((handler, type(exc), exc.signal_name))
+    assert [c[0] for c in caught] == [KeyboardInterrupt, FnftsmError, Exception]
+    assert all(c[1] is SimulationInterrupted and c[2] == "SIGTERM" for c in caught)

@@ -28,6 +28,7 @@ import tempfile
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from datetime import datetime
 from pathlib import Path
 
 import pytest
@@ -268,13 +269,18 @@ def test_two_drivers_on_one_postgresql_url_end_with_exactly_n_trials(tmp_path, p
     _agree([tmp_path / "out0", tmp_path / "out1"], n)
 
 
-def _wait_for(predicate, what: str, timeout: float = 240) -> None:
+def _wait_for(predicate, what: str, procs: list[subprocess.Popen[str]], timeout: float = 240) -> None:
+    """Poll ``predicate`` until it holds; fail at once when one of ``procs`` ends first (with its stderr)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         with contextlib.suppress(Exception):  # the study or its tables do not exist yet
             if predicate():
                 return
-        time.sleep(0.1)
+        for p in procs:
+            if p.poll() is not None:
+                err = p.stderr.read() if p.stderr else ""
+                raise AssertionError(f"a driver ended (exit {p.returncode}) before {what}: {err}")
+        time.sleep(0.05)
     raise AssertionError(f"timed out waiting for {what}")
 
 
@@ -291,7 +297,7 @@ def test_resume_after_sigkill_of_either_driver_on_postgresql(tmp_path, pg_url, k
     cmds = [_tune(tmp_path, tmp_path / f"out{i}", pg_url, n) for i in range(2)]
     procs = [_popen(c) for c in cmds]
     try:
-        _wait_for(lambda: _counted(pg_url) >= 2, "two finished trials")
+        _wait_for(lambda: _counted(pg_url) >= 2, "two finished trials", procs)
         victim = procs[killed]
         assert victim.poll() is None, "the driver finished before it could be killed: " + str(victim.stderr.read())
         victim.send_signal(signal.SIGKILL)
@@ -308,3 +314,59 @@ def test_resume_after_sigkill_of_either_driver_on_postgresql(tmp_path, pg_url, k
     assert _counted(pg_url) == n
     assert "RUNNING" not in [t.state.name for t in _trials(pg_url)]
     _agree([tmp_path / "out0", tmp_path / "out1"], n)
+
+
+#: The host name of the driver that runs "on another host" (its own UTS namespace).
+ELSEWHERE = "fnftsm-elsewhere"
+
+
+def _on_another_host(cmd: list[str]) -> list[str]:
+    """``cmd`` run under another host name: a new UTS namespace (unprivileged: inside a user namespace too)."""
+    ns = ["--uts"] if os.geteuid() == 0 else ["--user", "--map-root-user", "--uts"]
+    return ["unshare", *ns, "sh", "-c", f'hostname {ELSEWHERE} && exec "$@"', "sh", *cmd]
+
+
+@pytest.mark.slow
+def test_a_driver_killed_on_another_host_has_its_trial_failed_after_the_grace_period(tmp_path, pg_url):
+    """SIGKILL a driver of another host mid-trial: its trial is failed once its heartbeat is GRACE s old.
+
+    This host cannot check another host's pid: before the heartbeat, the dead driver's trial stayed RUNNING
+    and the survivor waited for it forever. With ``--grace-period 4`` (a heartbeat every 1 s) the survivor
+    fails it 3 to 4 s after the kill (plus the survivor's current trial) and ends with exactly N trials.
+    """
+    n, grace = 6, 4
+    cmds = [[*_tune(tmp_path, tmp_path / f"out{i}", pg_url, n, 4.0), "--grace-period", str(grace)] for i in (0, 1)]
+    survivor = _popen(cmds[0])
+    remote = _popen(_on_another_host(cmds[1]))
+    try:
+
+        def remote_trial_running() -> bool:
+            return any(
+                t.state.name == "RUNNING" and t.user_attrs.get("owner", {}).get("host") == ELSEWHERE
+                and "params" in t.user_attrs  # its cases were submitted: mid-trial
+                for t in _trials(pg_url)
+            )  # fmt: skip
+
+        _wait_for(remote_trial_running, "a trial running on the other host", [remote])
+        assert remote.poll() is None, "the other host's driver ended early: " + str(remote.stderr.read())
+        remote.send_signal(signal.SIGKILL)
+        killed_at = datetime.now()
+        assert remote.wait() == -signal.SIGKILL
+        _wait_ok(survivor, timeout=180)
+    finally:
+        for p in (survivor, remote):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    trials = _trials(pg_url)
+    remote_trials = [t for t in trials if t.user_attrs.get("owner", {}).get("host") == ELSEWHERE]
+    dead = [t for t in remote_trials if t.state.name == "FAIL" and "infeasible" not in t.user_attrs]
+    assert len(dead) == 1, [(t.number, t.state.name) for t in remote_trials]
+    assert "RUNNING" not in [t.state.name for t in trials]
+    late = (dead[0].datetime_complete - killed_at).total_seconds()
+    interval = max(1, grace // 4)
+    print(f"the dead driver's trial was failed {late:.2f} s after the kill (grace period {grace} s)")
+    assert grace - interval - 0.5 <= late <= grace + 60, late  # not before the grace period; then at the next look
+    assert _counted(pg_url) == n
+    best = _best(tmp_path / "out0")
+    assert best["tuning"]["complete"] + best["tuning"]["infeasible"] == n

@@ -20,16 +20,17 @@ ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(x for x in (str(ROOT), os.env
 NAME = "two_link-ctc_pd-short"
 
 
-def _scenario(tmp_path: Path) -> Path:
+def _scenario(tmp_path: Path, duration: float = 0.25) -> Path:
     path = tmp_path / "short.toml"
-    path.write_text('base = "realistic"\nname = "short"\nduration = 0.25\nmetric_t0 = 0.1\n')
+    path.write_text(f'base = "realistic"\nname = "short"\nduration = {duration}\nmetric_t0 = 0.1\n')
     return path
 
 
-def _tune(tmp_path: Path, out: Path, storage: str, trials: int) -> list[str]:
+def _tune(tmp_path: Path, out: Path, storage: str, trials: int, duration: float = 0.25) -> list[str]:
+    """The ``tune`` command of these tests: two_link, method ctc_pd, one plant, runs of ``duration`` s."""
     return [
         sys.executable, "-m", "fnftsm", "tune", "--robot", "two_link", "--method", "ctc_pd", "--trials", str(trials),
-        "--plants", "1", "--heldout", "1", "--scenario", str(_scenario(tmp_path)), "--storage", storage,
+        "--plants", "1", "--heldout", "1", "--scenario", str(_scenario(tmp_path, duration)), "--storage", storage,
         "--out", str(out), "--no-progress",
     ]  # fmt: skip
 

@@ -27,6 +27,13 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _grace_period(text: str) -> int:
+    value = _positive_int(text)
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"{value} must be at least 2 s (a heartbeat is recorded every SECONDS/4)")
+    return value
+
+
 def add_study_options(parser: argparse.ArgumentParser, compare: bool = False) -> None:
     """The options of ``tune`` and ``compare``: budget, scenario, objective, storage, executor, output.
 
@@ -35,6 +42,7 @@ def add_study_options(parser: argparse.ArgumentParser, compare: bool = False) ->
     """
     from fnftsm.scenarios import SCENARIOS
     from fnftsm.tuning.objectives import AGGREGATES, OBJECTIVES
+    from fnftsm.tuning.study import GRACE_PERIOD_S
 
     if compare:
         from fnftsm.tuning.comparison import DEFAULT_TRIALS
@@ -91,6 +99,14 @@ def add_study_options(parser: argparse.ArgumentParser, compare: bool = False) ->
         default=None,
         metavar="PATH_OR_URL",
         help="Optuna storage: an SQLite file path or any SQLAlchemy URL (default OUT/study.db); rerun to resume",
+    )
+    parser.add_argument(
+        "--grace-period",
+        type=_grace_period,
+        default=GRACE_PERIOD_S,
+        metavar="SECONDS",
+        help="a trial whose driver recorded no heartbeat in the storage for this long (a driver killed on another "
+        f"host) is failed by the other drivers and run again; heartbeats every SECONDS/4 (default {GRACE_PERIOD_S})",
     )
     parser.add_argument(
         "--executor", choices=["serial", "process", "dask"], default="serial", help="where the cases run"
@@ -191,6 +207,7 @@ def tuner_args(args: argparse.Namespace) -> dict[str, Any]:
         "plants": args.plants,
         "seed": args.seed,
         "prune": args.prune,
+        "grace_period": args.grace_period,
     }
 
 

@@ -45,7 +45,7 @@ from fnftsm.tuning.fronts import hypervolume, pareto_front, reference_point
 from fnftsm.tuning.objectives import OBJECTIVES, aggregate, case_values
 from fnftsm.tuning.outputs import save_png
 from fnftsm.tuning.statistics import cell_summary, cell_verdicts
-from fnftsm.tuning.study import SCORE_FIELDS, Tuner, case_summary, heldout_score, storage_url
+from fnftsm.tuning.study import GRACE_PERIOD_S, SCORE_FIELDS, Tuner, case_summary, heldout_score, storage_url
 
 __all__ = [
     "DEFAULT_SEARCH",
@@ -211,6 +211,7 @@ def compare(
     seed: int = 0,
     confidence: float = 0.95,
     storage: str | None = None,
+    grace_period: int = GRACE_PERIOD_S,
     progress: bool = False,
     replays: bool = True,
     figures: bool = True,
@@ -235,6 +236,8 @@ def compare(
         seed: master seed (sampler, tuning and held-out cases, bootstrap).
         confidence: level of the intervals of the ratios of medians.
         storage: Optuna storage shared by the studies (default ``out/study.db``).
+        grace_period: seconds without a heartbeat after which another driver's trial is failed
+            (:class:`~fnftsm.tuning.Tuner` ``grace_period``).
         progress: progress bars.
         replays: write each robot's replay of the methods' median held-out runs.
         figures: write the figures (matplotlib).
@@ -273,6 +276,7 @@ def compare(
             "seed": s,
             "storage": url,
             "prune": prune,
+            "grace_period": grace_period,
         }
         if b is None:
             return Tuner(

@@ -11,7 +11,11 @@ recognised by its name and by what it was created with (robot, method, scenario,
 aggregation, K, seed): running the same command again resumes it, and a study created differently is an
 error. A finished trial is committed as soon as it is told, so Ctrl-C or ``kill -9`` loses only the trials
 in flight; trials left ``RUNNING`` by a dead process of this host are marked failed (``interrupted``) and do
-not count. A study ends with exactly the requested number of *finished* trials (complete or infeasible).
+not count. A driver records a heartbeat of its trials in flight in the storage (Optuna's RDB heartbeat, every
+``grace_period / 4`` s, from a thread of its own); a ``RUNNING`` trial whose heartbeat is older than
+``grace_period`` (a driver killed on another host, or cut off from the storage) is failed the same way by any
+driver of the study. A study ends with exactly the requested number of *finished* trials (complete or
+infeasible).
 
 The driver, :meth:`Tuner.optimize`, keeps :attr:`Evaluator.window` trials in flight on the executor
 (:mod:`fnftsm.tuning.evaluator`) and tells them in the order they were asked.
@@ -23,7 +27,9 @@ import contextlib
 import math
 import os
 import socket
+import threading
 import time
+import warnings
 from collections import deque
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -38,6 +44,7 @@ from fnftsm._progress import Progress
 from fnftsm.control.registry import ControllerSpec, ParameterSpace, get_controller
 from fnftsm.errors import (
     FnftsmError,
+    FnftsmWarning,
     ParameterError,
     StudyMismatchError,
     StudyStorageError,
@@ -53,6 +60,8 @@ __all__ = ["Tuner", "heldout_score", "storage_url"]
 
 #: How often a driver whose remaining trials run in other drivers looks at the shared storage again [s].
 SHARED_POLL_S = 0.5
+#: Default grace period [s]: a RUNNING trial with no heartbeat for this long is failed by any driver of the study.
+GRACE_PERIOD_S = 60
 #: Fields of a held-out score (``best.json``'s ``heldout.default`` / ``heldout.tuned``, compare rows).
 SCORE_FIELDS = (
     "n",
@@ -189,6 +198,10 @@ class Tuner:
             the earlier trials at that case (while a numeric constraint is broken on those cases, the value
             compared is the objective's penalty times the ratio of the constrained value to its bound).
             The default gains' trial is never stopped early.
+        grace_period: seconds without a heartbeat after which a ``RUNNING`` trial is failed (``interrupted``) by
+            any driver of the study: a driver killed on another host (whose pid this host cannot check) or cut off
+            from the storage. Heartbeats are recorded every ``grace_period // 4`` s (at least 1 s). Not part of
+            the study's identity; each driver applies its own.
     """
 
     robot: str
@@ -205,6 +218,7 @@ class Tuner:
     study_name: str | None = None
     constraints: tuple[str, ...] = ()
     prune: bool = False
+    grace_period: int = GRACE_PERIOD_S
 
     def __post_init__(self) -> None:
         self.spec = get_controller(self.method)
@@ -224,6 +238,11 @@ class Tuner:
         self.spec.check_params({**self.space.kwargs({p.name: _any_value(p) for p in self.space.params}), **self.fixed})
         if not self.storage:
             raise ParameterError("storage is empty: pass an SQLAlchemy URL, e.g. sqlite:///study.db")
+        if isinstance(self.grace_period, bool) or not isinstance(self.grace_period, int) or self.grace_period < 2:
+            raise ParameterError(
+                f"grace_period = {self.grace_period!r} must be an integer number of seconds >= 2 (a heartbeat is "
+                f"recorded every grace_period // 4 s); the default is {GRACE_PERIOD_S}"
+            )
         self.study_name = self.study_name or f"{self.robot}-{self.method}-{self.scenario.name}"
         self.seeds = scenario_seeds(self.seed, self.plants, "tuning")
         self.constraints = tuple(self.constraints)
@@ -257,7 +276,11 @@ class Tuner:
         _check_sqlite_directory(self.storage)
         for attempt in range(3):
             try:
-                storage = optuna.storages.RDBStorage(self.storage)
+                with warnings.catch_warnings():  # the heartbeat arguments are "experimental" since Optuna 2.9
+                    warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                    storage = optuna.storages.RDBStorage(
+                        self.storage, heartbeat_interval=self.heartbeat_interval, grace_period=int(self.grace_period)
+                    )
                 break
             except Exception as exc:
                 # Two drivers creating one new storage at once: the second finds the schema half made (a table
@@ -295,6 +318,11 @@ class Tuner:
                 f"study {self.study_name!r} has {len(study.directions)} objectives, not {len(directions)}"
             )
         return study
+
+    @property
+    def heartbeat_interval(self) -> int:
+        """How often a driver records the heartbeat of its trials in flight [s]: a quarter of the grace period."""
+        return max(1, int(self.grace_period) // 4)
 
     # -- trials --------------------------------------------------------------------------------------------
 
@@ -343,13 +371,47 @@ class Tuner:
         return ahead < trials
 
     def _fail_stale(self, study: Any) -> None:
-        """Mark RUNNING trials of dead processes on this host as failed (``interrupted``; they do not count)."""
+        """Mark RUNNING trials of dead drivers as failed (``interrupted``; they do not count).
+
+        On this host a dead driver's pid tells at once; elsewhere its trials' heartbeat, older than the grace
+        period (the storage's clock on both sides: the hosts' clocks need not agree).
+        """
         optuna = _optuna()
         host = socket.gethostname()
         for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
             owner = t.user_attrs.get("owner", {})
             if owner.get("host") == host and not pid_alive(int(owner.get("pid", -1))):
                 study.tell(t.number, state=optuna.trial.TrialState.FAIL, skip_if_finished=True)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            optuna.storages.fail_stale_trials(study)
+
+    @staticmethod
+    def _failed_meanwhile(study: Any, trial: Any) -> bool:
+        """Whether another driver failed ``trial`` while this one ran it (its heartbeat was late)."""
+        with contextlib.suppress(Exception):
+            return bool(study._storage.get_trial(trial._trial_id).state.name == "FAIL")
+        return False
+
+    def _finish(self, study: Any, trial: Any, tell: Callable[..., object], *args: Any) -> None:
+        """``tell(study, trial, *args)``; a trial failed meanwhile by another driver is left so, with a warning.
+
+        Its heartbeat was older than the grace period (this process paused, or cut off from the storage):
+        it does not count, and the budget asks for another.
+        """
+        optuna = _optuna()
+        try:
+            tell(study, trial, *args)
+        except (optuna.exceptions.UpdateFinishedTrialError, ValueError):
+            if not self._failed_meanwhile(study, trial):
+                raise
+            warnings.warn(
+                f"trial {trial.number} was failed by another driver of study {self.study_name!r} while this one ran "
+                f"it: its heartbeat was older than the grace period ({self.grace_period} s; was this process paused "
+                "or cut off from the storage?); it does not count and another trial is run",
+                FnftsmWarning,
+                stacklevel=2,
+            )
 
     def _tell(self, study: Any, trial: Any, records: Sequence[Mapping[str, Any]]) -> bool:
         """Tell the study a trial's outcome; False when a lost worker left it unevaluated (it does not count)."""
@@ -503,7 +565,7 @@ class Tuner:
         flight: deque[_InFlight] = deque()
         asked: Any = None  # asked, not yet in flight (an interrupt there must not leave it RUNNING)
         # A signal stops the study at a check point, never inside a storage call (see StopRequest).
-        with STOP as stop:
+        with STOP as stop, _Heartbeat(study, self.heartbeat_interval) as beat:
             try:
                 while True:
                     stop.check()
@@ -518,11 +580,15 @@ class Tuner:
                         break
                     while len(flight) < evaluator.window and done + pending < trials:
                         stop.check()
-                        trial = asked = study.ask()
+                        with warnings.catch_warnings():  # "heartbeat ... supposed to be used with Study.optimize"
+                            warnings.filterwarnings("ignore", message="Heartbeat of storage", category=UserWarning)
+                            trial = asked = study.ask()
+                        beat.add(trial)  # fnftsm records the heartbeats itself (_Heartbeat)
                         trial.set_user_attr("owner", owner)
                         if not self._admitted(study, trial, int(trials)):  # another driver took the last places
                             trial.set_user_attr("surplus", True)
                             study.tell(trial, state=optuna.trial.TrialState.FAIL)
+                            beat.discard(trial)
                             asked = None
                             break
                         params = jsonable(self.space.kwargs(self.space.suggest(trial)))
@@ -532,6 +598,7 @@ class Tuner:
                         except FnftsmError as exc:  # refused before any case runs: infeasible at once
                             trial.set_user_attr("infeasible", f"{type(exc).__name__}: {exc}")
                             study.tell(trial, state=optuna.trial.TrialState.FAIL)
+                            beat.discard(trial)
                             asked = None
                             done += 1
                             continue
@@ -563,9 +630,10 @@ class Tuner:
                             entry.batch = evaluator.submit(entry.cases[len(entry.records) : len(entry.records) + 1])
                             flight.rotate(-1)
                             continue
-                        self._prune(study, trial, entry.records, reason)
+                        self._finish(study, trial, self._prune, entry.records, reason)
                     else:
-                        self._tell(study, trial, entry.records)
+                        self._finish(study, trial, self._tell, entry.records)
+                    beat.discard(trial)
                     flight.popleft()
             except BaseException:
                 for entry in flight:
@@ -669,6 +737,56 @@ def _storage_message(url: str, exc: BaseException) -> str:
         f"study storage {url!r} failed ({storage_reason(exc)}); the finished trials it holds are kept. Pass "
         "--storage a writable SQLite path (a read-only file cannot hold a study) or a reachable SQLAlchemy URL"
     )
+
+
+class _Heartbeat:
+    """Records the heartbeat of this driver's trials in flight in the storage, every ``interval`` s, from a thread.
+
+    Optuna records heartbeats only inside ``Study.optimize``; fnftsm asks and tells, so it records them itself:
+    once when a trial is asked (a trial without any heartbeat is never failed by it) and then from this
+    thread, so a case that runs for minutes in the driver (serial executor) keeps its trial alive. A failed
+    write (the storage unreachable for a moment) is tried again at the next beat.
+    """
+
+    def __init__(self, study: Any, interval: int) -> None:
+        self.study = study
+        self.interval = float(interval)
+        self._ids: set[int] = set()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def add(self, trial: Any) -> None:
+        """Beat for ``trial`` from now on (its first heartbeat is recorded at once)."""
+        with self._lock:
+            self._ids.add(int(trial._trial_id))
+        self._beat(int(trial._trial_id))
+
+    def discard(self, trial: Any) -> None:
+        """Stop beating for ``trial`` (told)."""
+        with self._lock:
+            self._ids.discard(int(trial._trial_id))
+
+    def _beat(self, trial_id: int) -> None:
+        with contextlib.suppress(Exception):
+            self.study._storage.record_heartbeat(trial_id)
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.interval):
+            with self._lock:
+                ids = sorted(self._ids)
+            for trial_id in ids:
+                self._beat(trial_id)
+
+    def __enter__(self) -> _Heartbeat:
+        self._thread = threading.Thread(target=self._run, name="fnftsm-heartbeat", daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=self.interval + 5.0)  # a daemon: a write hung on a lost server is left
 
 
 @dataclass(eq=False)
