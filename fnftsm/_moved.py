@@ -25,6 +25,7 @@ MOVED: dict[str, tuple[str, ...]] = {
     "fnftsm.replay.cli": ("fnftsm.cli.replay",),
     "fnftsm.report.cli": ("fnftsm.cli.report",),
     "fnftsm.tuning.cli": ("fnftsm.cli.tune", "fnftsm.cli.compare"),
+    "fnftsm.tuning.evaluator": ("fnftsm.studies.executor",),
 }
 
 

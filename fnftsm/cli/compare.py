@@ -52,9 +52,8 @@ def add_compare_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentP
 
 def run_compare(args: argparse.Namespace) -> int:
     """Run ``compare``: every (robot, method) at the same budgets, held out; compare.json, compare.md, figures."""
-    from fnftsm.studies.executor import check_workers
+    from fnftsm.studies.executor import Evaluator, check_workers
     from fnftsm.tuning.comparison import compare, compare_markdown
-    from fnftsm.tuning.evaluator import Evaluator
 
     try:
         check_workers(args.workers, "--workers")

@@ -225,8 +225,7 @@ def run_tune(args: argparse.Namespace) -> int:
     """Run ``tune``: print the tuned gains and the held-out scores; write best.json, trials.csv, figures."""
     from fnftsm._io import check_writable
     from fnftsm.control.registry import get_controller
-    from fnftsm.studies.executor import check_workers
-    from fnftsm.tuning.evaluator import Evaluator
+    from fnftsm.studies.executor import Evaluator, check_workers
     from fnftsm.tuning.run import tune
     from fnftsm.tuning.study import Tuner, storage_url
 

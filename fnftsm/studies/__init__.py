@@ -18,7 +18,7 @@ run by :func:`run_case` in a worker that rebuilds its robot from the name, and a
 
 from fnftsm.studies.case import DISTURBANCES, REFERENCES, Case, controller_parameters
 from fnftsm.studies.designs import monte_carlo, run_batch, sample_seeds, sweep
-from fnftsm.studies.executor import EXECUTORS, CaseFailedError, execute
+from fnftsm.studies.executor import EXECUTORS, CaseFailedError, Evaluator, execute
 from fnftsm.studies.study_result import PERCENTILES, StudyJournal, StudyResult, aggregate
 from fnftsm.studies.worker import build_case, nominal_robot, run_case
 
@@ -29,6 +29,7 @@ __all__ = [
     "REFERENCES",
     "Case",
     "CaseFailedError",
+    "Evaluator",
     "StudyJournal",
     "StudyResult",
     "aggregate",

@@ -1,8 +1,27 @@
-"""Executors: one interface that runs a batch of cases serially, on a process pool, or on a Dask cluster.
+"""The one executor of studies and tuning: cases run serially, on a process pool or on a Dask cluster.
 
-Every backend sends a :class:`~fnftsm.studies.case.Case` (a few hundred bytes) to a worker, which
-calls :func:`~fnftsm.studies.case.run_case` and sends back the record; robots never cross a
-process boundary. Dask is imported only when a Dask executor is asked for.
+:class:`Evaluator` starts its backend once (a process pool, a local Dask cluster, a client of the cluster
+at an address) or uses one the caller owns (a ``concurrent.futures.Executor`` or a Dask client, never
+closed here), and runs cases on it asynchronously: :meth:`Evaluator.submit` sends a batch of cases as one
+task each and returns at once; :meth:`Evaluator.completed` yields their records as they finish,
+:meth:`Evaluator.gather` returns them in order. A study (:func:`execute`) runs one batch; the tuning driver
+(:meth:`fnftsm.tuning.Tuner.optimize`) keeps several trials' batches in flight on one executor, so a worker
+that finishes a case finds the next one queued.
+
+A worker receives a :class:`~fnftsm.studies.case.Case` (a few hundred bytes), calls
+:func:`~fnftsm.studies.worker.run_case` and sends back the record with ``index`` and ``ran_unix_s`` (the
+wall-clock interval it ran in, s since the epoch); robots never cross a process boundary. Dask is imported
+only for a Dask executor.
+
+One stop mechanism (:data:`fnftsm._interrupts.STOP`) for every backend: serially, the case running in this
+process stops at its current step and the interrupt propagates (it is never recorded as a failed case); on
+a pool or a cluster, SIGINT/SIGTERM end the wait for the next record at once. The pools and clusters this
+module starts are closed when the ``with`` block ends, their workers killed (not awaited) when it ends by
+an exception; each worker dies with its parent (``PR_SET_PDEATHSIG``), so no child outlives it.
+
+One lost-worker policy: a worker that dies (killed, out of memory) breaks a process pool; a new pool is
+started and every case in flight runs once more; a case lost twice gets an error record whose type says
+so (``BrokenProcessPool``, or Dask's ``KilledWorker``; see :data:`LOST_WORKER`).
 """
 
 from __future__ import annotations
@@ -12,8 +31,10 @@ import contextlib
 import logging
 import os
 import signal
+import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from fnftsm._interrupts import STOP, die_with_parent
@@ -22,18 +43,33 @@ from fnftsm.errors import CaseFailedError, DaskConnectionError, ParameterError, 
 from fnftsm.studies.case import Case
 from fnftsm.studies.worker import run_case
 
-__all__ = ["EXECUTORS", "MAX_WORKERS_PER_CPU", "CaseFailedError", "check_workers", "cpu_count", "execute"]
+__all__ = [
+    "EXECUTORS",
+    "LOST_WORKER",
+    "MAX_WORKERS_PER_CPU",
+    "Batch",
+    "CaseFailedError",
+    "Evaluator",
+    "check_workers",
+    "cpu_count",
+    "execute",
+]
 
-#: Executor names accepted as strings (a ``concurrent.futures.Executor`` or a
-#: ``dask.distributed.Client`` is accepted as an object).
+#: Executor names accepted as strings (a scheduler address, a ``concurrent.futures.Executor`` or a
+#: ``dask.distributed.Client`` are accepted too).
 EXECUTORS = ("serial", "process", "dask")
-#: Address schemes accepted as a Dask scheduler address (``executor="tcp://host:8786"``).
+#: Address schemes accepted as a Dask scheduler address (``"tcp://host:8786"``).
 _SCHEDULER_SCHEMES = ("tcp://", "tls://", "inproc://", "ucx://", "ws://", "wss://")
 #: Longest wait for a Dask scheduler given by address [s].
 DASK_CONNECT_TIMEOUT = 10.0
 #: Most worker processes per CPU of this machine (process pools and local Dask clusters): more only
 #: compete for memory (100,000 asked for once forked ~4,500 processes and took 24 GiB before the OOM killer).
 MAX_WORKERS_PER_CPU = 4
+#: Exceptions that mean a worker was lost rather than that the case failed: a dead process or Dask
+#: worker, a cancelled future (a lost scheduler connection), a worker told to stop by a signal.
+LOST_WORKER = frozenset(
+    {"BrokenProcessPool", "KilledWorker", "CancelledError", "FutureCancelledError", "SimulationInterrupted"}
+)
 
 
 def cpu_count() -> int:
@@ -69,7 +105,7 @@ def check_workers(workers: Any, name: str = "workers") -> int | None:
 
 
 def _pool_worker(parent_pid: int) -> None:
-    """Initializer of every fnftsm worker process: it dies with its parent and leaves Ctrl-C to it.
+    """Initializer of every fnftsm pool worker: it dies with its parent and leaves Ctrl-C to it.
 
     SIGINT is ignored in the worker: Ctrl-C reaches the whole process group, and the parent, which
     owns the study, decides what stops (it kills its workers when it stops early). SIGTERM keeps its
@@ -77,14 +113,6 @@ def _pool_worker(parent_pid: int) -> None:
     """
     die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def process_pool(workers: int | None) -> concurrent.futures.ProcessPoolExecutor:
-    """A process pool of ``workers`` fnftsm workers (None: one per CPU; see :func:`close_pool`)."""
-    # workers die with this process on any signal, SIGKILL included (no orphan keeps computing)
-    return concurrent.futures.ProcessPoolExecutor(
-        max_workers=workers, initializer=_pool_worker, initargs=(os.getpid(),)
-    )
 
 
 def close_pool(pool: concurrent.futures.ProcessPoolExecutor, *, kill: bool = False) -> None:
@@ -112,49 +140,21 @@ def error_record(index: int, case: Case, exc: BaseException, tb: str) -> dict[st
 
 
 def run_indexed(index: int, case: Case, keep_result: bool) -> dict[str, Any]:
-    """The task a worker runs, here and in :mod:`fnftsm.tuning.evaluator`: errors become records.
+    """The task a worker runs: the case's record with its ``index`` and the interval it ran in (``ran_unix_s``).
 
     Every exception becomes an :func:`error_record`, which pickles whatever raised; an interrupt
     (SIGINT/SIGTERM stopped the run) propagates, so that a serial study stops rather than counting it.
     """
+    start = time.time()
     try:
         record = run_case(case, keep_result=keep_result)
     except KeyboardInterrupt:  # SimulationInterrupted too (also an FnftsmError): a signal stops the caller
         raise
     except Exception as exc:
-        return error_record(index, case, exc, traceback.format_exc())
+        record = error_record(index, case, exc, traceback.format_exc())
     record["index"] = index
+    record["ran_unix_s"] = [start, time.time()]
     return record
-
-
-def _import_distributed() -> Any:
-    return require("distributed", "dask", "the Dask executor", package="distributed")
-
-
-def _is_dask_client(obj: Any) -> bool:
-    return type(obj).__module__.split(".")[0] == "distributed" and hasattr(obj, "map") and hasattr(obj, "gather")
-
-
-def _check_client(client: Any) -> None:
-    status = str(getattr(client, "status", "running"))
-    if status not in {"running", "connecting", "newly-created"}:
-        raise DaskConnectionError(
-            f"the Dask client {client!r} is {status} (its cluster or connection was closed); create a new "
-            "Client, e.g. Client(LocalCluster()) or Client('tcp://scheduler:8786')"
-        )
-
-
-def _connect(address: str) -> Any:
-    """A client of the scheduler at ``address``, or DaskConnectionError within DASK_CONNECT_TIMEOUT."""
-    distributed = _import_distributed()
-    try:
-        return distributed.Client(address, timeout=DASK_CONNECT_TIMEOUT)
-    except (OSError, TimeoutError) as exc:
-        raise DaskConnectionError(
-            f"no Dask scheduler answers at {address!r} within {DASK_CONNECT_TIMEOUT:g} s ({type(exc).__name__}); "
-            "check the address and that the scheduler runs (dask scheduler), or use executor='dask' for a local "
-            "cluster"
-        ) from exc
 
 
 def warm_compiled_code(tasks: Sequence[tuple[int, Case]]) -> None:
@@ -175,145 +175,283 @@ def warm_compiled_code(tasks: Sequence[tuple[int, Case]]) -> None:
     case = next((c for _, c in tasks if c.mode == "sampled" and c.dt is not None), None)
     if case is None:
         return
-    try:
+    with contextlib.suppress(Exception):
         run_case(replace(case, duration=float(case.dt), metric_t0=0.0, noise=None))  # type: ignore[arg-type]
-    except Exception:
-        pass
 
 
-def _serial(tasks: Sequence[tuple[int, Case]], keep: bool) -> Iterator[dict[str, Any]]:
-    for i, case in tasks:
-        yield run_indexed(i, case, keep)
+def _import_distributed() -> Any:
+    return require("distributed", "dask", "the Dask executor", package="distributed")
 
 
-def _pool(pool: concurrent.futures.Executor, tasks: Sequence[tuple[int, Case]], keep: bool) -> Iterator[dict[str, Any]]:
-    owner = {pool.submit(run_indexed, i, case, keep): (i, case) for i, case in tasks}
+def _is_dask_client(obj: Any) -> bool:
+    return type(obj).__module__.split(".")[0] == "distributed" and hasattr(obj, "submit") and hasattr(obj, "gather")
+
+
+def _connect(address: str) -> Any:
+    """A client of the scheduler at ``address``, or DaskConnectionError within DASK_CONNECT_TIMEOUT."""
     try:
-        for fut in _waited(concurrent.futures.as_completed(owner)):
-            try:
-                yield fut.result()
-            except Exception as exc:  # the worker died (BrokenProcessPool) or the task did not pickle
-                i, case = owner[fut]
-                yield error_record(i, case, exc, traceback.format_exc())
-    finally:
-        for fut in owner:
-            fut.cancel()
+        return _import_distributed().Client(address, timeout=DASK_CONNECT_TIMEOUT)
+    except (OSError, TimeoutError) as exc:
+        raise DaskConnectionError(
+            f"no Dask scheduler answers at {address!r} within {DASK_CONNECT_TIMEOUT:g} s ({type(exc).__name__}); "
+            "check the address and that the scheduler runs (dask scheduler), or use executor='dask' for a local "
+            "cluster"
+        ) from exc
 
 
-def _waited(futures: Iterator[Any]) -> Iterator[Any]:
-    """The futures of an ``as_completed`` iterator; SIGINT/SIGTERM end each wait at once (see StopRequest)."""
-    while True:
-        with STOP.waiting():
-            fut = next(futures, None)
-        if fut is None:
-            return
-        yield fut
+@dataclass(eq=False)
+class _Task:
+    index: int
+    case: Case
+    keep: bool
+    future: Any = None  # None: not started (serially it runs when its record is asked for)
+    generation: int = 0  # which process pool the future belongs to
+    tries: int = 1
 
 
-def _dask(client: Any, tasks: Sequence[tuple[int, Case]], keep: bool) -> Iterator[dict[str, Any]]:
-    distributed = _import_distributed()
-    index = [i for i, _ in tasks]
-    cases = [case for _, case in tasks]
-    # pure=False: two equal cases are two runs (their records differ in wall time and worker).
-    futures = client.map(run_indexed, index, cases, keep_result=keep, pure=False)
-    owner = {fut.key: task for fut, task in zip(futures, tasks, strict=True)}
-    try:
-        for fut in _waited(distributed.as_completed(futures)):
-            try:
-                yield fut.result()
-            except Exception as exc:  # the worker died (KilledWorker) or the scheduler lost the task
-                i, case = owner[fut.key]
-                yield error_record(i, case, exc, traceback.format_exc())
-    finally:
-        client.cancel([f for f in futures if not f.done()])
+@dataclass(eq=False)
+class Batch:
+    """Cases submitted together (a study, a trial's K cases); :meth:`Evaluator.gather` returns their records."""
+
+    tasks: list[_Task]
 
 
-def _dask_address(client: Any) -> str:
-    try:
-        return str(client.scheduler.address)
-    except AttributeError:  # pragma: no cover - depends on the distributed version
-        return "client"
+class Evaluator:
+    """Runs cases on one backend kept open until its ``with`` block ends (a pool or cluster is started once).
 
+    Args:
+        executor: ``"serial"`` (in this process), ``"process"`` (a ``ProcessPoolExecutor`` of ``workers``
+            processes), ``"dask"`` (a ``LocalCluster`` of ``workers`` single-threaded worker processes), a
+            Dask scheduler address (``"tcp://host:8786"``), a ``dask.distributed.Client`` or any
+            ``concurrent.futures.Executor``. What it starts it closes; a client or executor it is given, not.
+        workers: worker processes of ``"process"`` and a local ``"dask"`` (default: one per CPU), at most
+            :data:`MAX_WORKERS_PER_CPU` per CPU.
+        scheduler: address of a running Dask scheduler; the same as passing it as ``executor``.
+        name: what errors call ``workers`` (``"max_workers"`` in :func:`execute`).
 
-def _backend(executor: Any, max_workers: int | None, n_tasks: int) -> tuple[str, Any]:
-    """Validate the executor argument; return its description and a factory of its generator."""
-    check_workers(max_workers, "max_workers")
-    if isinstance(executor, str) and executor.startswith(_SCHEDULER_SCHEMES):
-        if max_workers is not None:
-            raise ParameterError("max_workers applies to executor='process' or 'dask'; a scheduler has its own workers")
-        _import_distributed()
-        return f"dask({executor})", None
-    if isinstance(executor, str):
-        if executor not in EXECUTORS:
+    Raises:
+        ParameterError: an unknown executor, or ``workers`` out of bounds or where it does not apply.
+        MissingDependencyError: a Dask executor without dask installed (names the extra).
+        DaskConnectionError: a closed client; no scheduler at the address within ``DASK_CONNECT_TIMEOUT``.
+    """
+
+    def __init__(
+        self,
+        executor: Any = "serial",
+        workers: int | None = None,
+        scheduler: str | None = None,
+        *,
+        name: str = "workers",
+    ) -> None:
+        executor = scheduler if scheduler is not None else executor
+        self.workers = check_workers(workers, name)
+        self.scheduler: str | None = None
+        self._given: Any = None  # a client or executor the caller owns
+        if isinstance(executor, str) and executor.startswith(_SCHEDULER_SCHEMES):
+            self.kind, self.scheduler = "dask", executor
+        elif isinstance(executor, str) and executor in EXECUTORS:
+            self.kind = executor
+        elif _is_dask_client(executor):
+            status = str(getattr(executor, "status", "running"))
+            if status not in {"running", "connecting", "newly-created"}:
+                raise DaskConnectionError(
+                    f"the Dask client {executor!r} is {status} (its cluster or connection was closed); create a new "
+                    "Client, e.g. Client(LocalCluster()) or Client('tcp://scheduler:8786')"
+                )
+            self.kind, self._given = "dask", executor
+        elif isinstance(executor, concurrent.futures.Executor):
+            self.kind, self._given = "given", executor
+        else:
             raise ParameterError(
-                f"executor = {executor!r} is unknown; use {', '.join(map(repr, EXECUTORS))}, a "
-                "concurrent.futures.Executor or a dask.distributed.Client"
+                f"executor = {executor!r} is unknown; use {', '.join(map(repr, EXECUTORS))}, a Dask scheduler "
+                "address (tcp://host:8786), a concurrent.futures.Executor or a dask.distributed.Client"
             )
-        workers = max(1, min(max_workers or cpu_count(), n_tasks))
-        if executor == "serial":
-            if max_workers not in (None, 1):
-                raise ParameterError(f"max_workers = {max_workers!r} needs executor='process' or 'dask'")
-            return "serial", None
-        if executor == "dask":
+        if self.kind == "dask":
             _import_distributed()
-        return f"{executor}({workers} workers)", workers
-    if max_workers is not None:
-        raise ParameterError(
-            "max_workers applies to executor='process' or 'dask'; a given executor or client has its own workers"
-        )
-    if _is_dask_client(executor):
-        _check_client(executor)
-        return f"dask({_dask_address(executor)})", None
-    if isinstance(executor, concurrent.futures.Executor):
-        return type(executor).__name__, None
-    raise ParameterError(
-        f"executor = {executor!r} must be one of {', '.join(map(repr, EXECUTORS))}, a concurrent.futures.Executor "
-        "or a dask.distributed.Client"
-    )
+        starts_workers = self.kind == "process" or (self.kind == "dask" and not (self.scheduler or self._given))
+        if self.workers is not None and not (starts_workers or (self.kind == "serial" and self.workers == 1)):
+            raise ParameterError(
+                f"{name} = {self.workers!r} applies to executor='process' or 'dask'"
+                + ("" if self.kind == "serial" else "; a scheduler, a given executor or client has its own workers")
+            )
+        self.workers = self.workers or (1 if self.kind == "serial" else cpu_count())
+        self._backend: Any = None
+        self._owned: list[Any] = []  # what the executor closes: a pool, or a Dask client then its cluster
+        self._generation = 0
+        self._live: set[_Task] = set()
+        self._warm = False  # the compiled step loaded in this process before the pool forks its workers
 
+    def __enter__(self) -> Evaluator:
+        self._start()
+        return self
 
-def _outcomes(executor: Any, workers: int | None, tasks: Sequence[tuple[int, Case]], keep: bool) -> Any:
-    """Generator of records in completion order; owned pools and clusters are closed when it closes."""
-    if executor == "serial":
-        yield from _serial(tasks, keep)
-    elif executor == "process":
-        warm_compiled_code(tasks)
-        pool = process_pool(workers)
-        stopped = True
-        try:
-            yield from _pool(pool, tasks, keep)
-            stopped = False
-        finally:
-            close_pool(pool, kill=stopped)
-    elif executor == "dask":
-        distributed = _import_distributed()
-        cluster = distributed.LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,  # one case per process: pinocchio's data and the GIL are per process
-            processes=True,
-            dashboard_address=None,
-            silence_logs=logging.ERROR,
-        )
-        try:
-            client = distributed.Client(cluster)
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        self._close(kill=exc_type is not None)  # stopping early (a signal, an error): running cases are not awaited
+        self._live.clear()
+
+    def _start(self) -> None:
+        if self.kind == "process":  # workers die with this process on any signal, SIGKILL included
+            pool = concurrent.futures.ProcessPoolExecutor(
+                self.workers, initializer=_pool_worker, initargs=(os.getpid(),)
+            )
+            self._backend = pool
+            self._owned.append(pool)
+        elif self.kind == "given":
+            self._backend = self._given
+        elif self.kind == "dask":
+            distributed = _import_distributed()
+            if self._given is not None or self.scheduler is not None:
+                client = self._given
+                if client is None:
+                    client = _connect(str(self.scheduler))
+                    self._owned.append(client)
+                self.workers = max(1, len(client.scheduler_info().get("workers", {})))
+            else:
+                cluster = distributed.LocalCluster(
+                    n_workers=self.workers,
+                    threads_per_worker=1,  # one case per process: pinocchio's data and the GIL are per process
+                    processes=True,
+                    dashboard_address=":0",  # any free port (None still serves one on 8787)
+                    silence_logs=logging.ERROR,
+                )
+                client = distributed.Client(cluster)
+                self._owned += [client, cluster]
+                client.run(die_with_parent, os.getpid())  # the workers are this process's grandchildren: tie them
+            self._backend = client
+
+    def _close(self, kill: bool = False) -> None:
+        for obj in self._owned:
             try:
-                # the worker processes are this process's children (spawned by its nannies): tie them to it
-                client.run(die_with_parent, os.getpid())
-                yield from _dask(client, tasks, keep)
-            finally:
-                client.close()
-        finally:
-            cluster.close()
-    elif isinstance(executor, str):  # a scheduler address
-        client = _connect(executor)
+                if isinstance(obj, concurrent.futures.ProcessPoolExecutor):
+                    close_pool(obj, kill=kill)
+                else:  # a Dask client (close, never shutdown: that would stop a user's cluster) or cluster
+                    obj.close()
+            except Exception:  # closing is best effort: the finished work is already kept
+                pass
+        self._owned.clear()
+        self._backend = None
+
+    @property
+    def description(self) -> str:
+        """What runs the cases, e.g. ``"process(2 workers)"`` or ``"dask(tcp://host:8786)"``."""
+        if self.kind == "given":
+            return type(self._given).__name__
+        if self._given is not None:
+            return f"dask({getattr(getattr(self._given, 'scheduler', None), 'address', 'client')})"
+        if self.scheduler is not None:
+            return f"dask({self.scheduler})"
+        return self.kind if self.kind == "serial" else f"{self.kind}({self.workers} workers)"
+
+    @property
+    def window(self) -> int:
+        """Trials a tuning study keeps in flight: 1 serially, else one more than the workers (a queued case each)."""
+        return 1 if self.kind == "serial" else int(self.workers or 1) + 1
+
+    # -- cases --------------------------------------------------------------------------------------------
+
+    def submit(self, cases: Sequence[Case], keep_results: bool = False) -> Batch:
+        """Start the cases (one task each) and return at once; serially they run when their records are asked for."""
+        batch = Batch([_Task(i, case, keep_results) for i, case in enumerate(cases)])
+        if self.kind == "process" and not self._warm:  # workers fork at the first submit: they inherit it
+            warm_compiled_code([(t.index, t.case) for t in batch.tasks])
+            self._warm = True
+        for task in batch.tasks:
+            self._launch(task)
+        return batch
+
+    def _launch(self, task: _Task) -> None:
+        if self.kind == "serial":
+            return
+        if self._backend is None:
+            raise ParameterError(f"the {self.kind} executor is not started: use it as `with Evaluator(...) as ev:`")
+        args = (run_indexed, task.index, task.case, task.keep)
+        if self.kind == "dask":  # pure=False: two equal cases are two runs (their records differ in wall time)
+            task.future = self._backend.submit(*args, pure=False)
+        else:
+            try:
+                task.future = self._backend.submit(*args)
+            except concurrent.futures.process.BrokenProcessPool:  # a worker died since the last submit
+                self._new_pool()
+                task.future = self._backend.submit(*args)
+        task.generation = self._generation
+        self._live.add(task)
+
+    def completed(self, batch: Batch) -> Iterator[dict[str, Any]]:
+        """The batch's records as they finish (a case that raises gives a record with status ``"error"``).
+
+        SIGINT/SIGTERM end the wait at once (serially: the running case stops at its current step) and
+        raise the interrupt here; closing the iterator early cancels the cases not yet started.
+        """
+        pending = list(batch.tasks)
         try:
-            yield from _dask(client, tasks, keep)
+            while pending:
+                if self.kind == "serial":
+                    yield run_indexed(pending[0].index, pending[0].case, pending[0].keep)
+                    pending.pop(0)
+                    continue
+                owner = {task.future: task for task in pending}
+                wait = _import_distributed().as_completed if self.kind == "dask" else concurrent.futures.as_completed
+                futures = iter(wait(list(owner)))
+                while True:
+                    with STOP.waiting():  # SIGINT/SIGTERM end the wait at once (see StopRequest)
+                        future = next(futures, None)
+                    if future is None:
+                        break
+                    task = owner[future]
+                    record = self._outcome(task)
+                    if record is None:  # a new pool runs the cases in flight again: wait for their new futures
+                        break
+                    pending.remove(task)
+                    self._live.discard(task)
+                    yield record
         finally:
-            client.close()
-    elif _is_dask_client(executor):
-        yield from _dask(executor, tasks, keep)
-    else:
-        yield from _pool(executor, tasks, keep)
+            self.cancel(Batch(pending))
+            self._live.difference_update(batch.tasks)
+
+    def _outcome(self, task: _Task) -> dict[str, Any] | None:
+        """A finished task's record, or None when its worker was lost and it runs once more on a new pool."""
+        try:
+            return dict(task.future.result())
+        except Exception as exc:  # the worker died (BrokenProcessPool, KilledWorker) or the task did not pickle
+            if type(exc).__name__ not in LOST_WORKER or self.kind != "process" or task.tries >= 2:
+                return error_record(task.index, task.case, exc, traceback.format_exc())
+        if task.generation == self._generation:
+            self._new_pool()  # runs the task again with the others in flight
+        else:  # its pool was replaced by then, and it was not in flight: run it once more
+            task.tries += 1
+            self._launch(task)
+        return None
+
+    def gather(self, batch: Batch) -> list[dict[str, Any]]:
+        """The batch's records, in batch order (see :meth:`completed`)."""
+        records = {r["index"]: r for r in self.completed(batch)}
+        return [records[t.index] for t in batch.tasks]
+
+    def cancel(self, batch: Batch) -> None:
+        """Cancel the batch's cases that have not started (running ones finish; their records are dropped)."""
+        for task in batch.tasks:
+            if task.future is not None:
+                task.future.cancel()
+        self._live.difference_update(batch.tasks)
+
+    def run(self, cases: Sequence[Case], keep_results: bool = False) -> list[dict[str, Any]]:
+        """The cases' records, in order: :meth:`submit` then :meth:`gather`."""
+        return self.gather(self.submit(cases, keep_results))
+
+    def _new_pool(self) -> None:
+        """A worker died and broke the pool: start a new one and run every unfinished case in flight on it again.
+
+        The broken pool's surviving workers are killed, not awaited: one still sending a result that the
+        pool no longer reads blocks on the full pipe, and waiting for it hung the shutdown.
+        """
+        self._close(kill=True)
+        self._generation += 1
+        self._start()
+        for other in list(self._live):
+            fut = other.future
+            if other.generation < self._generation and not (fut.done() and not fut.cancelled() and not fut.exception()):
+                other.tries += 1
+                self._launch(other)
 
 
 def execute(
@@ -326,18 +464,13 @@ def execute(
     on_error: str = "raise",
     on_record: Callable[[dict[str, Any]], None] | None = None,
 ) -> tuple[list[dict[str, Any]], str]:
-    """Run cases and return their records in batch order, plus a description of the executor.
+    """Run cases on an :class:`Evaluator` and return their records in batch order, plus what ran them.
 
     Args:
         cases: the cases.
-        executor: ``"serial"`` (in this process), ``"process"`` (a ``ProcessPoolExecutor`` of
-            ``max_workers`` processes), ``"dask"`` (a ``LocalCluster`` of ``max_workers``
-            single-threaded worker processes, closed afterwards), a Dask scheduler address
-            (``"tcp://host:8786"``; the client is closed afterwards), a ``dask.distributed.Client``
-            (e.g. ``Client("tcp://scheduler:8786")``) or any ``concurrent.futures.Executor``
-            (neither is closed).
-        max_workers: number of worker processes for ``"process"`` and ``"dask"`` (default: the
-            number of CPUs, at most the number of cases).
+        executor: as for :class:`Evaluator`; a client or executor given here is not closed.
+        max_workers: worker processes of ``"process"`` and ``"dask"`` (default: one per CPU, at most the
+            number of cases; at most :data:`MAX_WORKERS_PER_CPU` per CPU).
         keep_results: keep each full :class:`~fnftsm.result.Result` in its record (``"result"``).
         progress: report progress (tqdm when installed, else a line per 10 %).
         on_error: ``"raise"`` (default: stop at the first case that raises anything but
@@ -351,6 +484,8 @@ def execute(
 
     Raises:
         CaseFailedError: a case raised (with ``on_error="raise"``); it names the case.
+        KeyboardInterrupt: SIGINT or SIGTERM (:class:`~fnftsm.errors.Terminated`); what ``on_record``
+            received before is kept.
         ParameterError: bad executor, max_workers or on_error.
         MissingDependencyError: a Dask executor without dask installed (names the extra).
         DaskConnectionError: a closed client, or no scheduler at the address within
@@ -361,27 +496,24 @@ def execute(
     for i, case in enumerate(cases):
         if not isinstance(case, Case):
             raise ParameterError(f"cases[{i}] = {case!r} must be a fnftsm.studies.Case")
-    tasks = list(enumerate(cases))
-    description, workers = _backend(executor, max_workers, len(tasks))
+    workers = check_workers(max_workers, "max_workers")
+    if isinstance(executor, str) and executor in ("process", "dask"):
+        workers = max(1, min(workers or cpu_count(), len(cases)))
     done: dict[int, dict[str, Any]] = {}
-    bar = Progress(len(tasks), progress, "study", "case")
-    outcomes = _outcomes(executor, workers, tasks, keep_results)
-    STOP.install()  # one stop request for every executor: serially the running case stops at its current step
-    try:
-        for record in outcomes:
-            STOP.check()
-            i = record["index"]
-            if record["status"] == "error" and on_error == "raise":
-                err = record["error"]
-                completed = [done[k] for k in sorted(done)]
-                raise CaseFailedError(i, cases[i], err["type"], err["message"], err["traceback"], completed)
-            done[i] = record
-            if on_record is not None:
-                on_record(record)
-            bar.update()
-        STOP.check()  # a signal after the last record: not dropped
+    bar = Progress(len(cases), progress, "study", "case")
+    try:  # one stop request for every executor: serially the running case stops at its current step
+        with STOP, Evaluator(executor, workers, name="max_workers") as ev:
+            for record in ev.completed(ev.submit(list(cases), keep_results)):
+                STOP.check()
+                i = record["index"]
+                if record["status"] == "error" and on_error == "raise":
+                    err = record["error"]
+                    completed = [done[k] for k in sorted(done)]
+                    raise CaseFailedError(i, cases[i], err["type"], err["message"], err["traceback"], completed)
+                done[i] = record
+                if on_record is not None:
+                    on_record(record)
+                bar.update()
     finally:
-        outcomes.close()  # cancels pending work and closes owned pools and clusters
         bar.close()
-        STOP.restore()
-    return [done[i] for i in range(len(tasks))], description
+    return [done[i] for i in range(len(cases))], ev.description

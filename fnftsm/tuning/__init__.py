@@ -12,8 +12,8 @@
 ``import fnftsm`` does not import this package; Optuna is imported when a study is opened.
 """
 
+from fnftsm.studies.executor import Evaluator
 from fnftsm.tuning.comparison import compare
-from fnftsm.tuning.evaluator import Evaluator
 from fnftsm.tuning.objectives import AGGREGATES, OBJECTIVES, Objective, ObjectiveSpec, aggregate, parse_objective
 from fnftsm.tuning.run import tune
 from fnftsm.tuning.study import SCORE_FIELDS, Tuner, heldout_score, storage_url

@@ -39,8 +39,8 @@ from fnftsm.errors import ParameterError
 from fnftsm.figures.base import Chart, figure, hide_unused, legend
 from fnftsm.scenarios import Scenario, get_scenario, scenario_seeds
 from fnftsm.studies.case import Case, jsonable
+from fnftsm.studies.executor import Batch, Evaluator
 from fnftsm.tuning.budgets import BUDGET_METRICS, Budget, BudgetSpec, parse_budget
-from fnftsm.tuning.evaluator import Batch, Evaluator
 from fnftsm.tuning.fronts import hypervolume, pareto_front, reference_point
 from fnftsm.tuning.objectives import OBJECTIVES, aggregate, case_values
 from fnftsm.tuning.outputs import save_png

@@ -16,7 +16,7 @@ from fnftsm._io import atomic_group, check_writable
 from fnftsm.errors import ParameterError
 from fnftsm.scenarios import Scenario
 from fnftsm.studies.case import jsonable
-from fnftsm.tuning.evaluator import Evaluator
+from fnftsm.studies.executor import Evaluator
 from fnftsm.tuning.outputs import trial_state, trials_csv, write_figures
 from fnftsm.tuning.study import Tuner, storage_errors
 

@@ -14,7 +14,7 @@ in flight; trials left ``RUNNING`` by a dead process of this host are marked fai
 not count. A study ends with exactly the requested number of *finished* trials (complete or infeasible).
 
 The driver, :meth:`Tuner.optimize`, keeps :attr:`Evaluator.window` trials in flight on the executor
-(:mod:`fnftsm.tuning.evaluator`) and tells them in the order they were asked.
+(:mod:`fnftsm.studies.executor`) and tells them in the order they were asked.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ from fnftsm.errors import (
 )
 from fnftsm.scenarios import Scenario, get_scenario, scenario_seeds
 from fnftsm.studies.case import Case, jsonable
-from fnftsm.tuning.evaluator import LOST_WORKER, Batch, Evaluator
+from fnftsm.studies.executor import LOST_WORKER, Batch, Evaluator
 from fnftsm.tuning.objectives import AGGREGATES, ObjectiveSpec, aggregate, case_values, parse_objective
 
 __all__ = ["Tuner", "heldout_score", "storage_url"]
