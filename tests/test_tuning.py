@@ -471,3 +471,34 @@ def test_interrupted_default_trial_is_run_again(tmp_path):
         study = tuner.optimize(3, ev)
     defaults = [t for t in study.trials if t.user_attrs.get("default_gains") and t.state.name == "COMPLETE"]
     assert len(defaults) == 1 and defaults[0].params == point and len(tuner.finished(study)) == 3
+
+
+def test_studies_and_tuning_go_through_one_executor(tmp_path, monkeypatch):
+    """A study (``execute``) and a tuning study submit their cases to the same class, on a process pool too.
+
+    ``fnftsm.tuning.Evaluator`` is ``fnftsm.studies.executor.Evaluator``; every submit is recorded with the
+    class and kind of the executor that made it: both callers reach it, serially and on a pool of 2.
+    """
+    from fnftsm.studies import executor, execute
+
+    assert Evaluator is executor.Evaluator
+    seen: list[tuple[str, type, str]] = []
+    submit = executor.Evaluator.submit
+
+    def recorded(self, cases, keep_results=False):  # type: ignore[no-untyped-def]
+        seen.append((caller, type(self), self.kind))
+        return submit(self, cases, keep_results)
+
+    monkeypatch.setattr(executor.Evaluator, "submit", recorded)
+    cases = SHORT.cases("two_link", "ctc_pd", {}, [(1, 2), (3, 4)])
+    caller = "study"
+    for kind in ("serial", "process"):
+        records, _ = execute(cases, executor=kind, max_workers=None if kind == "serial" else 2)
+        assert [r["status"] for r in records] == ["complete"] * 2 and all("ran_unix_s" in r for r in records)
+    caller = "tuning"
+    for kind in ("serial", "process"):
+        tuner = Tuner("two_link", "ctc_pd", SHORT, plants=1, storage=storage_url(None, tmp_path / kind))
+        with Evaluator(kind, workers=None if kind == "serial" else 2) as ev:
+            assert len(tuner.finished(tuner.optimize(1, ev))) == 1
+    assert {(c, k) for c, _, k in seen} == {(c, k) for c in ("study", "tuning") for k in ("serial", "process")}
+    assert {cls for _, cls, _ in seen} == {executor.Evaluator}
