@@ -86,6 +86,10 @@ class StopRequest:
         finally:
             self._waiting -= 1
 
+    def detach(self) -> None:
+        """In a forked pool worker: forget the parent's request; installs there change no handler (SIGTERM kills)."""
+        self._old, self._depth, self.signal = {}, 1, None
+
     def restore(self) -> None:
         """Undo one :meth:`install`; the outermost puts the earlier handlers back."""
         import signal as _signal

@@ -206,6 +206,56 @@ def test_process_pool_matches_serial(tiny: Case) -> None:
     _assert_same_metrics(serial.records, pooled.records)
 
 
+def test_study_replaces_a_lost_pool_worker(tiny: Case) -> None:
+    """A pool worker killed during a study (SIGKILL after the first record): a new pool runs the cases in flight.
+
+    The study's lost-worker policy is tuning's (one executor): every case completes, some on the new
+    pool's workers, and no case is recorded as an error.
+    """
+    import os
+    import signal
+
+    killed: list[int] = []
+
+    def kill_first_worker(record: dict[str, Any]) -> None:
+        if not killed:
+            killed.append(record["worker"]["pid"])
+            os.kill(killed[0], signal.SIGKILL)
+
+    cases = [replace(tiny, label=f"c{i}") for i in range(8)]
+    records, description = execute(cases, executor="process", max_workers=2, on_record=kill_first_worker)
+    assert description == "process(2 workers)" and killed
+    assert [r["status"] for r in records] == ["complete"] * 8 and [r["index"] for r in records] == list(range(8))
+    assert len({r["worker"]["pid"] for r in records}) > 2  # the new pool's workers ran the cases in flight
+
+
+def test_pool_worker_dies_on_sigterm_under_a_stop_request(tiny: Case) -> None:
+    """A pool worker forked while the driver's stop request is installed still dies on SIGTERM.
+
+    The pool terminates its workers with SIGTERM when one died, then waits for them: a worker that
+    kept the handler copied by the fork survived it, and the study hung. The case it ran is run once
+    more on a new pool (or had finished).
+    """
+    import os
+    import signal
+    import time
+
+    from fnftsm._interrupts import STOP
+    from fnftsm.studies import Evaluator
+
+    with STOP, Evaluator("process", workers=1) as ev:
+        pid = ev.run([tiny])[0]["worker"]["pid"]
+        batch = ev.submit([replace(tiny, duration=3.0)])
+        time.sleep(1.0)  # the worker runs the case
+        os.kill(pid, signal.SIGTERM)
+        deadline = time.monotonic() + 10.0
+        while os.path.exists(f"/proc/{pid}") and open(f"/proc/{pid}/stat").read().split()[2] != "Z":
+            assert time.monotonic() < deadline, "the pool worker survived SIGTERM"
+            time.sleep(0.05)
+        record = ev.gather(batch)[0]
+    assert record["status"] == "complete"
+
+
 @pytest.mark.slow
 def test_dask_matches_serial(tiny: Case) -> None:
     """A real Dask LocalCluster (2 worker processes), owned or given as a Client, gives the serial records."""

@@ -479,7 +479,7 @@ def test_studies_and_tuning_go_through_one_executor(tmp_path, monkeypatch):
     ``fnftsm.tuning.Evaluator`` is ``fnftsm.studies.executor.Evaluator``; every submit is recorded with the
     class and kind of the executor that made it: both callers reach it, serially and on a pool of 2.
     """
-    from fnftsm.studies import executor, execute
+    from fnftsm.studies import execute, executor
 
     assert Evaluator is executor.Evaluator
     seen: list[tuple[str, type, str]] = []

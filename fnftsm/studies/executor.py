@@ -109,10 +109,13 @@ def _pool_worker(parent_pid: int) -> None:
 
     SIGINT is ignored in the worker: Ctrl-C reaches the whole process group, and the parent, which
     owns the study, decides what stops (it kills its workers when it stops early). SIGTERM keeps its
-    meaning: the pool itself terminates its workers with it when one of them died.
+    default meaning, whatever handler the fork copied: the pool terminates its workers with it when one
+    of them died, and waits for them (a worker whose case stopped gracefully instead hung the pool).
     """
     die_with_parent(parent_pid)
+    STOP.detach()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def close_pool(pool: concurrent.futures.ProcessPoolExecutor, *, kill: bool = False) -> None:
