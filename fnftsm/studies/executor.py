@@ -271,7 +271,9 @@ class Evaluator:
             )
         if self.kind == "dask":
             _import_distributed()
-        starts_workers = self.kind == "process" or (self.kind == "dask" and not (self.scheduler or self._given))
+        starts_workers = self.kind == "process" or (
+            self.kind == "dask" and self.scheduler is None and self._given is None
+        )
         if self.workers is not None and not (starts_workers or (self.kind == "serial" and self.workers == 1)):
             raise ParameterError(
                 f"{name} = {self.workers!r} applies to executor='process' or 'dask'"
