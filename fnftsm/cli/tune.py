@@ -75,8 +75,12 @@ def add_study_options(parser: argparse.ArgumentParser, compare: bool = False) ->
         "--aggregate", choices=AGGREGATES, default="mean", help="over the K cases of a trial (default mean)"
     )
     parser.add_argument("--cvar-level", type=float, default=0.75, help="level of --aggregate cvar (default 0.75)")
+    plants = 2 if compare else 3  # compare: the K its default number of trials was measured with
     parser.add_argument(
-        "--plants", type=_positive_int, default=3, help="K: sampled plants and noise seeds per trial (default 3)"
+        "--plants",
+        type=_positive_int,
+        default=plants,
+        help=f"K: sampled plants and noise seeds per trial (default {plants})",
     )
     held = 16 if compare else 8
     parser.add_argument(

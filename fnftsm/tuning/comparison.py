@@ -68,7 +68,7 @@ DEFAULT_SEARCH = "front"
 #: Finished trials per (robot, method) unless told otherwise: the count at which two seeds of the same
 #: comparison name the same winner (or the same tie) in at least 80 % of the (robot, budget) cells
 #: (measured, ``docs/compare.md``).
-DEFAULT_TRIALS = 24
+DEFAULT_TRIALS = 96
 
 #: Budget metric -> the held-out score field of its median (``fnftsm.tuning.SCORE_FIELDS``).
 METRIC_FIELDS = {
@@ -206,7 +206,7 @@ def compare(
     prune: bool = False,
     aggregate: str = "mean",
     cvar_level: float = 0.75,
-    plants: int = 3,
+    plants: int = 2,
     heldout: int = 16,
     seed: int = 0,
     confidence: float = 0.95,
