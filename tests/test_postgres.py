@@ -294,7 +294,8 @@ def test_resume_after_sigkill_of_either_driver_on_postgresql(tmp_path, pg_url, k
     best.json as the survivor.
     """
     n = 8
-    cmds = [_tune(tmp_path, tmp_path / f"out{i}", pg_url, n) for i in range(2)]
+    # a kill inside Optuna's ask leaves a trial with no owner: failed after the grace period (default 60 s)
+    cmds = [[*_tune(tmp_path, tmp_path / f"out{i}", pg_url, n), "--grace-period", "4"] for i in range(2)]
     procs = [_popen(c) for c in cmds]
     try:
         _wait_for(lambda: _counted(pg_url) >= 2, "two finished trials", procs)

@@ -9,6 +9,8 @@ import json
 import os
 import subprocess
 import sys
+import time
+import warnings
 from pathlib import Path
 
 import pytest
@@ -65,6 +67,31 @@ def test_two_drivers_on_one_sqlite_study_end_with_exactly_n_trials(tmp_path):
     assert best[0]["heldout"] == best[1]["heldout"]
     for b in best:
         assert b["tuning"]["complete"] + b["tuning"]["infeasible"] == 12
+
+
+def test_a_trial_left_by_a_driver_killed_inside_ask_is_failed_after_the_grace_period(tmp_path):
+    """A RUNNING trial with no owner (its driver died inside Optuna's ``ask``) is failed after the grace period.
+
+    ``ask`` creates the trial before it samples it, so a driver killed there leaves a RUNNING trial with
+    neither the owner (for the pid check) nor a heartbeat. Before, the other drivers counted it as pending
+    and waited for it forever (a SIGKILL of one of two drivers hung the survivor that way). Now a driver
+    that has seen it without an owner for ``grace_period`` s fails it and the study ends with exactly N.
+    """
+    from fnftsm.tuning import Evaluator, Tuner, storage_url
+
+    grace, n = 2, 2
+    tuner = Tuner("two_link", "ctc_pd", str(_scenario(tmp_path)), plants=1, grace_period=grace,
+                  storage=storage_url(tmp_path / "study.db", None))  # fmt: skip
+    with warnings.catch_warnings():  # Optuna: "heartbeat ... supposed to be used with Study.optimize"
+        warnings.simplefilter("ignore", UserWarning)
+        orphan = tuner.open_study().ask()  # what a driver killed inside ask leaves: RUNNING, no user attributes
+    start = time.monotonic()
+    with Evaluator() as ev:
+        study = tuner.optimize(n, ev)
+    assert time.monotonic() - start >= grace  # it waited the grace period for the orphan, not less
+    assert study.trials[orphan.number].state.name == "FAIL"
+    assert len(tuner.finished(study)) == n
+    assert "running" not in _states(f"sqlite:///{tmp_path / 'study.db'}")
 
 
 @pytest.fixture

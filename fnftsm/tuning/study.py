@@ -370,16 +370,25 @@ class Tuner:
         )
         return ahead < trials
 
-    def _fail_stale(self, study: Any) -> None:
+    def _fail_stale(self, study: Any, ownerless: dict[int, float] | None = None) -> None:
         """Mark RUNNING trials of dead drivers as failed (``interrupted``; they do not count).
 
         On this host a dead driver's pid tells at once; elsewhere its trials' heartbeat, older than the grace
-        period (the storage's clock on both sides: the hosts' clocks need not agree).
+        period (the storage's clock on both sides: the hosts' clocks need not agree). A trial with no owner yet
+        (its driver died inside Optuna's ``ask``, which creates the trial before it samples it, so before the
+        driver could record its owner or heartbeat) is failed once this driver has seen it so for the grace
+        period (``ownerless``: trial id -> when first seen, this process's monotonic clock): a live driver
+        records both within the same ``ask``-and-record step.
         """
         optuna = _optuna()
         host = socket.gethostname()
+        now = time.monotonic()
         for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
-            owner = t.user_attrs.get("owner", {})
+            owner = t.user_attrs.get("owner")
+            if owner is None:
+                if ownerless is not None and now - ownerless.setdefault(t._trial_id, now) > self.grace_period:
+                    study.tell(t.number, state=optuna.trial.TrialState.FAIL, skip_if_finished=True)
+                continue
             if owner.get("host") == host and not pid_alive(int(owner.get("pid", -1))):
                 study.tell(t.number, state=optuna.trial.TrialState.FAIL, skip_if_finished=True)
         with warnings.catch_warnings():
@@ -541,7 +550,8 @@ class Tuner:
         if int(trials) != trials or trials < 1:
             raise ParameterError(f"trials = {trials!r} must be a positive integer (>= 1)")
         study = self.open_study()
-        self._fail_stale(study)
+        ownerless: dict[int, float] = {}  # RUNNING trials seen without an owner: when first seen (_fail_stale)
+        self._fail_stale(study, ownerless)
         done = len(self.finished(study))
         # Seeded from the seed and the history: a rerun of the same command draws the same trials.
         ss = np.random.SeedSequence(int(self.seed), spawn_key=(len(study.trials),))
@@ -570,7 +580,7 @@ class Tuner:
                 while True:
                     stop.check()
                     # Counted afresh from the storage each time: other drivers may share the study.
-                    self._fail_stale(study)
+                    self._fail_stale(study, ownerless)
                     done, pending = self._budget(study)
                     bar.set(min(done, int(trials)))
                     if on_trial is not None and done != told:
