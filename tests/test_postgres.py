@@ -148,7 +148,7 @@ def start_server() -> Server:
         proc = subprocess.Popen(
             [
                 str(bindir / "postgres"), "-D", str(data), "-p", str(port), "-c", "listen_addresses=127.0.0.1",
-                "-c", f"unix_socket_directories={data}", "-c", "fsync=off", "-c", "max_connections=50",
+                "-c", f"unix_socket_directories={data}", "-c", "fsync=off", "-c", "max_connections=100",
             ],
             stdout=log, stderr=subprocess.STDOUT, cwd=root, preexec_fn=_die_with_parent, **ids,
         )  # fmt: skip
@@ -212,7 +212,14 @@ def pg_url(postgres_server: Server) -> str:
 
 
 def _trials(url: str) -> list[object]:
-    return optuna.load_study(study_name=NAME, storage=url).trials
+    """The study's trials, read on a connection closed after use (polling must not pile up server connections)."""
+    from sqlalchemy.pool import NullPool
+
+    storage = optuna.storages.RDBStorage(url, engine_kwargs={"poolclass": NullPool})
+    try:
+        return optuna.load_study(study_name=NAME, storage=storage).trials
+    finally:
+        storage.engine.dispose()
 
 
 def _counted(url: str) -> int:
