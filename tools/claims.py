@@ -92,12 +92,23 @@ def _tune(out: Path | None, stdout: str) -> dict[str, Any]:
 
 
 def _compare(out: Path | None, stdout: str) -> dict[str, Any]:
+    """A comparison's budget levels and every feasible row's held-out median of the objective.
+
+    Keyed ``ROBOT/budgetI`` (the I-th level, lowest first) and ``ROBOT/METHOD/default`` or
+    ``ROBOT/METHOD/budgetI``: the numbers a page shows in its tables (intervals and p-values are in
+    ``compare.md`` beside them).
+    """
     assert out is not None
     table = json.loads((out / "compare.json").read_text())
     values: dict[str, Any] = {"trials": table["trials"]}
+    for robot, levels in table["budgets"].items():
+        values.update({f"{robot}/budget{i}": float(v) for i, v in enumerate(levels)})
     for row in table["rows"]:
-        key = "/".join(str(row[k]) for k in ("robot", "method", "gains", "budget") if row.get(k) is not None)
-        values.update({f"{key}/{name}": v for name, v in row.items() if isinstance(v, float)})
+        if row.get("objective_median") is None:
+            continue
+        levels = table["budgets"][row["robot"]]
+        cell = "default" if row["budget"] is None else f"budget{levels.index(row['budget']['value'])}"
+        values[f"{row['robot']}/{row['method']}/{cell}"] = float(row["objective_median"])
     return {"values": values, "quoted": _held(values), "figures": sorted(p.name for p in out.glob("*.png")), "out": out}
 
 
