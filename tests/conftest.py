@@ -2,10 +2,19 @@
 
 from __future__ import annotations
 
+import signal
+
 import numpy as np
 import pytest
 
 import fnftsm
+
+# Tests send SIGINT to fnftsm, in this process and in children. Started as a background job of a
+# non-interactive shell, pytest inherits SIGINT ignored (POSIX), and so would every child it starts:
+# Python, and fnftsm with it, leaves an ignored SIGINT ignored (as under nohup). Eight signal tests failed
+# that way on a fresh clone. The tests are about fnftsm's own handling, so they start from Python's.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session")
