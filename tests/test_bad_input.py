@@ -641,8 +641,7 @@ CLI_CASES = [
 @pytest.mark.parametrize("case", CLI_CASES)
 def test_cli_errors_are_one_line_with_one_prefix(tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str) -> None:
     """Each bad input of the issue's list is one 'error: ' line naming the value, the rule and the fix; exit 2."""
-    pytest.importorskip("optuna")
-    argv, match = _cli_cases(tmp_path)[case]
+    argv, match = _cli_cases(tmp_path)[case]  # optuna is in the [test] extra: a missing one fails, never skips
     status, _, err = cli(argv, capsys)
     line = one_error_line(err)
     assert status == 2, (status, err)

@@ -9,6 +9,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+import optuna
 import pytest
 
 from fnftsm.cli import main
@@ -19,8 +20,6 @@ from fnftsm.tuning import Evaluator, Tuner, storage_url
 from fnftsm.tuning.budgets import HELDOUT_TOLERANCE
 from fnftsm.tuning.comparison import compare
 from fnftsm.tuning.statistics import VERDICTS
-
-optuna = pytest.importorskip("optuna")
 
 #: The realistic conditions (noise, +-10 % plants, payload, URDF limits) on 0.3 s runs: seconds per test.
 SHORT = replace(get_scenario("realistic"), name="short", duration=0.3, metric_t0=0.1)
@@ -210,7 +209,8 @@ def test_diverged_case_stops_a_pruned_trial_at_once(tmp_path):
 @pytest.mark.slow
 def test_compare_on_a_dask_cluster_by_address(tmp_path):
     """The same command with --executor dask --scheduler ADDRESS runs on a real local cluster of two workers."""
-    distributed = pytest.importorskip("distributed")
+    import distributed
+
     scen = tmp_path / "short.toml"
     scen.write_text('base = "realistic"\nname = "short"\nduration = 0.3\nmetric_t0 = 0.1\n')
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cl:

@@ -276,23 +276,6 @@ def test_keyboard_interrupt_keeps_partial_result(two_link):
     assert np.all(np.isfinite(res.q)) and len(res.t) == 50
 
 
-class _Logged(ComputedTorque):
-    """A controller that declares one more signal, set in both modes (its own sampled step: composed parts)."""
-
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.signal_names = (*self.signal_names, "kp_e")
-
-    def _step(self, t, q, v, ref, lim):
-        tau = super()._step(t, q, v, ref, lim)
-        self.signals["kp_e"] = self.surface.kp * (ref[0] - q)
-        return tau
-
-    def cont_law(self, x, e, de, a_ref, v, M0, C0, G0):
-        tau, dx, signals = super().cont_law(x, e, de, a_ref, v, M0, C0, G0)
-        return tau, dx, {**signals, "kp_e": self.surface.kp * e}
-
-
 class _Forgetful(ComputedTorque):
     """Declares a signal that only its sampled step sets."""
 
@@ -304,6 +287,14 @@ class _Forgetful(ComputedTorque):
         tau = super()._step(t, q, v, ref, lim)
         self.signals["kp_e"] = self.surface.kp * (ref[0] - q)
         return tau
+
+
+class _Logged(_Forgetful):
+    """A controller that declares one more signal, set in both modes (its own sampled step: composed parts)."""
+
+    def cont_law(self, x, e, de, a_ref, v, M0, C0, G0):
+        tau, dx, signals = super().cont_law(x, e, de, a_ref, v, M0, C0, G0)
+        return tau, dx, {**signals, "kp_e": self.surface.kp * e}
 
 
 @pytest.mark.parametrize("mode", ["sampled", "continuous"])
