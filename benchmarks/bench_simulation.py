@@ -19,7 +19,8 @@ Paired against another version of fnftsm (``--vs REF``, a git ref such as ``main
 cost of methods 1 and 2, computed torque and the boundary-layer SMC on every robot, for this
 checkout (or ``--this REF``) and for ``git archive REF`` unpacked in a temporary folder, in two
 worker processes that time each (robot, controller) in turn (A B, then B A in the next round); the
-ratio A / B is the median of the rounds' ratios (a pair shares a few seconds of the machine).
+ratio A / B is printed as the median of the rounds' ratios (a pair shares a few seconds of the machine)
+and as the ratio of each side's best round (robust on a loaded machine).
 
 Usage: ``python benchmarks/bench_simulation.py [--duration 10] [--repeat 3] [--out benchmarks/results/simulation.json]``
 ``[--vs main]``
@@ -35,6 +36,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -149,6 +151,7 @@ def paired_worker() -> None:
     Answers one line: the best of ``repeat`` runs' seconds per step, for the fnftsm on the path (one
     side of a --vs comparison; the robots and controllers are built once and kept).
     """
+    warnings.simplefilter("ignore")  # a timing case: the zero-centred sinusoid leaves some joints' limits
     h, cases = 1e-3, {}
     for line in sys.stdin:
         name, key, duration, repeat = json.loads(line)
@@ -168,8 +171,11 @@ def paired_worker() -> None:
         print(json.dumps(best_of(run, repeat) / (round(duration / h) + 1)), flush=True)
 
 
-def paired(ref: str, duration: float, repeat: int, this: str | None = None) -> dict[str, dict[str, float]]:
-    """Median ratio (this checkout, or git ref ``this``) / ``ref`` of the seconds per step, robot by robot.
+def paired(ref: str, duration: float, repeat: int, this: str | None = None) -> dict[str, dict[str, dict[str, float]]]:
+    """Ratios (this checkout, or git ref ``this``) / ``ref`` of the seconds per step, robot by robot.
+
+    ``median``: the median of the rounds' ratios; ``best``: the best round of each side, divided (on a
+    loaded machine a round's ratio swings by 2x while the best times stay within a few per cent).
 
     Two worker processes (A: this, B: ref) stay up; every (robot, controller) is timed in A and B in
     turn, ``repeat`` rounds, the order swapped every round, so each pair shares a few seconds of the
@@ -198,24 +204,27 @@ def paired(ref: str, duration: float, repeat: int, this: str | None = None) -> d
             w.stdin.flush()
             return float(json.loads(w.stdout.readline()))
 
-        ratios: dict[str, dict[str, list[float]]] = {}
+        times: dict[str, dict[str, list[tuple[float, float]]]] = {}
         try:
             for i in range(repeat):
                 for robot, _ in ROBOTS:
                     for key in PAIRED:
                         order = (0, 1) if i % 2 == 0 else (1, 0)
                         t = {k: ask(workers[k], robot, key) for k in order}
-                        ratios.setdefault(robot, {}).setdefault(key, []).append(t[0] / t[1])
+                        times.setdefault(robot, {}).setdefault(key, []).append((t[0], t[1]))
         finally:
             for w in workers:
                 w.kill()
                 w.wait()
     what = f"{this or 'this checkout'} / {ref}"
-    print(f"per-step cost, {what} (median of {repeat} paired rounds, {duration:g} s at 1 kHz)")
-    print(f"{'robot':10s} " + " ".join(f"{k:>9s}" for k in PAIRED))
-    for robot, row in ratios.items():
-        print(f"{robot:10s} " + " ".join(f"{float(np.median(v)):9.3f}" for v in row.values()))
-    return {robot: {k: float(np.median(v)) for k, v in row.items()} for robot, row in ratios.items()}
+    median = {r: {k: float(np.median([a / b for a, b in v])) for k, v in row.items()} for r, row in times.items()}
+    best = {r: {k: min(a for a, _ in v) / min(b for _, b in v) for k, v in row.items()} for r, row in times.items()}
+    for title, table in (("median of the paired rounds' ratios", median), ("ratio of the best rounds", best)):
+        print(f"per-step cost, {what} ({title}, {repeat} rounds, {duration:g} s at 1 kHz)")
+        print(f"{'robot':10s} " + " ".join(f"{k:>9s}" for k in PAIRED))
+        for robot, row in table.items():
+            print(f"{robot:10s} " + " ".join(f"{x:9.3f}" for x in row.values()))
+    return {"median": median, "best": best}
 
 
 def main() -> None:

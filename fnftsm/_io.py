@@ -34,7 +34,7 @@ import signal
 import stat
 import tempfile
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
@@ -441,13 +441,6 @@ def atomic_group(directory: str | os.PathLike[str]) -> Iterator[_Group]:
             _unlink_quietly(tmp)
         raise
     _fsync_dir(d)
-
-
-def write_with(path: str | os.PathLike[str], writer: Callable[[Path], Any]) -> Path:
-    """Call ``writer(tmp_path)`` and move its file to ``path`` atomically; return ``path``."""
-    with atomic_path(path) as tmp:
-        writer(tmp)
-    return Path(path)
 
 
 def append_line(path: str | os.PathLike[str], line: str) -> Path:

@@ -28,7 +28,6 @@ import math
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -402,11 +401,3 @@ def _solve(
         robot=robot.name,
         seconds=time.perf_counter() - start,
     )
-
-
-def path_plane(robot: RobotModel, frame: str, home: Sequence[float] | None = None) -> tuple[FloatArray, FloatArray]:
-    """The ``"auto"`` plane (u, w) of a robot's tool at ``home`` (default :func:`task_home`)."""
-    x = task_home(robot, frame) if home is None else np.asarray(home, dtype=np.float64)
-    plane = _home_pose(robot, frame, robot.configuration(x)).plane
-    assert plane is not None
-    return plane

@@ -22,7 +22,6 @@ reported beside it (the two agree in most cells, see ``docs/compare.md``).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -197,8 +196,3 @@ def cell_summary(verdicts: Mapping[str, CellVerdict]) -> str:
     if v.verdict == "best":
         return f"{best} best"
     return "tied: " + ", ".join((best, *v.tied_with))
-
-
-def finite_or_none(x: float | None) -> float | None:
-    """A JSON-safe float (None for NaN and infinities)."""
-    return None if x is None or not math.isfinite(x) else float(x)

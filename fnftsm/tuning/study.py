@@ -886,8 +886,3 @@ def _abandon(study: Any, trials: Sequence[Any]) -> None:
             trial.set_user_attr("interrupted", True)
         with contextlib.suppress(Exception):
             study.tell(trial, state=optuna.trial.TrialState.FAIL, skip_if_finished=True)
-
-
-def iter_trials(study: Any) -> Iterator[Any]:
-    """The study's trials in number order."""
-    yield from sorted(study.get_trials(deepcopy=False), key=lambda t: t.number)
