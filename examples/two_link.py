@@ -6,6 +6,7 @@ tables beside the paper's values with every assumption; ``fnftsm.cli.table1`` pa
 ``fnftsm.paper.save_table1_outputs`` writes ``table1.json``, ``table1.md``, the figures and the runs (as
 ``python -m fnftsm table1``);
 with ``--out DIR``, ``fnftsm.report.report_directory`` then writes ``DIR/report.html``, one page with all of it.
+This script and ``python -m fnftsm table1`` are the same command.
 """
 
 from __future__ import annotations
@@ -17,9 +18,4 @@ from fnftsm.cli.table1 import add_table1_arguments, run_table1_command
 
 if __name__ == "__main__":
     args = add_table1_arguments(argparse.ArgumentParser(description=__doc__.splitlines()[0])).parse_args()
-    status = run_table1_command(args)
-    if args.out is not None:  # one page with the tables, figures and replay of what was just written
-        from fnftsm.report import report_directory
-
-        print(f"wrote {report_directory(args.out)}")
-    sys.exit(status)
+    sys.exit(run_table1_command(args))

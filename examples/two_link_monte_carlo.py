@@ -9,6 +9,7 @@ from pathlib import Path
 
 from fnftsm._io import atomic_write
 from fnftsm.dynamics import RandomPerturbation
+from fnftsm.metrics import default_metric_t0
 from fnftsm.paper import paper_case
 from fnftsm.studies import monte_carlo
 
@@ -29,11 +30,12 @@ def main(argv: list[str] | None = None) -> int:
 
     t_start = time.perf_counter()
     tables, means = [], {}
-    rmse = f"rmse_after_{min(2.0, args.duration):g}s_rad"
+    t0 = default_metric_t0(args.duration)  # 2 s, or the second half of a shorter run (never one sample)
+    rmse = f"rmse_after_{t0:g}s_rad"
     for method in METHODS:
         # The paper's case (3 sin(2 pi t) N m on each joint), 1 kHz sampled; the same seed draws the
         # same plants for both methods, so their difference is not sampling noise.
-        base = paper_case(method, mode="sampled", duration=args.duration, dt=1e-3, metric_t0=min(2.0, args.duration))
+        base = paper_case(method, mode="sampled", duration=args.duration, dt=1e-3, metric_t0=t0)
         study = monte_carlo(
             base,
             args.n,

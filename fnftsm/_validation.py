@@ -58,15 +58,22 @@ def as_vector(name: str, value: Any, size: int, *, finite: bool = True) -> NDArr
 
 
 def per_joint(
-    name: str, value: Any, size: int, *, positive: bool = False, nonnegative: bool = False, rule: str = ""
+    name: str,
+    value: Any,
+    size: int,
+    *,
+    positive: bool = False,
+    nonnegative: bool = False,
+    rule: str = "",
+    inf_ok: bool = False,
 ) -> NDArray[np.float64]:
-    """Broadcast a scalar or per-joint parameter to shape (size,), checking its sign."""
+    """Broadcast a scalar or per-joint parameter to shape (size,), checking its sign (``inf_ok``: +inf allowed)."""
     arr = _floats(name, value)
     if arr.ndim == 0:
         arr = np.full(size, float(arr))
     if arr.shape != (size,):
         raise ShapeError(name, (size,), arr.shape, "pass a scalar or one value per joint")
-    if not np.all(np.isfinite(arr)):
+    if not np.all(np.isfinite(arr) | (inf_ok & np.isposinf(arr))):
         raise NonFiniteError(name, arr)
     if positive and np.any(arr <= 0):
         raise ParameterError(

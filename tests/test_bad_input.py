@@ -522,7 +522,7 @@ def test_a_reference_outside_the_position_limits_warns(panda: fnftsm.RobotModel)
     from fnftsm.errors import ReferenceLimitWarning
     from fnftsm.reference import SinusoidReference
 
-    with pytest.warns(ReferenceLimitWarning, match=r"joint 'panda_joint4' \(\[-3.072, -0.0698\] rad or m\) for 100 %"):
+    with pytest.warns(ReferenceLimitWarning, match=r"joint 'panda_joint4' \(\[-3.072, -0.0698\] rad\) for 100 %"):
         fnftsm.simulate(
             panda, get_controller("ctc_pd").build(panda, 1e-3), SinusoidReference(np.zeros(7), 0.3, 0.25), duration=0.01
         )

@@ -22,6 +22,7 @@ __all__ = [
     "print_error",
     "replay_option_help",
     "strict_json",
+    "write_report",
 ]
 
 #: Exit status after a signal: 128 + its number, as a shell reports it.
@@ -95,3 +96,21 @@ def strict_json(x: Any) -> Any:
     if isinstance(x, (list, tuple)):
         return [strict_json(v) for v in x]
     return x
+
+
+def write_report(out: Path) -> None:
+    """Write ``out/report.html`` (one page with the tables, figures and replays) or say why it was not written."""
+    from fnftsm.errors import FnftsmError
+    from fnftsm.report import report_directory
+
+    try:
+        print(f"wrote {report_directory(out)}")
+    except (FnftsmError, OSError) as exc:  # the study's own outputs are complete: report the page's problem only
+        stale = out / "report.html"
+        removed = stale.is_file()
+        if removed:  # it showed the earlier files, not the ones just written
+            stale.unlink(missing_ok=True)
+        print(
+            f"warning: report.html not written: {exc}" + ("; the earlier report.html was removed" if removed else ""),
+            file=sys.stderr,
+        )

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from fnftsm.cli.tune import add_study_options, interrupted, study_scenario, tuner_args, write_report
+from fnftsm.cli._common import write_report
+from fnftsm.cli.tune import add_study_options, interrupted, study_scenario, tuner_args
 
 __all__ = ["add_compare_arguments", "run_compare"]
 
@@ -16,13 +17,16 @@ def _names(text: str) -> list[str]:
 def add_compare_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Options of ``python -m fnftsm compare``."""
     parser.add_argument(
-        "--robots", type=_names, default=["ur5", "panda", "kinova", "two_link"], help="comma-separated robot names"
+        "--robots",
+        type=_names,
+        default=["ur5", "panda", "kinova", "two_link"],
+        help="comma-separated robot names (default ur5,panda,kinova,two_link)",
     )
     parser.add_argument(
         "--methods",
         type=_names,
         default=["method1", "method3", "bl_smc", "ctc_pd"],
-        help="comma-separated controller names",
+        help="comma-separated controller names (default method1,method3,bl_smc,ctc_pd)",
     )
     from fnftsm.tuning.budgets import BUDGET_METRICS
     from fnftsm.tuning.comparison import DEFAULT_SEARCH, SEARCHES

@@ -38,10 +38,10 @@ def add_replay_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
     parser.add_argument(
         "--out",
         "-o",
-        type=Path,
+        type=str,
         default=None,
         metavar="PATH",
-        help="HTML file to write, or a directory to write it in (default: the first run's name with .html; "
+        help="HTML file to write, or a directory (or DIR/) to write it in (default: the first run's name with .html; "
         "not written with --live alone)",
     )
     parser.add_argument("--fps", type=float, default=30.0, help="animation frame rate [1/s] (default: 30)")

@@ -37,7 +37,7 @@ def add_report_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
         help="output directories (or files: run .npz, StudyResult JSON, table1.json, best.json, compare.json)",
     )
     parser.add_argument(
-        "--out", "-o", type=Path, required=True, help="HTML file to write (a directory: DIR/report.html)"
+        "--out", "-o", type=str, required=True, help="HTML file to write (a directory, or DIR/: DIR/report.html)"
     )
     parser.add_argument("--title", default=None, help="page title (default: from the inputs)")
     parser.add_argument(

@@ -41,7 +41,7 @@ def _torque_limit(text: str) -> Any:
     if not vals:
         raise argparse.ArgumentTypeError(
             f"{text!r} is none of: none (no limit), urdf (the URDF's effort limits), auto (urdf on real robots) "
-            "or limits [N m] such as 87 or '87,87,12'"
+            "or limits [N m] such as 87 or '87,87,12' (inf: no limit on that joint)"
         )
     return vals[0] if len(vals) == 1 else vals
 
@@ -219,17 +219,22 @@ def _reference(args: argparse.Namespace, robot: Any) -> tuple[Any, Any]:
     if kind == "hold":
         _note(args, f"reference: hold {where} of {robot.name}")
         return ConstantReference(home), None
+    note = ""
     if args.amplitude is None:
         lo, hi = robot.coordinate_limits()
         amplitude: Any = amplitude_within(home, lo, hi, DEFAULT_AMPLITUDE)
-        reduced = [n for n, a in zip(robot.joint_names, amplitude, strict=True) if a < DEFAULT_AMPLITUDE]
-        note = f"; amplitude reduced to stay inside the limits on {', '.join(reduced)}" if reduced else ""
+        pairs = list(zip(robot.joint_names, amplitude, strict=True))
+        reduced = [n for n, a in pairs if 0 < a < DEFAULT_AMPLITUDE]
+        held = [n for n, a in pairs if a <= 0]
+        note += f"; amplitude reduced to stay inside the limits on {', '.join(reduced)}" if reduced else ""
+        note += f"; held still on {', '.join(held)} (the posture lies on a limit)" if held else ""
     else:
-        amplitude, note = args.amplitude, ""
+        amplitude = args.amplitude
+    unit = "rad (m on prismatic joints)" if "prismatic" in robot.joint_kinds else "rad"
+    shown = DEFAULT_AMPLITUDE if args.amplitude is None else args.amplitude
     _note(
         args,
-        f"reference: sinusoid {args.amplitude or DEFAULT_AMPLITUDE:g} rad at {args.frequency:g} Hz about {where} of "
-        f"{robot.name}{note}",
+        f"reference: sinusoid {shown:g} {unit} at {args.frequency:g} Hz about {where} of {robot.name}{note}",
     )
     return SinusoidReference(home, amplitude, args.frequency), None
 
@@ -243,13 +248,19 @@ def _torque_limit_for(args: argparse.Namespace, robot: Any) -> Any:
     """``--torque-limit``, ``auto`` resolved: the URDF's effort limits, but none on the paper's arm without a path."""
     if args.torque_limit != "auto":
         return args.torque_limit
-    effort = robot.effort_limit
-    if not (effort.size and np.all(effort > 0) and np.all(np.isfinite(effort))):
-        return None  # a URDF without effort limits gives none to apply
     if args.robot == "two_link" and getattr(args, "path", None) is None:
         return None  # the paper's arm has no actuator limits (a tool path on it takes the URDF's, as on any robot)
-    _note(args, f"torque limit: the URDF's effort limits {effort.tolist()} N m (--torque-limit none lifts them)")
-    return "urdf"
+    effort = robot.effort_limit
+    given = (effort > 0) & np.isfinite(effort)  # URDF effort 0 or missing: no limit on that joint
+    if not np.any(given):
+        _note(args, "torque limit: none (the URDF gives no effort limit on any joint; give --torque-limit values)")
+        return None
+    lim = np.where(given, effort, np.inf)
+    missing = [n for n, g in zip(robot.joint_names, given, strict=True) if not g]
+    none_on = f"; none on {', '.join(missing)} (no effort limit in the URDF)" if missing else ""
+    shown = ", ".join(f"{x:g}" for x in lim)
+    _note(args, f"torque limit: the URDF's effort limits [{shown}] N m{none_on} (--torque-limit none lifts them)")
+    return lim
 
 
 def _file_record(path: Path) -> dict[str, Any]:

@@ -11,7 +11,7 @@ import os
 from pathlib import Path
 
 from fnftsm._io import check_writable
-from fnftsm.cli._common import add_progress_option, add_replay_option
+from fnftsm.cli._common import add_progress_option, add_replay_option, write_report
 from fnftsm.paper import INITIAL_STATE_READINGS, ranking_holds, report, run_tables, save_table1_outputs
 
 __all__ = ["add_table1_arguments", "run_table1_command"]
@@ -57,7 +57,7 @@ def add_table1_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
 
 
 def run_table1_command(args: argparse.Namespace) -> int:
-    """Run Table 1 (and the realistic table), print the report, write outputs and a replay.
+    """Run Table 1 (and the realistic table), print the report, write outputs, ``report.html`` and a replay.
 
     Returns:
         0 when the ranking method 1 < method 3 < method 2 holds on every row, else 1.
@@ -88,5 +88,7 @@ def run_table1_command(args: argparse.Namespace) -> int:
         from fnftsm.replay import record_replay
 
         print(f"wrote replay {record_replay(list(results.values()), args.replay, labels=list(results))}")
+    if args.out is not None:  # one page with the tables, figures and replay of what was just written
+        write_report(args.out)
     print(f"done in {time.perf_counter() - t_start:.1f} s")
     return 0 if all(ranking_holds(table).values()) else 1

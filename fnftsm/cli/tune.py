@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from fnftsm.cli._common import add_progress_option, interrupt_status
+from fnftsm.cli._common import add_progress_option, interrupt_status, write_report
 from fnftsm.errors import ParameterError
 
 __all__ = ["add_study_options", "add_tune_arguments", "narrowed_space", "run_tune"]
@@ -82,7 +82,7 @@ def add_study_options(parser: argparse.ArgumentParser, compare: bool = False) ->
     parser.add_argument(
         "--aggregate", choices=AGGREGATES, default="mean", help="over the K cases of a trial (default mean)"
     )
-    parser.add_argument("--cvar-level", type=float, default=0.75, help="level of --aggregate cvar (default 0.75)")
+    parser.add_argument("--cvar-level", type=float, default=None, help="level of --aggregate cvar (default 0.75)")
     plants = 2 if compare else 3  # compare: the K its default number of trials was measured with
     parser.add_argument(
         "--plants",
@@ -204,15 +204,25 @@ def study_scenario(args: argparse.Namespace) -> Any:
 
 
 def tuner_args(args: argparse.Namespace) -> dict[str, Any]:
+    if args.cvar_level is not None and args.aggregate != "cvar":
+        raise ParameterError(
+            f"--cvar-level {args.cvar_level:g} is the level of --aggregate cvar, but --aggregate is "
+            f"{args.aggregate}: add --aggregate cvar or drop --cvar-level"
+        )
     return {
         "objective": args.objective,
         "aggregate": args.aggregate,
-        "cvar_level": args.cvar_level,
+        "cvar_level": 0.75 if args.cvar_level is None else args.cvar_level,
         "plants": args.plants,
         "seed": args.seed,
         "prune": args.prune,
         "grace_period": args.grace_period,
     }
+
+
+def _g(x: Any) -> str:
+    """A score with four significant digits (best.json keeps every digit)."""
+    return "n/a" if x is None else f"{x:.4g}"
 
 
 def interrupted(out: Path, exc: KeyboardInterrupt) -> int:
@@ -222,24 +232,6 @@ def interrupted(out: Path, exc: KeyboardInterrupt) -> int:
         file=sys.stderr,
     )
     return status
-
-
-def write_report(out: Path) -> None:
-    """Write ``out/report.html`` (one page with the tables, figures and replays) or say why it was not written."""
-    from fnftsm.errors import FnftsmError
-    from fnftsm.report import report_directory
-
-    try:
-        print(f"wrote {report_directory(out)}")
-    except (FnftsmError, OSError) as exc:  # the study's own outputs are complete: report the page's problem only
-        stale = out / "report.html"
-        removed = stale.is_file()
-        if removed:  # it showed the earlier files, not the ones just written
-            stale.unlink(missing_ok=True)
-        print(
-            f"warning: report.html not written: {exc}" + ("; the earlier report.html was removed" if removed else ""),
-            file=sys.stderr,
-        )
 
 
 def run_tune(args: argparse.Namespace) -> int:
@@ -271,10 +263,11 @@ def run_tune(args: argparse.Namespace) -> int:
     print(json.dumps({"params": best["params"], "tuning": best["tuning"]["values"]}))
     for gains in ("default", "tuned"):
         s = best["heldout"][gains]
+        tool = s.get("task_rmse_median_mm")
         print(
-            f"held out, {gains} gains: RMSE median {s['rmse_median_rad']} rad (p95 {s['rmse_p95_rad']}), chattering "
-            f"{s['chattering_median']} N m/s, diverged {s['diverged']}/{s['n']}"
-            + (f", tool RMSE median {s['task_rmse_median_mm']} mm" if s.get("task_rmse_median_mm") is not None else "")
+            f"held out, {gains} gains: RMSE median {_g(s['rmse_median_rad'])} rad (p95 {_g(s['rmse_p95_rad'])}), "
+            f"chattering {_g(s['chattering_median'])} N m/s, diverged {s['diverged']}/{s['n']}"
+            + (f", tool RMSE median {_g(tool)} mm" if tool is not None else "")
         )
     print(f"wrote {args.out / 'best.json'}, {args.out / 'trials.csv'} and figures")
     write_report(args.out)

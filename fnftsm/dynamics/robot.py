@@ -257,23 +257,40 @@ class RobotModel:
         """How far joint coordinates (N, nv) leave the position limits, or None when they stay inside.
 
         Returns:
-            ``{"joint", "fraction", "first_index", "lower", "upper", "worst"}`` of the joint out of its limits
-            for the largest fraction of the samples (``worst``: the coordinate furthest outside [rad or m]).
+            ``{"joint", "fraction", "first_index", "lower", "upper", "worst", "unit", "joints"}`` of the joint
+            out of its limits for the largest fraction of the samples (``worst``: the coordinate furthest
+            outside, in ``unit``, ``"rad"`` or ``"m"``); ``joints``: every joint out of its limits, the
+            most often out first.
         """
-        theta = np.atleast_2d(np.asarray(coordinates, dtype=float))
-        lo, hi = self.coordinate_limits()
+        return self._violation(coordinates, *self.coordinate_limits(), "")
+
+    def velocity_violation(self, velocities: ArrayLike) -> dict[str, Any] | None:
+        """:meth:`limit_violation` for joint velocities (N, nv) against the URDF's velocity limits.
+
+        Joints whose URDF velocity limit is 0, negative or infinite (undeclared) have none.
+        """
+        vlim = self.velocity_limit
+        hi = np.where((vlim > 0) & np.isfinite(vlim), vlim, np.inf)
+        return self._violation(velocities, -hi, hi, "/s")
+
+    def _violation(self, values: ArrayLike, lo: FloatArray, hi: FloatArray, per: str) -> dict[str, Any] | None:
+        theta = np.atleast_2d(np.asarray(values, dtype=float))
         out = (theta < lo) | (theta > hi)
         if not out.any():
             return None
-        j = int(np.argmax(out.mean(axis=0)))
+        share = out.mean(axis=0)
+        j = int(np.argmax(share))
         excess = np.maximum(lo[j] - theta[:, j], theta[:, j] - hi[j])
+        joint = self._joint_of_velocity(j)
         return {
-            "joint": self.joint_names[self._joint_of_velocity(j)],
-            "fraction": float(out[:, j].mean()),
+            "joint": self.joint_names[joint],
+            "fraction": float(share[j]),
             "first_index": int(np.argmax(out[:, j])),
             "lower": float(lo[j]),
             "upper": float(hi[j]),
             "worst": float(theta[int(np.argmax(excess)), j]),
+            "unit": ("m" if self._kinds[joint] == "prismatic" else "rad") + per,
+            "joints": [self.joint_names[self._joint_of_velocity(int(i))] for i in np.argsort(-share) if share[i] > 0],
         }
 
     def _joint_of_velocity(self, iv: int) -> int:

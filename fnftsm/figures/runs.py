@@ -101,8 +101,9 @@ def _torque_limit(result: Result) -> FloatArray | None:
     lim = result.metadata.get("torque_limit_Nm")
     if lim is None:
         return None
-    arr = np.broadcast_to(np.asarray(lim, dtype=float), (result.nv,))
-    return arr if np.all(np.isfinite(arr)) else None
+    values = [np.inf if x is None else x for x in np.atleast_1d(np.asarray(lim, dtype=object))]
+    arr = np.broadcast_to(np.asarray(values, dtype=float), (result.nv,))
+    return arr if np.any(np.isfinite(arr)) else None  # null or inf: no limit on that joint
 
 
 def _body_range(t: FloatArray, *ys: FloatArray) -> float:
@@ -130,7 +131,7 @@ def torque(series: Sequence[Series]) -> Chart:
                 ax.plot(*minmax_decimate(r.t, r.tau_cmd[:, j], MAX_POINTS), color="#9a9a9a", lw=0.8, label="commanded")
             ax.plot(*minmax_decimate(r.t, r.tau[:, j], MAX_POINTS), color=s.color, label=f"applied ({s.label})")
             half = _body_range(r.t, r.tau[:, j], r.tau_cmd[:, j] if saturated else r.tau[:, j])
-            if lim is not None:
+            if lim is not None and np.isfinite(lim[j]):
                 ax.axhline(lim[j], label="torque limit", **LIMIT)
                 ax.axhline(-lim[j], **LIMIT)
                 half = max(half, 1.1 * lim[j]) if half > 0.5 * lim[j] else half

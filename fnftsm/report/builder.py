@@ -202,7 +202,7 @@ def write_report(
     if hard_max_bytes < max_bytes:
         raise ParameterError(f"hard_max_bytes = {hard_max_bytes} must be >= max_bytes = {max_bytes}")
     target = Path(out)
-    if target.is_dir():
+    if target.is_dir() or str(out).endswith(("/", os.sep)):  # DIR/ names a directory, made if missing
         target = target / "report.html"
     if target.suffix.lower() not in {".html", ".htm"}:
         target = target.with_name(target.name + ".html")

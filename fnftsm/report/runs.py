@@ -73,7 +73,7 @@ def _run_section(ctx: _Context, src: RunSource) -> Section:
     else:
         from fnftsm import metrics
 
-        t0 = min(2.0, float(r.t[-1]))
+        t0 = float(r.t[0]) + metrics.default_metric_t0(float(r.t[-1] - r.t[0]))  # never the last sample alone
         if r.n_samples >= 2:
             computed = metrics.summary(r, t0=t0)
             if (r.metadata.get("reference") or {}).get("type") == "TaskReference":

@@ -56,7 +56,7 @@ def torque_limit_of(torque_limit: Any, plant: RobotModel) -> FloatArray | None:
                 f"torque_limit='urdf' but the URDF's effort limits are {lim.tolist()}; give explicit limits [N m]"
             )
         return lim
-    return per_joint("torque_limit", torque_limit, plant.nv, positive=True)
+    return per_joint("torque_limit", torque_limit, plant.nv, positive=True, inf_ok=True)  # inf: that joint has none
 
 
 def as_disturbance(
@@ -108,7 +108,7 @@ def run_metadata(
         "t0_s": t0,
         "q0": q_init.tolist(),
         "v0": v_init.tolist(),
-        "torque_limit_Nm": None if lim is None else lim.tolist(),
+        "torque_limit_Nm": None if lim is None else [x if np.isfinite(x) else None for x in lim.tolist()],
         "joint_names": plant.joint_names,
         "versions": _versions(),
         "status": "complete",

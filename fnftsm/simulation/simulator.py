@@ -38,23 +38,30 @@ LIMIT_CHECK_SAMPLES = 501
 
 
 def warn_outside_limits(plant: RobotModel, reference: Reference, t0: float, duration: float) -> None:
-    """Warn (:class:`~fnftsm.errors.ReferenceLimitWarning`) when the reference leaves the plant's position limits.
+    """Warn (:class:`~fnftsm.errors.ReferenceLimitWarning`) when the reference leaves the plant's limits.
 
-    The simulated plant has no joint stops, so such a run tracks a posture the robot cannot take; the
-    check samples the reference at :data:`LIMIT_CHECK_SAMPLES` times over the run.
+    Position limits and the URDF's velocity limits: the simulated plant has no joint stops, so such a
+    run tracks a motion the robot cannot make; the check samples the reference at
+    :data:`LIMIT_CHECK_SAMPLES` times over the run.
     """
     ts = np.linspace(t0, t0 + duration, LIMIT_CHECK_SAMPLES)
-    found = plant.limit_violation(reference.evaluate_many(ts)[0])
-    if found is None:
-        return
-    warnings.warn(
-        f"the reference leaves the position limits of joint {found['joint']!r} ([{found['lower']:.4g}, "
-        f"{found['upper']:.4g}] rad or m) for {100 * found['fraction']:.0f} % of the run (first at "
-        f"t = {ts[found['first_index']]:.4g} s, furthest at {found['worst']:.4g}); centre it inside the limits "
-        "(robot.reference_posture()) or reduce its amplitude (fnftsm.reference.amplitude_within)",
-        ReferenceLimitWarning,
-        stacklevel=3,
-    )
+    q, v, _ = reference.evaluate_many(ts)
+    for what, found, fix in (
+        ("position", plant.limit_violation(q), "centre it inside the limits (robot.reference_posture())"),
+        ("velocity", plant.velocity_violation(v), "slow it down"),
+    ):
+        if found is None:
+            continue
+        u, others = found["unit"], found["joints"][1:]
+        also = f"; also {', '.join(map(repr, others))}" if others else ""
+        warnings.warn(
+            f"the reference leaves the {what} limits of joint {found['joint']!r} ([{found['lower']:.4g}, "
+            f"{found['upper']:.4g}] {u}) for {100 * found['fraction']:.0f} % of the run (first at "
+            f"t = {ts[found['first_index']]:.4g} s, furthest at {found['worst']:.4g} {u}){also}; {fix} or reduce "
+            "its amplitude (fnftsm.reference.amplitude_within)",
+            ReferenceLimitWarning,
+            stacklevel=3,
+        )
 
 
 def _short(value: Any) -> str:

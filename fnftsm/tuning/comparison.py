@@ -169,7 +169,13 @@ def _median_index(records: Sequence[Mapping[str, Any]], t0: float) -> int | None
 
 
 def _check(
-    robots: Sequence[str], methods: Sequence[str], objective: str, spec: BudgetSpec, search: str, heldout: int
+    robots: Sequence[str],
+    methods: Sequence[str],
+    objective: str,
+    spec: BudgetSpec,
+    search: str,
+    heldout: int,
+    confidence: float,
 ) -> None:
     for what, names in (("robot", robots), ("method", methods)):
         if isinstance(names, str) or not names or not all(isinstance(n, str) and n.strip() for n in names):
@@ -190,6 +196,8 @@ def _check(
         raise ParameterError(f"search = {search!r} is unknown; valid searches: {', '.join(SEARCHES)}")
     if int(heldout) != heldout or heldout < 2:
         raise ParameterError(f"heldout = {heldout!r}: paired statistics need at least 2 held-out cases (16 by default)")
+    if isinstance(confidence, bool) or not isinstance(confidence, int | float) or not 0.0 < confidence < 1.0:
+        raise ParameterError(f"confidence = {confidence!r} must lie in (0, 1), e.g. 0.95 (not 95)")
 
 
 def compare(
@@ -247,7 +255,7 @@ def compare(
     """
     spec = parse_budget(budget) if isinstance(budget, str) else budget
     methods = [_label(m) for m in methods]  # registry names: "ctc" is "ctc_pd"
-    _check(robots, methods, objective, spec, search, heldout)
+    _check(robots, methods, objective, spec, search, heldout, confidence)
     out = check_writable(out)
     scen = get_scenario(scenario)
     url = storage_url(storage, out)

@@ -87,10 +87,8 @@ def write_figures(
     (``trials_text``, :func:`trials_csv`'s). With ``group`` (an :func:`~fnftsm._io.atomic_group` of ``out``)
     the figures are staged in it.
 
-    With ``group`` (an :func:`~fnftsm._io.atomic_group` of ``out``) the figures are staged in it.
-
     Returns:
-        The file names written (none without matplotlib; importances need two complete trials).
+        The file names written (none without matplotlib; importances need three complete trials).
     """
     from fnftsm.errors import MissingDependencyError
     from fnftsm.figures import studies as charts
