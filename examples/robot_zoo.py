@@ -2,9 +2,11 @@
 
 Writes the table of docs/robots.md ("Every example-robot-data model") between its markers with
 ``--docs docs/robots.md``, and the rows as JSON with ``--json PATH``. Each fixed-base model is loaded
-with its default locks (fnftsm.dynamics.DEFAULT_LOCKS), tracks a 0.2 rad, 0.25 Hz sinusoid about the
-zero posture at 1 kHz with the robot's default gains (fnftsm.control.defaults), and the worst joint's
-RMSE after 1 s is reported.
+with its default locks (fnftsm.dynamics.DEFAULT_LOCKS), tracks a 0.2 rad, 0.25 Hz sinusoid about its
+reference posture (``RobotModel.reference_posture``), each joint's amplitude reduced to stay inside its
+position and velocity limits, at 1 kHz with the robot's default gains (fnftsm.control.defaults), and the
+worst joint's RMSE after 1 s is reported. Nominal = true model and no torque limit: the table checks that
+the dynamics, the integrator and both controllers work on every model, not what its actuators can do.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from fnftsm.control import ComputedTorque, MomentumObserver, method1
 from fnftsm.control.registry import default_params
 from fnftsm.dynamics.loading import robot_catalog
 from fnftsm.errors import FnftsmError, SimulationDiverged
-from fnftsm.reference import SinusoidReference
+from fnftsm.reference import SinusoidReference, amplitude_within
 from fnftsm.simulation import simulate
 
 DT = 1e-3  # control period [s]
@@ -34,6 +36,14 @@ AMPLITUDE = 0.2  # reference amplitude [rad or m]
 FREQUENCY = 0.25  # reference frequency [Hz]
 METRIC_T0 = 1.0  # RMSE window start [s]
 START, END = "<!-- robot-zoo:start -->", "<!-- robot-zoo:end -->"
+
+
+def zoo_reference(robot: fnftsm.RobotModel) -> SinusoidReference:
+    """The 0.2 rad, 0.25 Hz sinusoid about the robot's reference posture, inside its position and velocity limits."""
+    home, _ = robot.reference_posture()
+    lo, hi = robot.coordinate_limits()
+    amplitude = amplitude_within(home, lo, hi, AMPLITUDE, velocity_limit=robot.velocity_limit, frequency=FREQUENCY)
+    return SinusoidReference(home, amplitude, FREQUENCY)
 
 
 def run_robot(name: str, substeps: int = 1) -> dict[str, Any]:
@@ -47,7 +57,7 @@ def run_robot(name: str, substeps: int = 1) -> dict[str, Any]:
     row.update(nq=robot.nq, nv=robot.nv, locked=sorted(robot.spec["lock"]))
     n_sub = int(substeps)
     row["substeps"] = n_sub
-    ref = SinusoidReference(np.zeros(robot.nv), AMPLITUDE, FREQUENCY)
+    ref = zoo_reference(robot)
     builders = {
         "method1": lambda: method1(robot, DT, **default_params(robot, "method1", DT)),
         "ctc_pd": lambda: ComputedTorque(

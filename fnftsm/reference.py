@@ -43,15 +43,29 @@ FloatArray = NDArray[np.float64]
 LIMIT_MARGIN = 0.1
 
 
-def amplitude_within(home: ArrayLike, lower: ArrayLike, upper: ArrayLike, amplitude: float) -> FloatArray:
+def amplitude_within(
+    home: ArrayLike,
+    lower: ArrayLike,
+    upper: ArrayLike,
+    amplitude: float,
+    *,
+    velocity_limit: ArrayLike | None = None,
+    frequency: float | None = None,
+) -> FloatArray:
     """Per-joint sinusoid amplitudes [rad or m] no larger than ``amplitude`` that keep ``home ± A`` inside the limits.
 
     Each joint swings at most over ``1 - LIMIT_MARGIN`` of its distance to the nearer limit; a joint with no
-    limits (``±inf``) keeps ``amplitude``; a home posture on a limit gives that joint amplitude 0.
+    limits (``±inf``) keeps ``amplitude``; a home posture on a limit gives that joint amplitude 0. With
+    ``velocity_limit`` [rad/s or m/s] and ``frequency`` [Hz], the peak velocity ``2 pi f A`` also stays
+    within ``1 - LIMIT_MARGIN`` of each joint's limit (limits 0 or inf: none).
     """
     h = np.asarray(home, dtype=float)
     room = np.minimum(h - np.asarray(lower, dtype=float), np.asarray(upper, dtype=float) - h)
     out: FloatArray = np.minimum(abs(float(amplitude)), np.maximum(room, 0.0) * (1.0 - LIMIT_MARGIN))
+    if velocity_limit is not None and frequency is not None and frequency > 0:
+        vlim = np.asarray(velocity_limit, dtype=float)
+        fast = np.where((vlim > 0) & np.isfinite(vlim), vlim * (1.0 - LIMIT_MARGIN) / (2 * np.pi * frequency), np.inf)
+        out = np.minimum(out, fast)
     return out
 
 

@@ -2,21 +2,18 @@
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import fnftsm
-from fnftsm import metrics
-from fnftsm.control import ComputedTorque, MomentumObserver, method1
-from fnftsm.control.registry import default_params
 from fnftsm.dynamics.loading import robot_catalog
-from fnftsm.reference import SinusoidReference
-from fnftsm.simulation import simulate
 
-DT = 1e-3  # control period [s]
-DURATION = 2.0  # [s]
 #: Issue 13's target: worst-joint RMSE after 1 s below 1e-2 rad for method 1 and CTC-PD on every model
-#: that runs (0.2 rad, 0.25 Hz sinusoid about the zero posture, nominal = true model, default locks and gains).
+#: that runs (examples/robot_zoo.py: 0.2 rad, 0.25 Hz sinusoid about the reference posture inside the limits,
+#: nominal = true model, default locks and gains).
 RMSE_TARGET = 1e-2  # [rad or m]
 #: The Allegro hands (not arms) with CTC-PD and its momentum observer: a quarter of the 0.2 rad amplitude.
 #: Their fingertip joints carry Coulomb friction 12 N m with inertias of 2e-5 to 5e-5 kg m^2
@@ -30,6 +27,12 @@ HAND_CTC_BOUND = 5e-2  # [rad]
 HANDS = ("allegro_left_hand", "allegro_right_hand")
 
 CATALOG = robot_catalog()
+_spec = importlib.util.spec_from_file_location(
+    "fnftsm_robot_zoo", Path(__file__).resolve().parents[1] / "examples" / "robot_zoo.py"
+)
+assert _spec is not None and _spec.loader is not None
+ZOO = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(ZOO)
 #: What a refusal must say, by kind: the cause and the fix.
 REFUSAL = {
     "floating": ("floating base", "fixed-base robot"),
@@ -56,18 +59,15 @@ def test_fixed_base_models_track(name: str) -> None:
     Every arm meets RMSE_TARGET with both; the Allegro hands meet it with method 1 and HAND_CTC_BOUND
     with CTC-PD plus its momentum observer (the reason is at HAND_CTC_BOUND).
     """
-    robot = fnftsm.load_robot(name, geometry=False)
-    ref = SinusoidReference(np.zeros(robot.nv), 0.2, 0.25)
-    controllers = {
-        "method1": method1(robot, DT, **default_params(robot, "method1", DT)),
-        "ctc_pd": ComputedTorque(
-            robot, DT, observer=MomentumObserver(robot.nv, 50.0), **default_params(robot, "ctc_pd", DT)
-        ),
-    }
-    worst = {}
-    for method, ctrl in controllers.items():
-        result = simulate(robot, ctrl, ref, duration=DURATION)
-        assert result.metadata["status"] == "complete"
-        worst[method] = float(np.max(metrics.rmse(result, t0=1.0)))
+    row = ZOO.run_robot(name)  # the example's case: the table of docs/robots.md
+    worst = {method: row[method] for method in ("method1", "ctc_pd")}
+    assert all(isinstance(x, float) for x in worst.values()), f"{name}: {worst}"
     assert worst["method1"] < RMSE_TARGET, f"{name}: worst-joint RMSE after 1 s {worst}"
     assert worst["ctc_pd"] < (HAND_CTC_BOUND if name in HANDS else RMSE_TARGET), f"{name}: {worst}"
+
+
+def test_the_zoo_reference_is_inside_the_limits(panda: fnftsm.RobotModel, kinova: fnftsm.RobotModel) -> None:
+    """About the SRDF posture, within the position and velocity limits (before: about zero, Panda joint 4 out)."""
+    for robot in (panda, kinova):
+        q, v, _ = ZOO.zoo_reference(robot).evaluate_many(np.linspace(0.0, 4.0, 401))
+        assert robot.limit_violation(q) is None and robot.velocity_violation(v) is None

@@ -222,11 +222,17 @@ def _reference(args: argparse.Namespace, robot: Any) -> tuple[Any, Any]:
     note = ""
     if args.amplitude is None:
         lo, hi = robot.coordinate_limits()
-        amplitude: Any = amplitude_within(home, lo, hi, DEFAULT_AMPLITUDE)
+        amplitude: Any = amplitude_within(
+            home, lo, hi, DEFAULT_AMPLITUDE, velocity_limit=robot.velocity_limit, frequency=args.frequency
+        )
         pairs = list(zip(robot.joint_names, amplitude, strict=True))
         reduced = [n for n, a in pairs if 0 < a < DEFAULT_AMPLITUDE]
         held = [n for n, a in pairs if a <= 0]
-        note += f"; amplitude reduced to stay inside the limits on {', '.join(reduced)}" if reduced else ""
+        note += (
+            f"; amplitude reduced to stay inside the position and velocity limits on {', '.join(reduced)}"
+            if reduced
+            else ""
+        )
         note += f"; held still on {', '.join(held)} (the posture lies on a limit)" if held else ""
     else:
         amplitude = args.amplitude
