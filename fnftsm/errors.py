@@ -59,9 +59,13 @@ class RobotNotFoundError(FnftsmError, KeyError):
         super().__init__(name)
 
     def __str__(self) -> str:
+        import difflib
+
+        near = difflib.get_close_matches(str(self.name), self.valid, n=3)
+        hint = f"Did you mean {' or '.join(map(repr, near))}? " if near else ""
         return (
             f"unknown robot {self.name!r}: not a built-in robot, not an example-robot-data name, "
-            f"and not an existing URDF file. Valid names: {', '.join(self.valid)}"
+            f"and not an existing URDF file. {hint}Valid names: {', '.join(self.valid)}"
         )
 
 

@@ -162,3 +162,8 @@ def test_table1_out_writes_the_report_page_as_the_example_does(tmp_path: Path) -
     assert json.loads((tmp_path / "t1" / "table1.json").read_text())
     example = (ROOT / "examples" / "two_link.py").read_text()
     assert "run_table1_command(args)" in example and "report_directory" not in example.split("__main__")[1]
+
+
+def test_an_unknown_robot_name_suggests_the_nearest() -> None:
+    with pytest.raises(fnftsm.errors.RobotNotFoundError, match=r"Did you mean 'panda'\? Valid names: two_link"):
+        fnftsm.load_robot("pandaa")
