@@ -73,7 +73,9 @@ def per_joint(
         arr = np.full(size, float(arr))
     if arr.shape != (size,):
         raise ShapeError(name, (size,), arr.shape, "pass a scalar or one value per joint")
-    if not np.all(np.isfinite(arr) | (inf_ok & np.isposinf(arr))):
+    if inf_ok and not np.all(np.isfinite(arr) | np.isposinf(arr)):
+        raise ParameterError(f"{name} = {arr.tolist()} must be > 0 or inf (no limit on that joint), not NaN or -inf")
+    if not inf_ok and not np.all(np.isfinite(arr)):
         raise NonFiniteError(name, arr)
     if positive and np.any(arr <= 0):
         raise ParameterError(

@@ -53,13 +53,14 @@ def default_lock(robot: str) -> list[str] | None:
 
 @functools.lru_cache(maxsize=16)
 def _robot_info(robot: str, lock: tuple[str, ...] | None) -> tuple[int, str, tuple[float, ...], tuple[Any, ...]]:
-    """(nv, end-effector frame, reference posture, (lower, upper) coordinate limits) of a robot."""
+    """(nv, end-effector frame, reference posture, (lower, upper, velocity) limits) of a robot."""
     from fnftsm.dynamics import load_robot
 
     model = load_robot(robot, lock=list(lock) if lock else None, geometry=False)
     home, _ = model.reference_posture()
     lo, hi = model.coordinate_limits()
-    return model.nv, model.end_effector_frame(), tuple(home.tolist()), (tuple(lo.tolist()), tuple(hi.tolist()))
+    limits = (tuple(lo.tolist()), tuple(hi.tolist()), tuple(model.velocity_limit.tolist()))
+    return model.nv, model.end_effector_frame(), tuple(home.tolist()), limits
 
 
 def scenario_seeds(seed: int, n: int, stream: str = "tuning") -> list[tuple[int, int]]:
@@ -245,10 +246,11 @@ class Scenario:
                 raise ParameterError(f"reference 'paper' is the paper's two-joint arm, not {robot!r}")
             extra = {"disturbance": self.disturbance} if self.disturbance is not None else {}
             return paper_case(controller, **{**common, **extra, **overrides})
-        _, _, posture, (lo, hi) = _robot_info(robot, tuple(lock) if lock else None)
+        _, _, posture, (lo, hi, vlim) = _robot_info(robot, tuple(lock) if lock else None)
         home = list(posture)  # the robot's reference posture [rad], as the CLI's default reference
-        if self.reference == "sinusoid":
-            amplitude = amplitude_within(home, lo, hi, self.amplitude).tolist()  # inside the position limits
+        if self.reference == "sinusoid":  # inside the position and velocity limits, as the CLI's default
+            amplitude = amplitude_within(home, lo, hi, self.amplitude, velocity_limit=vlim, frequency=self.frequency)
+            amplitude = amplitude.tolist()
             reference = {"type": "SinusoidReference", "home": home, "amplitude": amplitude}
             reference["frequency"] = self.frequency
         else:

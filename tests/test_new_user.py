@@ -82,7 +82,7 @@ def test_a_torque_limit_of_inf_leaves_that_joint_free(two_link: fnftsm.RobotMode
     assert np.max(np.abs(run.tau[:, 1])) <= 5.0 < np.max(np.abs(run.tau_cmd[:, 1]))
     np.testing.assert_array_equal(run.tau[:, 0], run.tau_cmd[:, 0])
     assert run.metadata["torque_limit_Nm"] == [None, 5.0]
-    with pytest.raises(fnftsm.errors.NonFiniteError):  # -inf and NaN stay refused
+    with pytest.raises(fnftsm.errors.ParameterError, match="not NaN or -inf"):  # -inf and NaN stay refused
         fnftsm.simulate(
             two_link, ComputedTorque(two_link, 1e-3), PaperReference(), duration=0.01, torque_limit=[-np.inf, 5]
         )
@@ -167,3 +167,42 @@ def test_table1_out_writes_the_report_page_as_the_example_does(tmp_path: Path) -
 def test_an_unknown_robot_name_suggests_the_nearest() -> None:
     with pytest.raises(fnftsm.errors.RobotNotFoundError, match=r"Did you mean 'panda'\? Valid names: two_link"):
         fnftsm.load_robot("pandaa")
+
+
+def test_the_also_list_names_each_other_joint_once(panda: fnftsm.RobotModel) -> None:
+    """Joints out of their limits as often as each other: the warning names each one, the reported one once."""
+    from fnftsm.control import ComputedTorque
+
+    home, _ = panda.reference_posture()
+    _, hi = panda.coordinate_limits()
+    q = home.copy()
+    q[5], q[6] = hi[5] + 0.1, hi[6] + 0.1
+    with pytest.warns(ReferenceLimitWarning) as caught:
+        fnftsm.simulate(panda, ComputedTorque(panda, 1e-3), ConstantReference(q), duration=0.01)
+    text = str(caught[0].message)
+    assert text.count("panda_joint6") == 1 and text.count("panda_joint7") == 1, text
+
+
+def test_a_study_case_refuses_infinite_limits_before_running() -> None:
+    """A study stores its case as JSON: inf would be accepted by simulate but break the JSON after every run."""
+    import dataclasses
+
+    from fnftsm.paper import paper_case
+
+    case = paper_case("ctc_pd", mode="sampled", duration=0.2, dt=1e-3, metric_t0=0.1)
+    with pytest.raises(fnftsm.errors.ParameterError, match=r"a study's limits are positive finite numbers"):
+        dataclasses.replace(case, torque_limit=[np.inf, 5.0])
+    with pytest.raises(fnftsm.errors.ParameterError, match=r"must be > 0 or inf \(no limit on that joint\), not NaN"):
+        fnftsm.control.method1(fnftsm.load_robot("two_link", geometry=False), 1e-3, torque_limit=[np.nan, 5])
+    ctrl = fnftsm.control.method1(fnftsm.load_robot("two_link", geometry=False), 1e-3, torque_limit=[np.inf, 5])
+    assert ctrl.torque_limit is not None and np.isinf(ctrl.torque_limit[0])
+
+
+def test_the_realistic_scenario_keeps_inside_the_velocity_limits() -> None:
+    """Tiago's torso is rated 0.07 m/s: the scenario's sinusoid, like simulate's, is slowed on that joint."""
+    from fnftsm.scenarios import get_scenario
+
+    case = get_scenario("realistic").base_case("tiago", "ctc_pd")
+    amp = case.reference["amplitude"]
+    tiago = fnftsm.load_robot("tiago", geometry=False)
+    assert amp[0] * 2 * np.pi * case.reference["frequency"] <= 0.9 * tiago.velocity_limit[0] + 1e-12

@@ -18,7 +18,7 @@ __all__ = ["CONTROLLERS", "INTERRUPTED_NAMES", "add_simulate_arguments", "run_si
 
 #: Every accepted ``--method`` name: the registry's names and aliases (fnftsm.control.registry).
 CONTROLLERS = tuple(controller_names(aliases=True))
-#: Default sinusoid amplitude [rad] (reduced per joint to stay inside the position limits).
+#: Default sinusoid amplitude [rad] (reduced per joint to stay inside the position and velocity limits).
 DEFAULT_AMPLITUDE = 0.3
 #: Files of an interrupted run (beside run.npz and metrics.json, which keep the last complete or diverged run).
 INTERRUPTED_NAMES = ("run.interrupted.npz", "metrics.interrupted.json")
@@ -98,8 +98,8 @@ def add_simulate_arguments(parser: argparse.ArgumentParser) -> argparse.Argument
         "--amplitude",
         type=float,
         default=None,
-        help="sinusoid amplitude [rad] (default 0.3, reduced per joint to stay inside the position limits; a "
-        "given value is used as is, with a warning when the reference leaves the limits)",
+        help="sinusoid amplitude [rad] (default 0.3, reduced per joint to stay inside the position and velocity "
+        "limits; a given value is used as is, with a warning when the reference leaves the limits)",
     )
     parser.add_argument(
         "--path",

@@ -103,8 +103,9 @@ class Controller(ABC):
         self._friction_feedback = beta
 
     def set_torque_limit(self, limit: ArrayLike | None) -> None:
-        """Set the actuator limit [N m] the controller saturates to (None: no limit)."""
-        self.torque_limit = None if limit is None else per_joint("torque_limit", limit, self.nv, positive=True)
+        """Set the actuator limit [N m] the controller saturates to (None: no limit; inf: none on that joint)."""
+        lim = None if limit is None else per_joint("torque_limit", limit, self.nv, positive=True, inf_ok=True)
+        self.torque_limit = lim
 
     def _saturate(self, tau: FloatArray) -> FloatArray:
         if self.torque_limit is None:

@@ -279,7 +279,7 @@ class RobotModel:
         if not out.any():
             return None
         share = out.mean(axis=0)
-        j = int(np.argmax(share))
+        j = int(np.argmax(share))  # the first of the joints out most often, as the stable sort below
         excess = np.maximum(lo[j] - theta[:, j], theta[:, j] - hi[j])
         joint = self._joint_of_velocity(j)
         return {
@@ -290,7 +290,11 @@ class RobotModel:
             "upper": float(hi[j]),
             "worst": float(theta[int(np.argmax(excess)), j]),
             "unit": ("m" if self._kinds[joint] == "prismatic" else "rad") + per,
-            "joints": [self.joint_names[self._joint_of_velocity(int(i))] for i in np.argsort(-share) if share[i] > 0],
+            "joints": [
+                self.joint_names[self._joint_of_velocity(int(i))]
+                for i in np.argsort(-share, kind="stable")
+                if share[i] > 0
+            ],
         }
 
     def _joint_of_velocity(self, iv: int) -> int:

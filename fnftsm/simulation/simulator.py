@@ -48,17 +48,17 @@ def warn_outside_limits(plant: RobotModel, reference: Reference, t0: float, dura
     q, v, _ = reference.evaluate_many(ts)
     for what, found, fix in (
         ("position", plant.limit_violation(q), "centre it inside the limits (robot.reference_posture())"),
-        ("velocity", plant.velocity_violation(v), "slow it down"),
+        ("velocity", plant.velocity_violation(v), "slow it down (lower its frequency)"),
     ):
         if found is None:
             continue
-        u, others = found["unit"], found["joints"][1:]
+        u, others = found["unit"], [n for n in found["joints"] if n != found["joint"]]
         also = f"; also {', '.join(map(repr, others))}" if others else ""
         warnings.warn(
             f"the reference leaves the {what} limits of joint {found['joint']!r} ([{found['lower']:.4g}, "
             f"{found['upper']:.4g}] {u}) for {100 * found['fraction']:.0f} % of the run (first at "
             f"t = {ts[found['first_index']]:.4g} s, furthest at {found['worst']:.4g} {u}){also}; {fix} or reduce "
-            "its amplitude (fnftsm.reference.amplitude_within)",
+            "its amplitude (fnftsm.reference.amplitude_within with the robot's limits)",
             ReferenceLimitWarning,
             stacklevel=3,
         )
@@ -115,8 +115,8 @@ def simulate(
             near its stability limit); see :mod:`fnftsm.dynamics.integrator`. Recorded in the
             metadata as ``integrator``.
         disturbance: ``tau_d(t, q, v)`` added to the applied torque (paper eq. 8), or None.
-        torque_limit: None, ``"urdf"`` (the plant's effort limits) or limits [N m] (default: the
-            controller's own limit); the controller is told the same limit (``step_unchecked``)
+        torque_limit: None, ``"urdf"`` (the plant's effort limits) or limits [N m], ``inf`` for a joint
+            without one (default: the controller's own limit); the controller is told the same limit (``step_unchecked``)
             so that its observer sees the applied torque.
         noise: Gaussian measurement noise on q and v (sampled mode only).
         delay: measurement delay in whole control periods (sampled mode only).

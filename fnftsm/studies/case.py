@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import numbers
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -85,6 +86,10 @@ def controller_parameters(controller: str, scheme: str = "oustaloup") -> list[st
         ParameterError: the controller name is unknown (the valid ones are listed).
     """
     return get_controller(controller).parameters(scheme)
+
+
+def _positive_finite(x: Any) -> bool:
+    return not isinstance(x, bool) and isinstance(x, numbers.Real) and math.isfinite(x) and x > 0
 
 
 @dataclass(frozen=True)
@@ -206,6 +211,13 @@ class Case:
         put("options", dict(self.options))
         if isinstance(self.torque_limit, list | tuple) or hasattr(self.torque_limit, "tolist"):
             put("torque_limit", jsonable(self.torque_limit))
+        if self.torque_limit is not None and not isinstance(self.torque_limit, str):
+            values = self.torque_limit if isinstance(self.torque_limit, list | tuple) else [self.torque_limit]
+            if not all(_positive_finite(x) for x in values):
+                raise ParameterError(
+                    f"torque_limit = {self.torque_limit!r}: a study's limits are positive finite numbers [N m] "
+                    "(stored in its JSON); give 'urdf', finite limits or None"
+                )
         if self.gravity is not None and not isinstance(self.gravity, int | float):
             put("gravity", [float(x) for x in self.gravity])
         if self.path is not None:
