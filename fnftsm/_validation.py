@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from fnftsm.errors import NonFiniteError, ParameterError, ShapeError
 
@@ -97,3 +97,13 @@ def positive_scalar(name: str, value: Any, unit: str = "") -> float:
     if not np.isfinite(x) or x <= 0:
         raise ParameterError(f"{name} = {value!r}{' ' + unit if unit else ''} must be a positive finite number")
     return x
+
+
+def sample_times(t: ArrayLike) -> NDArray[np.float64]:
+    """Return sample times [s] as a float64 vector (N,) (a scalar gives one sample), or raise a named error."""
+    arr = np.asarray(t, dtype=np.float64)
+    if arr.ndim == 0:
+        arr = arr.reshape(1)
+    if arr.ndim != 1:
+        raise ShapeError("t", (-1,), arr.shape, "pass a 1-D array of sample times [s]")
+    return arr

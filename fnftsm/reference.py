@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fnftsm._validation import per_joint
+from fnftsm._validation import per_joint, sample_times
 from fnftsm.errors import NonFiniteError, ParameterError, ShapeError
 
 __all__ = [
@@ -69,16 +69,6 @@ def amplitude_within(
     return out
 
 
-def _times(t: ArrayLike) -> FloatArray:
-    """Return sample times as a float64 vector (N,), or raise a named error."""
-    arr = np.asarray(t, dtype=np.float64)
-    if arr.ndim == 0:
-        arr = arr.reshape(1)
-    if arr.ndim != 1:
-        raise ShapeError("t", (-1,), arr.shape, "pass a 1-D array of sample times [s]")
-    return arr
-
-
 class Reference(ABC):
     """Joint-space reference trajectory ``t -> (q_ref, v_ref, a_ref)``.
 
@@ -112,7 +102,7 @@ class Reference(ABC):
         Returns:
             ``(Q, V, A)``, time-major float64 arrays of shape (N, nv) each.
         """
-        ts = _times(t)
+        ts = sample_times(t)
         q = np.empty((ts.size, self.nv))
         v = np.empty((ts.size, self.nv))
         a = np.empty((ts.size, self.nv))
@@ -148,7 +138,7 @@ class PaperReference(Reference):
 
     def evaluate_many(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Evaluate at times (N,) [s]; see :meth:`Reference.evaluate_many`."""
-        ts = _times(t)
+        ts = sample_times(t)
         c = np.cos(np.pi * ts)
         s = np.sin(np.pi * ts)
         w = np.pi
@@ -203,7 +193,7 @@ class SinusoidReference(Reference):
 
     def evaluate_many(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Evaluate at times (N,) [s]; see :meth:`Reference.evaluate_many`."""
-        ts = _times(t)
+        ts = sample_times(t)
         arg = ts[:, None] * self._omega + self.phase
         s = np.sin(arg)
         return self.home + self.amplitude * s, self._aw * np.cos(arg), -self._aw2 * s
@@ -291,7 +281,7 @@ class QuinticReference(Reference):
 
     def evaluate_many(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Evaluate at times (N,) [s]; see :meth:`Reference.evaluate_many`."""
-        ts = _times(t)
+        ts = sample_times(t)
         n = ts.size
         if self.times.size == 1:
             q = np.broadcast_to(self.waypoints[0], (n, self.nv)).copy()
@@ -342,7 +332,7 @@ class ConstantReference(Reference):
 
     def evaluate_many(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Evaluate at times (N,) [s]; see :meth:`Reference.evaluate_many`."""
-        n = _times(t).size
+        n = sample_times(t).size
         q = np.broadcast_to(self.q, (n, self.nv)).copy()
         return q, np.zeros((n, self.nv)), np.zeros((n, self.nv))
 

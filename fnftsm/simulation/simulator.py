@@ -116,8 +116,8 @@ def simulate(
             metadata as ``integrator``.
         disturbance: ``tau_d(t, q, v)`` added to the applied torque (paper eq. 8), or None.
         torque_limit: None, ``"urdf"`` (the plant's effort limits) or limits [N m], ``inf`` for a joint
-            without one (default: the controller's own limit); the controller is told the same limit (``step_unchecked``)
-            so that its observer sees the applied torque.
+            without one (default: the controller's own limit); the controller is told the same limit
+            (``step_unchecked``) so that its observer sees the applied torque.
         noise: Gaussian measurement noise on q and v (sampled mode only).
         delay: measurement delay in whole control periods (sampled mode only).
         log_dt: logging period [s] (continuous mode; default 1e-3 s).

@@ -89,7 +89,7 @@ def controller_parameters(controller: str, scheme: str = "oustaloup") -> list[st
 
 
 def _positive_finite(x: Any) -> bool:
-    return not isinstance(x, bool) and isinstance(x, numbers.Real) and math.isfinite(x) and x > 0
+    return not isinstance(x, bool) and isinstance(x, numbers.Real) and math.isfinite(x) and float(x) > 0
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fnftsm._validation import sample_times
 from fnftsm.errors import NonFiniteError, ParameterError, ShapeError
 
 __all__ = [
@@ -60,15 +61,6 @@ class ToolPose:
     position: FloatArray
     rotation: FloatArray
     plane: tuple[FloatArray, FloatArray] | None = None
-
-
-def _times(t: ArrayLike) -> FloatArray:
-    arr = np.asarray(t, dtype=np.float64)
-    if arr.ndim == 0:
-        arr = arr.reshape(1)
-    if arr.ndim != 1:
-        raise ShapeError("t", (-1,), arr.shape, "pass a 1-D array of sample times [s]")
-    return arr
 
 
 def _vector3(name: str, value: Any) -> FloatArray:
@@ -195,7 +187,7 @@ class Path(ABC):
 
     def rotations(self, t: ArrayLike) -> FloatArray:
         """World rotation matrices at times ``t`` [s], shape (N, 3, 3) (held constant unless given)."""
-        ts = _times(t)
+        ts = sample_times(t)
         if self.orientation is None:
             raise ParameterError(f"{self.kind} path has no orientation yet; anchor it to the tool's home pose first")
         return np.broadcast_to(rotation_from_quaternion(self.orientation), (ts.size, 3, 3)).copy()
@@ -279,7 +271,7 @@ class CirclePath(Path):
     def positions(self, t: ArrayLike) -> FloatArray:
         """World positions [m], shape (N, 3); see :meth:`Path.positions`."""
         self._require_absolute()
-        ts = _times(t)
+        ts = sample_times(t)
         u, w = plane_basis(self.plane)
         th = self._theta(ts)[:, None]
         assert self.center is not None
@@ -374,7 +366,7 @@ class LissajousPath(Path):
         """World positions [m], shape (N, 3); see :meth:`Path.positions`."""
         self._require_absolute()
         assert self.center is not None
-        return self.center + self._offsets(_times(t))
+        return self.center + self._offsets(sample_times(t))
 
     def anchored(self, home: ToolPose) -> LissajousPath:
         """The absolute figure for a tool at ``home``; see the class docstring."""
@@ -427,7 +419,7 @@ class LinePath(Path):
             raise ShapeError("waypoints", (-1, 3), wp.shape, "pass at least two rows x, y, z [m]")
         if not np.all(np.isfinite(wp)):
             raise NonFiniteError("waypoints", wp)
-        tm = _times(times)
+        tm = sample_times(times)
         if tm.shape != (wp.shape[0],):
             raise ShapeError("times", (wp.shape[0],), tm.shape, "pass one time [s] per waypoint")
         if not np.all(np.isfinite(tm)):
@@ -448,7 +440,7 @@ class LinePath(Path):
     def positions(self, t: ArrayLike) -> FloatArray:
         """World positions [m], shape (N, 3); see :meth:`Path.positions`."""
         self._require_absolute()
-        ts = _times(t)
+        ts = sample_times(t)
         k = np.clip(np.searchsorted(self.times, ts, side="right") - 1, 0, self.times.size - 2)
         s = _smooth_step((ts - self.times[k]) / (self.times[k + 1] - self.times[k]))[:, None]
         return self.waypoints[k] + s * (self.waypoints[k + 1] - self.waypoints[k])
@@ -482,7 +474,7 @@ class SampledPath(Path):
         self, times: ArrayLike, positions: ArrayLike, quaternions: ArrayLike | None = None, source: str = ""
     ) -> None:
         super().__init__(None)
-        tm = _times(times)
+        tm = sample_times(times)
         pos = np.asarray(positions, dtype=np.float64)
         if tm.size < 2:
             raise ParameterError(f"a sampled path needs at least 2 samples, got {tm.size}; add rows")
@@ -527,14 +519,14 @@ class SampledPath(Path):
 
     def positions(self, t: ArrayLike) -> FloatArray:
         """World positions [m], shape (N, 3); see :meth:`Path.positions`."""
-        ts = np.clip(_times(t), self.times[0], self.times[-1])
+        ts = np.clip(sample_times(t), self.times[0], self.times[-1])
         return np.asarray(self._spline(ts))
 
     def rotations(self, t: ArrayLike) -> FloatArray:
         """World rotation matrices, shape (N, 3, 3); see :meth:`Path.rotations`."""
         if self._rotations is None:
             return super().rotations(t)
-        ts = np.clip(_times(t), self.times[0], self.times[-1])
+        ts = np.clip(sample_times(t), self.times[0], self.times[-1])
         return np.asarray(self._rotations(ts).as_matrix())
 
     def anchored(self, home: ToolPose) -> SampledPath:
