@@ -107,7 +107,7 @@ def _window(result: Result, t0: float | None, warn: bool = True) -> NDArray[np.b
     slack = _TIME_SLACK * max(1.0, abs(float(t[0])), abs(float(t[-1])))
     if not (t[0] - slack <= x <= t[-1] + slack):
         raise ParameterError(
-            f"t0 = {t0!r} s must lie within the run [{t[0]!r}, {t[-1]!r}] s; "
+            f"t0 = {t0!r} s must lie within the run [{float(t[0]):g}, {float(t[-1]):g}] s; "
             "pass a start time inside the run (or simulate longer)"
         )
     mask: NDArray[np.bool_] = t >= x - slack

@@ -356,7 +356,9 @@ class Result:
             raise ParameterError(f"time window [{t0!r}, {t1!r}] s must satisfy t0 <= t1; swap or fix the bounds")
         index = np.flatnonzero((self.t >= t0f) & (self.t <= t1f))
         if index.size == 0:
-            raise ParameterError(f"no sample in [{t0f!r}, {t1f!r}] s; the run covers [{self.t[0]!r}, {self.t[-1]!r}] s")
+            raise ParameterError(
+                f"no sample in [{t0f:g}, {t1f:g}] s; the run covers [{float(self.t[0]):g}, {float(self.t[-1]):g}] s"
+            )
         return self._take(slice(int(index[0]), int(index[-1]) + 1))
 
     # ------------------------------------------------------------------------------ I/O
