@@ -25,8 +25,10 @@ open descriptor, so a FIFO swapped in after a check cannot block the read.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import json
+import math
 import os
 import re
 import secrets
@@ -34,7 +36,7 @@ import signal
 import stat
 import tempfile
 import threading
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import IO, Any
 
@@ -49,6 +51,7 @@ __all__ = [
     "atomic_write_json",
     "check_writable",
     "confined",
+    "jsonable",
     "open_input",
     "output_errors",
     "pid_alive",
@@ -304,6 +307,26 @@ def atomic_write_json(path: str | os.PathLike[str], obj: Any, *, indent: int | N
     kwargs.setdefault("allow_nan", False)
     text = json.dumps(obj, indent=indent, **kwargs)
     return atomic_write(path, text + "\n")
+
+
+def jsonable(x: Any, *, strict: bool = False) -> Any:
+    """A JSON-friendly copy of ``x``; with ``strict``, NaN and inf become None (null in strict JSON).
+
+    Dataclasses and mappings become dicts, tuples and sets lists, numpy values and paths Python ones.
+    """
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return jsonable(dataclasses.asdict(x), strict=strict)
+    if isinstance(x, Mapping):
+        return {str(k): jsonable(v, strict=strict) for k, v in x.items()}
+    if isinstance(x, list | tuple | set | frozenset):
+        return [jsonable(v, strict=strict) for v in x]
+    if hasattr(x, "tolist"):  # numpy arrays and scalars
+        return jsonable(x.tolist(), strict=strict)
+    if isinstance(x, os.PathLike):
+        return os.fspath(x)
+    if strict and isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
 
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9._-]+")

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from fnftsm._io import jsonable
 from fnftsm.errors import MetricWindowWarning, ParameterError
 from fnftsm.result import Result
 
@@ -347,11 +348,6 @@ def saturation_fraction(result: Result, atol: float = 0.0) -> FloatArray:
     return out
 
 
-def _jsonable(x: FloatArray) -> list[float | None]:
-    """Per-joint values as a list with NaN and inf replaced by None (null in strict JSON)."""
-    return [float(v) if math.isfinite(v) else None for v in x.tolist()]
-
-
 def summary(result: Result, tol: float = 0.01, t0: float = 2.0) -> dict[str, Any]:
     """All metrics as a JSON-friendly dict of per-joint lists.
 
@@ -394,19 +390,20 @@ def summary(result: Result, tol: float = 0.01, t0: float = 2.0) -> dict[str, Any
 
 
 def _summary(result: Result, tol: float, t0f: float, tag: str) -> dict[str, Any]:
-    chat = _jsonable(chattering(result)) if result.n_samples >= 2 else [None] * result.nv
-    return {
+    chat = chattering(result) if result.n_samples >= 2 else [None] * result.nv
+    summary: dict[str, Any] = {
         "tol_rad": tol,
         "t0_s": t0f,
-        "first_reach_s": _jsonable(first_reach_time(result, tol)),
-        "settling_s": _jsonable(settling_time(result, tol)),
-        f"rmse_after_{tag}s_rad": _jsonable(rmse(result, t0f)),
-        "max_abs_error_rad": _jsonable(max_abs_error(result)),
-        f"max_abs_error_after_{tag}s_rad": _jsonable(max_abs_error(result, t0f)),
-        "iae_rad_s": _jsonable(iae(result)),
-        "torque_rms_Nm": _jsonable(torque_rms(result)),
-        "torque_peak_Nm": _jsonable(torque_peak(result)),
+        "first_reach_s": first_reach_time(result, tol),
+        "settling_s": settling_time(result, tol),
+        f"rmse_after_{tag}s_rad": rmse(result, t0f),
+        "max_abs_error_rad": max_abs_error(result),
+        f"max_abs_error_after_{tag}s_rad": max_abs_error(result, t0f),
+        "iae_rad_s": iae(result),
+        "torque_rms_Nm": torque_rms(result),
+        "torque_peak_Nm": torque_peak(result),
         "chattering_Nm_per_s": chat,
-        "observer_rmse_Nm": _jsonable(observer_rmse(result)),
-        "saturation_fraction": _jsonable(saturation_fraction(result)),
+        "observer_rmse_Nm": observer_rmse(result),
+        "saturation_fraction": saturation_fraction(result),
     }
+    return jsonable(summary, strict=True)

@@ -26,7 +26,7 @@ from typing import IO, Any, TypeVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fnftsm._io import atomic_open, open_input, output_errors
+from fnftsm._io import atomic_open, jsonable, open_input, output_errors
 from fnftsm._limits import memory_limit
 from fnftsm.errors import InputFileError, ParameterError, ResultFileError, ShapeError
 
@@ -77,25 +77,12 @@ def package_versions() -> dict[str, str | None]:
     return versions
 
 
-def _to_jsonable(obj: Any) -> Any:
-    """Convert numpy scalars and arrays (and tuples, sets) for :func:`json.dumps`."""
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, (tuple, set, frozenset)):
-        return list(obj)
-    if isinstance(obj, os.PathLike):
-        return os.fspath(obj)
-    raise TypeError(f"object of type {type(obj).__name__} is not JSON serializable")
-
-
 def _normalize_metadata(metadata: Any) -> dict[str, Any]:
     """Return ``metadata`` as plain JSON types (what a save/load round trip gives)."""
     if not isinstance(metadata, dict):
         raise ParameterError(f"metadata must be a dict, got {type(metadata).__name__}; pass a JSON-serializable dict")
     try:
-        text = json.dumps(metadata, default=_to_jsonable)
+        text = json.dumps(jsonable(metadata))
     except (TypeError, ValueError) as exc:
         raise ParameterError(
             f"metadata must be JSON-serializable ({exc}); store numbers, strings, lists and dicts "
@@ -377,7 +364,7 @@ class Result:
         Args:
             path: file path (``.npz`` is appended unless the name ends with ``.npz`` in any case),
                 or an open binary file to write into (e.g. from ``fnftsm._io.atomic_group``).
-            compress: use zip deflate compression (lossless; about 1.45x smaller, ~40x slower to write).
+            compress: use zip deflate compression (lossless; smaller files, much slower to write).
 
         Returns:
             The path written (for a file object: its ``name``).

@@ -10,8 +10,6 @@ import sys
 from pathlib import Path
 from typing import Any, NoReturn, TextIO
 
-import numpy as np
-
 __all__ = [
     "EXIT_SIGNAL",
     "OneLineParser",
@@ -21,7 +19,6 @@ __all__ = [
     "one_line_warnings",
     "print_error",
     "replay_option_help",
-    "strict_json",
     "write_report",
 ]
 
@@ -85,17 +82,6 @@ def one_line_warnings() -> None:
         return plain(message, category, filename, lineno, line)
 
     warnings.formatwarning = fmt
-
-
-def strict_json(x: Any) -> Any:
-    """``x`` with NaN and inf replaced by None (strict JSON)."""
-    if isinstance(x, float):
-        return x if np.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: strict_json(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [strict_json(v) for v in x]
-    return x
 
 
 def write_report(out: Path) -> None:

@@ -11,7 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from fnftsm.cli._common import EXIT_SIGNAL, add_progress_option, add_replay_option, strict_json
+from fnftsm._io import jsonable
+from fnftsm.cli._common import EXIT_SIGNAL, add_progress_option, add_replay_option
 from fnftsm.control.registry import controller_names
 
 __all__ = ["CONTROLLERS", "INTERRUPTED_NAMES", "add_simulate_arguments", "run_simulate"]
@@ -407,7 +408,7 @@ def run_simulate(args: argparse.Namespace) -> int:
         with atomic_group(out) as group:  # the run and its metrics replace the earlier pair together
             with group.open(run_name) as fh:
                 result.save(fh)
-            group.write_json(metrics_name, strict_json(summary))
+            group.write_json(metrics_name, jsonable(summary, strict=True))
         late = STOP.take()
     if late is not None and stopped is None:
         print(

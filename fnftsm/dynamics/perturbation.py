@@ -91,7 +91,7 @@ class RandomPerturbation:
             raise ParameterError(f"RandomPerturbation.seed = {seed!r} must be an integer >= 0 (numpy's seed rule)")
 
 
-def _body_factor(robot: RobotModel, name: str, value: float | Mapping[str, float]) -> dict[int, float]:
+def _body_factor(robot: RobotModel, value: float | Mapping[str, float]) -> dict[int, float]:
     """Map a scalar (all bodies) or a {link/joint: value} mapping to {joint id: value}."""
     if isinstance(value, Mapping):
         return {robot.link_joint(k): float(v) for k, v in value.items()}
@@ -142,9 +142,9 @@ def perturb(
     model = pin.Model(robot.model)
     nv = robot.nv
 
-    ms = _body_factor(robot, "mass_scale", mass_scale)
+    ms = _body_factor(robot, mass_scale)
     _check_factor("mass_scale", ms)
-    ins = _body_factor(robot, "inertia_scale", inertia_scale)
+    ins = _body_factor(robot, inertia_scale)
     _check_factor("inertia_scale", ins)
     for jid in range(1, model.njoints):
         inertia = model.inertias[jid]

@@ -132,7 +132,7 @@ class FractionalOperator(abc.ABC):
     def step(self, x: Any) -> FloatArray:
         """Feed sample x_n (shape (channels,)) and return y_n = D^order x at t_n = n dt.
 
-        Checks shape and finiteness cheaply (about 0.5 us), then calls :meth:`step_unchecked`.
+        Checks shape and finiteness, then calls :meth:`step_unchecked`.
 
         Args:
             x: the newest sample, shape (channels,).

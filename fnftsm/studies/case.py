@@ -12,9 +12,10 @@ import math
 import numbers
 import os
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
+from fnftsm._io import jsonable
 from fnftsm.control.controller import Controller
 from fnftsm.control.registry import get_controller, load_params, resolve_name
 from fnftsm.disturbance import ConstantDisturbance, Disturbance, MeasurementNoise, SinusoidalDisturbance
@@ -23,7 +24,7 @@ from fnftsm.errors import ParameterError
 from fnftsm.reference import ConstantReference, PaperReference, QuinticReference, Reference, SinusoidReference
 from fnftsm.simulation import simulate
 
-__all__ = ["DISTURBANCES", "REFERENCES", "Case", "controller_parameters", "jsonable"]
+__all__ = ["DISTURBANCES", "REFERENCES", "Case", "controller_parameters"]
 
 #: Reference ``type`` -> class; the other keys of the description are its constructor's arguments
 #: (the layout of ``Reference.to_dict()``).
@@ -45,19 +46,6 @@ _OWN_SIMULATE_ARGS = {"plant", "controller", "reference", "duration", "q0", "v0"
 _OWN_SIMULATE_ARGS |= {"torque_limit", "noise", "progress", "metadata"}
 _SIMULATE_OPTIONS = sorted(set(inspect.signature(simulate).parameters) - _OWN_SIMULATE_ARGS)
 _PERTURB_ARGS = sorted(set(inspect.signature(perturb).parameters) - {"robot"})
-
-
-def jsonable(x: Any) -> Any:
-    """A JSON-friendly copy: tuples to lists, dataclasses to dicts, numpy values to Python ones."""
-    if isinstance(x, RandomPerturbation | Payload | MeasurementNoise):
-        return jsonable(asdict(x))
-    if isinstance(x, Mapping):
-        return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [jsonable(v) for v in x]
-    if hasattr(x, "tolist"):  # numpy arrays and scalars
-        return jsonable(x.tolist())
-    return x
 
 
 def _description(name: str, value: Any, registry: Mapping[str, Any]) -> dict[str, Any]:

@@ -19,9 +19,10 @@ from typing import Any
 import numpy as np
 
 from fnftsm import _limits
+from fnftsm._io import jsonable
 from fnftsm.dynamics import RandomPerturbation
 from fnftsm.errors import CaseFailedError, ParameterError
-from fnftsm.studies.case import Case, controller_parameters, jsonable
+from fnftsm.studies.case import Case, controller_parameters
 from fnftsm.studies.executor import execute
 from fnftsm.studies.study_result import StudyJournal, StudyResult
 from fnftsm.studies.worker import build_case, nominal_robot
@@ -228,8 +229,8 @@ def sweep(
     """Sweep controller parameters over the Cartesian product of ``grid``.
 
     Points are ordered as :func:`itertools.product` of the grid's values, the first name
-    varying slowest. Every point's controller is built once before anything runs (~7 ms each for
-    the paper's methods), so a bad name or value fails at once.
+    varying slowest. Every point's controller is built once before anything runs, so a bad name or
+    value fails at once.
 
     Args:
         base_case: the case whose controller parameters are varied.

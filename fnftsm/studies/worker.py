@@ -17,13 +17,14 @@ from collections.abc import Mapping
 from typing import Any
 
 from fnftsm import metrics
+from fnftsm._io import jsonable
 from fnftsm.control.controller import Controller
 from fnftsm.control.registry import get_controller
 from fnftsm.disturbance import Disturbance
 from fnftsm.dynamics import RobotModel, load_robot, perturb
 from fnftsm.errors import SimulationDiverged
 from fnftsm.reference import Reference
-from fnftsm.studies.case import Case, jsonable
+from fnftsm.studies.case import Case
 
 __all__ = ["build_case", "nominal_robot", "run_case"]
 

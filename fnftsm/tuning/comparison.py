@@ -34,11 +34,11 @@ from typing import Any
 import numpy as np
 
 from fnftsm._interrupts import STOP
-from fnftsm._io import atomic_write, atomic_write_json, check_writable, confined, safe_name
+from fnftsm._io import atomic_write, atomic_write_json, check_writable, confined, jsonable, safe_name
 from fnftsm.errors import ParameterError
 from fnftsm.figures.base import Chart, figure, hide_unused, legend
 from fnftsm.scenarios import Scenario, get_scenario, scenario_seeds
-from fnftsm.studies.case import Case, jsonable
+from fnftsm.studies.case import Case
 from fnftsm.studies.executor import Batch, Evaluator
 from fnftsm.tuning.budgets import BUDGET_METRICS, Budget, BudgetSpec, parse_budget
 from fnftsm.tuning.fronts import hypervolume, pareto_front, reference_point
@@ -483,6 +483,11 @@ def _row(
         "method": method,
         "gains": "default" if budget is None else "tuned",
         "budget": None if budget is None else budget.to_dict(),
+        "rank": None,
+        "verdict": None,
+        "ci95_ratio_to_best": None,
+        "p_value": None,
+        "tied_with": [],
     }
     if entry is None:  # no trial within the budget on the tuning plants
         assert budget is not None
@@ -492,11 +497,6 @@ def _row(
             reason=f"no feasible trial at {budget.metric} <= {budget.value:g}",
             objective_median=None,
             metric_median=None,
-            rank=None,
-            verdict=None,
-            ci95_ratio_to_best=None,
-            p_value=None,
-            tied_with=[],
             budget_held=None,
             params=None,
             trial=None,
@@ -511,11 +511,6 @@ def _row(
         reason=None,
         objective_median=float(np.median([c[objective] for c in entry["cases"]])),
         metric_median=metric_median,
-        rank=None,
-        verdict=None,
-        ci95_ratio_to_best=None,
-        p_value=None,
-        tied_with=[],
         budget_held=None if budget is None else budget.holds(metric_median),
         params=jsonable(dict(params or {})),
         trial=None if trial is None else int(trial.number),

@@ -12,10 +12,9 @@ from pathlib import Path
 from typing import Any
 
 from fnftsm._interrupts import STOP
-from fnftsm._io import atomic_group, check_writable
+from fnftsm._io import atomic_group, check_writable, jsonable
 from fnftsm.errors import ParameterError
 from fnftsm.scenarios import Scenario
-from fnftsm.studies.case import jsonable
 from fnftsm.studies.executor import Evaluator
 from fnftsm.tuning.outputs import trial_state, trials_csv, write_figures
 from fnftsm.tuning.study import Tuner, storage_errors

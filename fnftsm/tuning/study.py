@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from fnftsm._interrupts import STOP
-from fnftsm._io import check_writable, pid_alive
+from fnftsm._io import check_writable, jsonable, pid_alive
 from fnftsm._progress import Progress
 from fnftsm.control.registry import ControllerSpec, ParameterSpace, get_controller
 from fnftsm.errors import (
@@ -52,7 +52,7 @@ from fnftsm.errors import (
     require,
 )
 from fnftsm.scenarios import Scenario, get_scenario, scenario_seeds
-from fnftsm.studies.case import Case, jsonable
+from fnftsm.studies.case import Case
 from fnftsm.studies.executor import LOST_WORKER, Batch, Evaluator
 from fnftsm.tuning.objectives import AGGREGATES, ObjectiveSpec, aggregate, case_values, parse_objective
 
@@ -494,7 +494,7 @@ class Tuner:
             )
         return agg
 
-    def _stop_early(self, study: Any, trial: Any, records: Sequence[Mapping[str, Any]]) -> str | None:
+    def _stop_early(self, trial: Any, records: Sequence[Mapping[str, Any]]) -> str | None:
         """Why a trial whose first cases ran should stop now (``prune``), or None to run its next case."""
         from fnftsm.tuning.objectives import OBJECTIVES
 
@@ -655,7 +655,7 @@ class Tuner:
                         stop.check()
                     entry.records.extend(records)
                     if len(entry.records) < len(entry.cases) and not _lost(records):
-                        reason = self._stop_early(study, trial, entry.records)
+                        reason = self._stop_early(trial, entry.records)
                         if reason is None:  # its next case, queued behind the other trials' cases
                             stop.check()
                             entry.batch = evaluator.submit(entry.cases[len(entry.records) : len(entry.records) + 1])
