@@ -47,11 +47,11 @@ def finite_scalar(name: str, value: Any, unit: str = "") -> float:
     return x
 
 
-def as_vector(name: str, value: Any, size: int, *, finite: bool = True) -> NDArray[np.float64]:
-    """Return ``value`` as a float64 vector of shape (size,), or raise a named error."""
+def as_vector(name: str, value: Any, size: int, *, finite: bool = True, hint: str = "") -> NDArray[np.float64]:
+    """Return ``value`` as a float64 vector of shape (size,), or raise a named error (``hint``: the fix)."""
     arr = _floats(name, value)
     if arr.shape != (size,):
-        raise ShapeError(name, (size,), arr.shape)
+        raise ShapeError(name, (size,), arr.shape, hint)
     if finite and not np.all(np.isfinite(arr)):
         raise NonFiniteError(name, arr)
     return arr
@@ -93,7 +93,7 @@ def positive_scalar(name: str, value: Any, unit: str = "") -> float:
     try:
         x = float(value)
     except (TypeError, ValueError) as exc:
-        raise ParameterError(f"{name} = {value!r} must be a number") from exc
+        raise ParameterError(f"{name} = {value!r} must be a number{' ' + unit if unit else ''}") from exc
     if not np.isfinite(x) or x <= 0:
         raise ParameterError(f"{name} = {value!r}{' ' + unit if unit else ''} must be a positive finite number")
     return x

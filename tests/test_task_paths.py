@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fnftsm.errors import ParameterError
+from fnftsm.errors import FnftsmError, ParameterError
 from fnftsm.task import CirclePath, LinePath, LissajousPath, SampledPath, ToolPose, path_from_dict
 from fnftsm.task.paths import plane_basis
 
@@ -100,3 +100,32 @@ def test_bad_descriptions_name_the_rule() -> None:
         path_from_dict({"type": "circle", "radus": 0.1, "period": 1})
     with pytest.raises(ParameterError, match="radius = -1"):
         CirclePath(-1, 1.0)
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda: CirclePath("a", 1.0), r"radius = 'a' must be a number \[m\]"),
+        (lambda: CirclePath(0.1, 0.0), r"period = 0.0 \[s\] must be a positive finite number"),
+        (lambda: CirclePath(0.1, 1.0, start_angle=float("nan")), r"start_angle = nan \[rad\] must be finite"),
+        (lambda: CirclePath(0.1, 1.0, center=[1.0, 2.0]), r"center must have shape \(3,\).*three numbers x, y, z"),
+        (lambda: LissajousPath(amplitude=(0.1, -1.0)), r"amplitude\[1\] = -1.0 \[m\] must be a positive"),
+        (lambda: LissajousPath(phase=(0.0, "x")), r"phase\[1\] = 'x' must be a number \[rad\]"),
+        (
+            lambda: LinePath([[0, 0, 0], [1, 0, 0]], [1.0, 0.5]),
+            r"times must start at >= 0 and increase strictly \(waypoint 1: t = 1 s, next 0.5 s\); sort the waypoints",
+        ),
+        (
+            lambda: SampledPath([0.0, 1.0, 1.0], np.zeros((3, 3))),
+            r"sample times must .* \(row 2: t = 1 s, next 1 s\); sort the rows and drop duplicates",
+        ),
+        (lambda: SampledPath([-1.0, 1.0], np.zeros((2, 3))), r"\(row 1: t = -1 s, next 1 s\)"),
+        (lambda: SampledPath([0.0, float("nan")], np.zeros((2, 3))), "sample times contains NaN or inf"),
+        (lambda: SampledPath([0.0, 1.0], [[0, 0, 0], [0, np.inf, 0]]), "holds NaN or inf"),
+    ],
+)
+def test_bad_path_arguments_name_the_value_and_the_rule(make: object, match: str) -> None:
+    """Each bad path argument is refused with its name, its value (a number, never a numpy repr) and the rule."""
+    with pytest.raises(FnftsmError, match=match) as info:
+        make()  # type: ignore[operator]
+    assert "np.float64" not in str(info.value)

@@ -126,10 +126,6 @@ def _bounded(robot: RobotModel) -> tuple[FloatArray, FloatArray, NDArray[np.bool
     return lo, hi, np.isfinite(lo)
 
 
-def _task_rows(robot: RobotModel, orientation: bool) -> slice:
-    return slice(0, 6) if orientation else slice(0, 3)
-
-
 def _manipulability(
     robot: RobotModel, frame: str, q: FloatArray, rows: slice, reach: float
 ) -> tuple[float, float, float]:
@@ -166,7 +162,7 @@ def task_home(robot: RobotModel, frame: str, orientation: bool | None = None, it
     Deterministic: the same robot gives the same home.
     """
     orient = IKOptions().tracks_orientation(robot.nv) if orientation is None else bool(orientation)
-    rows = _task_rows(robot, orient)
+    rows = slice(0, 6 if orient else 3)  # the frame task's rows of the Jacobian
     lo, hi, bounded = _bounded(robot)
     margin = np.where(bounded, 0.05 * (hi - lo), 0.0)
     lo_m, hi_m = np.where(bounded, lo + margin, -np.inf), np.where(bounded, hi - margin, np.inf)

@@ -63,14 +63,20 @@ def task_errors(result: Result, robot: RobotModel) -> tuple[FloatArray, FloatArr
     Raises:
         ParameterError: the run did not follow a tool path.
     """
+    path, frame, _ = _followed_path(result)
+    return _errors(result, robot, path, frame)
+
+
+def _followed_path(result: Result) -> tuple[Path, str, bool]:
     found = task_path(result)
     if found is None:
         raise ParameterError("this run followed a joint reference, not a tool path; task metrics need --path")
-    path, frame, _ = found
+    return found
+
+
+def _errors(result: Result, robot: RobotModel, path: Path, frame: str) -> tuple[FloatArray, FloatArray]:
     pos, rot = tool_trace(result, robot, frame)
-    err_p = np.linalg.norm(pos - path.positions(result.t), axis=1)
-    err_o = _angles(path.rotations(result.t), rot)
-    return err_p, err_o
+    return np.linalg.norm(pos - path.positions(result.t), axis=1), _angles(path.rotations(result.t), rot)
 
 
 def _finite(x: float) -> float | None:
@@ -92,13 +98,10 @@ def task_summary(result: Result, robot: RobotModel, t0: float = 2.0) -> dict[str
     Raises:
         ParameterError: the run did not follow a tool path, or ``t0`` is outside it.
     """
-    found = task_path(result)
-    if found is None:
-        raise ParameterError("this run followed a joint reference, not a tool path; task metrics need --path")
-    _, frame, orient = found
+    path, frame, orient = _followed_path(result)
     if not (math.isfinite(t0) and result.t[0] <= t0 <= result.t[-1]):
         raise ParameterError(f"t0 = {t0!r} s must lie within the run [{result.t[0]:g}, {result.t[-1]:g}] s")
-    err_p, err_o = task_errors(result, robot)
+    err_p, err_o = _errors(result, robot, path, frame)  # the path rebuilt once
     window = result.t >= t0
     tag = f"{float(t0):g}"
     ik = result.metadata["reference"].get("ik_residual", {})

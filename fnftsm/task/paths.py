@@ -28,7 +28,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fnftsm._validation import sample_times
+from fnftsm._validation import as_vector, finite_scalar, positive_scalar, sample_times
 from fnftsm.errors import NonFiniteError, ParameterError, ShapeError
 
 __all__ = [
@@ -64,32 +64,22 @@ class ToolPose:
 
 
 def _vector3(name: str, value: Any) -> FloatArray:
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.shape != (3,):
-        raise ShapeError(name, (3,), arr.shape, "pass three numbers x, y, z")
-    if not np.all(np.isfinite(arr)):
-        raise NonFiniteError(name, arr)
-    return arr
+    return as_vector(name, value, 3, hint="pass three numbers x, y, z")
 
 
-def _positive(name: str, value: Any, unit: str) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} = {value!r} must be a number [{unit}]") from None
-    if not (math.isfinite(x) and x > 0):
-        raise ParameterError(f"{name} = {value!r} {unit} must be a positive finite number")
-    return x
-
-
-def _finite(name: str, value: Any, unit: str) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} = {value!r} must be a number [{unit}]") from None
-    if not math.isfinite(x):
-        raise ParameterError(f"{name} = {value!r} {unit} must be finite")
-    return x
+def _increasing_times(name: str, value: ArrayLike, row: str, fix: str) -> FloatArray:
+    """Times [s] (K,): finite, from >= 0 and strictly increasing; else an error naming the first bad ``row``."""
+    tm = sample_times(value)
+    if not np.all(np.isfinite(tm)):
+        raise NonFiniteError(name, tm)
+    bad = np.flatnonzero(np.diff(tm) <= 0)
+    if tm.size and (tm[0] < 0 or bad.size):
+        k = int(bad[0]) if bad.size else 0
+        after = f", next {float(tm[k + 1]):g} s" if k + 1 < tm.size else ""
+        raise ParameterError(
+            f"{name} must start at >= 0 and increase strictly ({row} {k + 1}: t = {float(tm[k]):g} s{after}); {fix}"
+        )
+    return tm
 
 
 def rotation_from_quaternion(quat: ArrayLike) -> FloatArray:
@@ -216,7 +206,26 @@ class Path(ABC):
         return f"{type(self).__name__}({args})"
 
 
-class CirclePath(Path):
+class _PlanarPath(Path):
+    """A path in a plane about a centre; anchoring fixes an ``"auto"`` plane and a missing centre."""
+
+    def __init__(self, plane: str | Sequence[float], center: ArrayLike | None, orientation: ArrayLike | None) -> None:
+        super().__init__(orientation)
+        self.plane = _plane_value(plane)
+        self.center = None if center is None else _vector3("center", center)
+
+    @property
+    def absolute(self) -> bool:
+        """True once the centre, the plane and the orientation are fixed."""
+        return self.center is not None and self.orientation is not None and self.plane != "auto"
+
+    def _home_plane(self, home: ToolPose) -> tuple[FloatArray, FloatArray, str | list[float]]:
+        """The plane's axes (u, w) for a tool at ``home``, and the plane to store (``"auto"`` becomes its normal)."""
+        u, w = plane_basis(self.plane, home)
+        return u, w, (self.plane if self.plane != "auto" else np.cross(u, w).tolist())
+
+
+class CirclePath(_PlanarPath):
     """A circle, or an arc, in any plane.
 
     ``p(θ) = center + radius (cos θ u + sin θ w)`` with (u, w) the plane's axes. A full circle
@@ -247,20 +256,13 @@ class CirclePath(Path):
         sweep: float | None = None,
         orientation: ArrayLike | None = None,
     ) -> None:
-        super().__init__(orientation)
-        self.radius = _positive("radius", radius, "m")
-        self.period = _positive("period", period, "s")
-        self.plane = _plane_value(plane)
-        self.center = None if center is None else _vector3("center", center)
-        self.start_angle = None if start_angle is None else _finite("start_angle", start_angle, "rad")
-        self.sweep = None if sweep is None else _finite("sweep", sweep, "rad")
+        super().__init__(plane, center, orientation)
+        self.radius = positive_scalar("radius", radius, "[m]")
+        self.period = positive_scalar("period", period, "[s]")
+        self.start_angle = None if start_angle is None else finite_scalar("start_angle", start_angle, "[rad]")
+        self.sweep = None if sweep is None else finite_scalar("sweep", sweep, "[rad]")
         if self.sweep == 0.0:
             raise ParameterError("sweep = 0 rad draws nothing; pass a non-zero arc angle, or sweep=None for a circle")
-
-    @property
-    def absolute(self) -> bool:
-        """True once the centre, the plane and the orientation are fixed."""
-        return self.center is not None and self.orientation is not None and self.plane != "auto"
 
     def _theta(self, ts: FloatArray) -> FloatArray:
         start = 0.0 if self.start_angle is None else self.start_angle
@@ -279,9 +281,8 @@ class CirclePath(Path):
 
     def anchored(self, home: ToolPose) -> CirclePath:
         """The absolute circle for a tool at ``home``; see the class docstring."""
-        u, w = plane_basis(self.plane, home)
+        u, w, plane = self._home_plane(home)
         normal = np.cross(u, w)
-        plane: str | list[float] = self.plane if self.plane != "auto" else normal.tolist()
         center, start = self.center, self.start_angle
         if center is None:
             # Pull the centre from the home position towards the base (the world origin) within the plane.
@@ -307,7 +308,7 @@ class CirclePath(Path):
         return out
 
 
-class LissajousPath(Path):
+class LissajousPath(_PlanarPath):
     """A Lissajous figure in a plane: ``p = center + a_u sin(2π f_u t + φ_u) u + a_w sin(2π f_w t + φ_w) w``.
 
     Args:
@@ -330,16 +331,14 @@ class LissajousPath(Path):
         center: ArrayLike | None = None,
         orientation: ArrayLike | None = None,
     ) -> None:
-        super().__init__(orientation)
+        super().__init__(plane, center, orientation)
         self.amplitude = [
-            _positive(f"amplitude[{i}]", a, "m") for i, a in enumerate(self._pair("amplitude", amplitude))
+            positive_scalar(f"amplitude[{i}]", a, "[m]") for i, a in enumerate(self._pair("amplitude", amplitude))
         ]
         self.frequency = [
-            _positive(f"frequency[{i}]", f, "Hz") for i, f in enumerate(self._pair("frequency", frequency))
+            positive_scalar(f"frequency[{i}]", f, "[Hz]") for i, f in enumerate(self._pair("frequency", frequency))
         ]
-        self.phase = [_finite(f"phase[{i}]", p, "rad") for i, p in enumerate(self._pair("phase", phase))]
-        self.plane = _plane_value(plane)
-        self.center = None if center is None else _vector3("center", center)
+        self.phase = [finite_scalar(f"phase[{i}]", p, "[rad]") for i, p in enumerate(self._pair("phase", phase))]
 
     @staticmethod
     def _pair(name: str, value: Any) -> list[Any]:
@@ -349,11 +348,6 @@ class LissajousPath(Path):
         if len(items) != 2:
             raise ParameterError(f"{name} = {value!r} must be one value or two (along u and w)")
         return items
-
-    @property
-    def absolute(self) -> bool:
-        """True once the centre, the plane and the orientation are fixed."""
-        return self.center is not None and self.orientation is not None and self.plane != "auto"
 
     def _offsets(self, ts: FloatArray) -> FloatArray:
         u, w = plane_basis(self.plane)
@@ -370,8 +364,7 @@ class LissajousPath(Path):
 
     def anchored(self, home: ToolPose) -> LissajousPath:
         """The absolute figure for a tool at ``home``; see the class docstring."""
-        u, w = plane_basis(self.plane, home)
-        plane: str | list[float] = self.plane if self.plane != "auto" else np.cross(u, w).tolist()
+        _, _, plane = self._home_plane(home)
         fixed = LissajousPath(self.amplitude, self.frequency, self.phase, plane, np.zeros(3), [0, 0, 0, 1])
         center = self.center if self.center is not None else home.position - fixed._offsets(np.zeros(1))[0]
         orientation = self.orientation if self.orientation is not None else rotation_to_quaternion(home.rotation)
@@ -419,15 +412,9 @@ class LinePath(Path):
             raise ShapeError("waypoints", (-1, 3), wp.shape, "pass at least two rows x, y, z [m]")
         if not np.all(np.isfinite(wp)):
             raise NonFiniteError("waypoints", wp)
-        tm = sample_times(times)
+        tm = _increasing_times("times", times, "waypoint", "sort the waypoints by time")
         if tm.shape != (wp.shape[0],):
             raise ShapeError("times", (wp.shape[0],), tm.shape, "pass one time [s] per waypoint")
-        if not np.all(np.isfinite(tm)):
-            raise NonFiniteError("times", tm)
-        if tm[0] < 0 or np.any(np.diff(tm) <= 0):
-            raise ParameterError(
-                f"times = {tm.tolist()} s must start at >= 0 and increase strictly; sort the waypoints by time"
-            )
         self.waypoints = wp
         self.times = tm
         self.relative = bool(relative)
@@ -459,7 +446,8 @@ class LinePath(Path):
 class SampledPath(Path):
     """Poses read from samples (a file): a C2 cubic spline through the positions, a C2 rotation spline.
 
-    Before the first sample the path holds the first pose, after the last one the last pose.
+    Before the first sample the path holds the first pose, after the last one the last pose. Its
+    description (:meth:`Path.to_dict`) holds the samples themselves: a result stays readable without the file.
 
     Args:
         times: sample times [s], shape (K,), strictly increasing, K >= 2, ``times[0] >= 0``.
@@ -474,20 +462,14 @@ class SampledPath(Path):
         self, times: ArrayLike, positions: ArrayLike, quaternions: ArrayLike | None = None, source: str = ""
     ) -> None:
         super().__init__(None)
-        tm = sample_times(times)
+        tm = _increasing_times("sample times", times, "row", "sort the rows and drop duplicates")
         pos = np.asarray(positions, dtype=np.float64)
         if tm.size < 2:
             raise ParameterError(f"a sampled path needs at least 2 samples, got {tm.size}; add rows")
         if pos.shape != (tm.size, 3):
             raise ShapeError("positions", (tm.size, 3), pos.shape, "pass one row x, y, z [m] per time")
-        if not (np.all(np.isfinite(tm)) and np.all(np.isfinite(pos))):
-            raise ParameterError("the sampled path holds NaN or inf; every time and coordinate must be finite")
-        if tm[0] < 0 or np.any(np.diff(tm) <= 0):
-            k = int(np.flatnonzero(np.diff(tm) <= 0)[0]) if np.any(np.diff(tm) <= 0) else 0
-            raise ParameterError(
-                f"sample times must start at >= 0 and increase strictly (row {k + 1}: t = {tm[k]!r} s, "
-                f"next {tm[min(k + 1, tm.size - 1)]!r} s); sort the rows and drop duplicates"
-            )
+        if not np.all(np.isfinite(pos)):
+            raise ParameterError("the sampled path holds NaN or inf; every coordinate must be finite")
         self.times, self.samples, self.source = tm, pos, str(source)
         self.quaternions: FloatArray | None = None
         if quaternions is not None:
@@ -545,10 +527,6 @@ class SampledPath(Path):
         if self.source:
             out["source"] = self.source
         return out
-
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-friendly description (the samples themselves: a result stays readable without the file)."""
-        return super().to_dict()
 
 
 #: Path kind -> class (the layout of ``Path.to_dict()``).
