@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -97,6 +99,20 @@ def positive_scalar(name: str, value: Any, unit: str = "") -> float:
     if not np.isfinite(x) or x <= 0:
         raise ParameterError(f"{name} = {value!r}{' ' + unit if unit else ''} must be a positive finite number")
     return x
+
+
+def size_limits(max_bytes: Any, hard_max_bytes: Any) -> tuple[int, int]:
+    """A soft and a hard size limit [bytes]: whole numbers >= 1, the hard one >= the soft one; else a named error."""
+    soft, hard = positive_int("max_bytes", max_bytes), positive_int("hard_max_bytes", hard_max_bytes)
+    if hard < soft:
+        raise ParameterError(f"hard_max_bytes = {hard} must be >= max_bytes = {soft}; raise hard_max_bytes")
+    return soft, hard
+
+
+def html_target(path: str | os.PathLike[str]) -> Path:
+    """``path`` as an HTML file name: ``.html`` appended unless the name ends with ``.html`` or ``.htm``."""
+    out = Path(path)
+    return out if out.suffix.lower() in {".html", ".htm"} else out.with_name(out.name + ".html")
 
 
 def sample_times(t: ArrayLike) -> NDArray[np.float64]:

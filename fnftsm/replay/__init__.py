@@ -9,10 +9,16 @@
 ``import fnftsm.replay`` does not import meshcat; the functions do, when called.
 """
 
-from fnftsm.replay.errors import ReplayGeometryWarning, ReplaySizeWarning, ReplayWarning
 from fnftsm.replay.live import LiveReplay, play_live
 from fnftsm.replay.recorder import DEFAULT_HARD_MAX_BYTES, DEFAULT_MAX_BYTES, RecordingWindow, record_replay
-from fnftsm.replay.scene import DEFAULT_COLORS, REFERENCE_STYLES, ReplayScene
+from fnftsm.replay.scene import (
+    DEFAULT_COLORS,
+    REFERENCE_STYLES,
+    ReplayGeometryWarning,
+    ReplayScene,
+    ReplaySizeWarning,
+    ReplayWarning,
+)
 
 __all__ = [
     "DEFAULT_COLORS",

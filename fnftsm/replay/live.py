@@ -22,7 +22,6 @@ from __future__ import annotations
 import contextlib
 import functools
 import io
-import math
 import os
 import selectors
 import subprocess
@@ -36,7 +35,7 @@ from typing import IO, Any
 from fnftsm._interrupts import die_with_parent
 from fnftsm.dynamics import RobotModel
 from fnftsm.dynamics import visual as vz
-from fnftsm.errors import FnftsmError, ParameterError, ViewerConnectionError
+from fnftsm.errors import FnftsmError, ViewerConnectionError
 from fnftsm.replay.recorder import _check_positive
 from fnftsm.replay.scene import ReplayScene, node_matrix
 from fnftsm.result import Result
@@ -192,8 +191,7 @@ class LiveReplay:
         """
         if self.vis is None:
             raise FnftsmError("the live replay is not started; call start() or use it in a with block")
-        if not (math.isfinite(speed) and speed > 0):
-            raise ParameterError(f"speed = {speed!r} must be a finite number > 0")
+        _check_positive("speed", speed)
         times, nodes = self.scene.sample(self.fps)
         start = time.monotonic()
         try:

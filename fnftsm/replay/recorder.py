@@ -27,12 +27,12 @@ from pathlib import Path
 from typing import Any
 
 from fnftsm._io import atomic_write
+from fnftsm._validation import html_target, size_limits
 from fnftsm.dynamics import RobotModel
 from fnftsm.dynamics import visual as vz
 from fnftsm.errors import FnftsmError, ParameterError
-from fnftsm.replay.errors import ReplaySizeWarning
 from fnftsm.replay.resample import frame_count
-from fnftsm.replay.scene import BYTES_PER_NODE_FRAME, ReplayScene, _hex
+from fnftsm.replay.scene import BYTES_PER_NODE_FRAME, ReplayScene, ReplaySizeWarning, _hex
 from fnftsm.result import Result
 
 __all__ = ["DEFAULT_HARD_MAX_BYTES", "DEFAULT_MAX_BYTES", "RecordingWindow", "record_replay", "viewer_js_path"]
@@ -287,13 +287,9 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
 # ------------------------------------------------------------------ record_replay
 
 
-def _check_positive(name: str, value: Any, *, integer: bool = False) -> float:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
-    if ok and integer and not float(value).is_integer():
-        ok = False
-    if not ok:
-        kind = "an integer" if integer else "a finite number"
-        raise ParameterError(f"{name} = {value!r} must be {kind} > 0")
+def _check_positive(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise ParameterError(f"{name} = {value!r} must be a finite number > 0")
     return float(value)
 
 
@@ -363,15 +359,8 @@ def record_replay(
             file that would exceed ``hard_max_bytes``.
     """
     fps = _check_positive("fps", fps)
-    max_bytes = int(_check_positive("max_bytes", max_bytes, integer=True))
-    hard_max_bytes = int(_check_positive("hard_max_bytes", hard_max_bytes, integer=True))
-    if hard_max_bytes < max_bytes:
-        raise ParameterError(
-            f"hard_max_bytes = {hard_max_bytes} must be >= max_bytes = {max_bytes}; raise hard_max_bytes"
-        )
-    out = Path(path)
-    if out.suffix.lower() not in {".html", ".htm"}:
-        out = out.with_name(out.name + ".html")
+    max_bytes, hard_max_bytes = size_limits(max_bytes, hard_max_bytes)
+    out = html_target(path)
     if out.exists() and out.is_dir():
         raise ParameterError(f"path {os.fspath(out)!r} is a directory; pass a file name such as replay.html")
 

@@ -30,13 +30,20 @@ from numpy.typing import NDArray
 
 from fnftsm.dynamics import RobotModel, rebuild_robot
 from fnftsm.dynamics import visual as vz
-from fnftsm.errors import FnftsmError, ParameterError
+from fnftsm.errors import FnftsmError, FnftsmWarning, ParameterError
 from fnftsm.figures.base import DEFAULT_COLORS
-from fnftsm.replay.errors import ReplayGeometryWarning, ReplayWarning
 from fnftsm.replay.resample import frame_times, resample_configurations
 from fnftsm.result import Result
 
-__all__ = ["DEFAULT_COLORS", "REFERENCE_STYLES", "ReplayScene", "parse_color"]
+__all__ = [
+    "DEFAULT_COLORS",
+    "REFERENCE_STYLES",
+    "ReplayGeometryWarning",
+    "ReplayScene",
+    "ReplaySizeWarning",
+    "ReplayWarning",
+    "parse_color",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -56,6 +63,18 @@ _MAX_TRAIL_POINTS = 2000
 
 #: Vertical field of view of meshcat's default camera [deg].
 _CAMERA_FOV_DEG = 75.0
+
+
+class ReplayWarning(FnftsmWarning):
+    """Base class of the replay warnings (the exceptions are fnftsm's own, from :mod:`fnftsm.errors`)."""
+
+
+class ReplayGeometryWarning(ReplayWarning):
+    """Some robot geometry could not be drawn as asked; a fallback (collision meshes, primitives) is used."""
+
+
+class ReplaySizeWarning(ReplayWarning):
+    """A replay is larger than the soft size limit; it was decimated (or kept, when forced)."""
 
 
 def parse_color(color: Any) -> tuple[float, float, float]:
@@ -258,7 +277,7 @@ class ReplayScene:
                 first = resample_configurations(e.robot, e.result.t, getattr(e.result, tr.source), e.result.t[:1])
                 pos, quat = vz.geometry_poses(e.robot, tr.geometry, first)
                 for j, (path, index) in enumerate(zip(tr.load.paths, tr.load.indices, strict=True)):
-                    vis[path].set_transform(_matrix(pos[0, index], quat[0, index], tr.scales[j]))
+                    vis[path].set_transform(node_matrix(pos[0, index], quat[0, index], tr.scales[j]))
         self._set_camera(vis)
 
     def _warn(self, message: str) -> None:
@@ -325,20 +344,8 @@ class ReplayScene:
         return _track(geom, load, "q_ref"), "ghost-stick"
 
     def _load_trail(self, vis: Any, e: _Entry) -> None:
-        mg = vz.import_meshcat().geometry
-        res = e.result
-        step = max(1, math.ceil(res.n_samples / _MAX_TRAIL_POINTS))
-        q = res.q_ref[::step]
-        if (res.n_samples - 1) % step:
-            q = np.vstack([q, res.q_ref[-1:]])
-        points = vz.frame_positions(e.robot, q, e.ee_frame)
-        if points.shape[0] < 2:
-            return
-        line = mg.Line(
-            mg.PointsGeometry(np.ascontiguousarray(points.T, dtype=np.float32)),
-            mg.LineBasicMaterial(color=vz._rgb_int(e.color), linewidth=2.0),
-        )
-        vis[f"{e.key}/trail"].set_object(line)
+        q = e.result.q_ref[_trail_samples(e.result.n_samples)]
+        _draw_line(vis, f"{e.key}/trail", vz.frame_positions(e.robot, q, e.ee_frame), vz._rgb_int(e.color))
 
     def _load_task_lines(self, vis: Any, e: _Entry) -> None:
         """A tool-path run: its target path (dark line) and the tool's trace through forward kinematics."""
@@ -348,21 +355,10 @@ class ReplayScene:
         if found is None:
             return
         path, frame, _ = found
-        mg = vz.import_meshcat().geometry
-        res = e.result
-        step = max(1, math.ceil(res.n_samples / _MAX_TRAIL_POINTS))
-        index = np.unique(np.r_[np.arange(0, res.n_samples, step), res.n_samples - 1])
-        lines = {
-            "target": (path.positions(res.t[index]), 0x222222),
-            "tool": (vz.frame_positions(e.robot, res.q[index], frame), vz._rgb_int(e.color)),
-        }
-        for name, (points, color) in lines.items():
-            if points.shape[0] >= 2:
-                line = mg.Line(
-                    mg.PointsGeometry(np.ascontiguousarray(points.T, dtype=np.float32)),
-                    mg.LineBasicMaterial(color=color, linewidth=2.0),
-                )
-                vis[f"{e.key}/{name}"].set_object(line)
+        index = _trail_samples(e.result.n_samples)
+        _draw_line(vis, f"{e.key}/target", path.positions(e.result.t[index]), 0x222222)
+        tool = vz.frame_positions(e.robot, e.result.q[index], frame)
+        _draw_line(vis, f"{e.key}/tool", tool, vz._rgb_int(e.color))
 
     def _camera(self) -> tuple[FloatArray, FloatArray]:
         """Camera position and target in world coordinates [m], framing every robot from the front (-y)."""
@@ -447,6 +443,21 @@ class ReplayScene:
         return n_frames
 
 
+def _trail_samples(n: int) -> NDArray[np.int64]:
+    """Indices of at most about :data:`_MAX_TRAIL_POINTS` of ``n`` samples, evenly spaced, the last one included."""
+    step = max(1, math.ceil(n / _MAX_TRAIL_POINTS))
+    return np.unique(np.r_[np.arange(0, n, step), n - 1])
+
+
+def _draw_line(vis: Any, path: str, points: FloatArray, color: int) -> None:
+    """A polyline through ``points`` (K, 3) [m] at ``path`` (nothing for fewer than 2 points)."""
+    if points.shape[0] < 2:
+        return
+    mg = vz.import_meshcat().geometry
+    material = mg.LineBasicMaterial(color=color, linewidth=2.0)
+    vis[path].set_object(mg.Line(mg.PointsGeometry(np.ascontiguousarray(points.T, dtype=np.float32)), material))
+
+
 def _track(geom: Any, load: vz.GeometryLoad, source: str) -> _Track:
     scales = vz.geometry_scales(geom)[load.indices] if load.indices else np.ones((0, 3))
     for j, baked in enumerate(load.baked_scale):
@@ -455,7 +466,7 @@ def _track(geom: Any, load: vz.GeometryLoad, source: str) -> _Track:
     return _Track(geom, load, source, scales)
 
 
-def _matrix(position: FloatArray, quat_xyzw: FloatArray, scale: FloatArray) -> FloatArray:
+def node_matrix(position: FloatArray, quat_xyzw: FloatArray, scale: FloatArray) -> FloatArray:
     """Homogeneous matrix (float64) from a position, an (x, y, z, w) quaternion and a mesh scale."""
     x, y, z, w = (float(c) for c in quat_xyzw)
     rot = np.array(
@@ -469,11 +480,6 @@ def _matrix(position: FloatArray, quat_xyzw: FloatArray, scale: FloatArray) -> F
     out[:3, :3] = rot * np.asarray(scale, dtype=np.float64)[None, :]
     out[:3, 3] = position
     return out
-
-
-def node_matrix(position: FloatArray, quat_xyzw: FloatArray, scale: FloatArray) -> FloatArray:
-    """Public alias of the pose-to-matrix conversion used for live streaming."""
-    return _matrix(position, quat_xyzw, scale)
 
 
 # ------------------------------------------------------------------ argument handling
