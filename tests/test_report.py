@@ -526,12 +526,12 @@ def test_importances_rank_the_parameter_that_matters(tune_dir: Path) -> None:
 def test_the_importance_chart_names_every_bar() -> None:
     """Nine parameters give nine labelled bars (the shared layer's tick locator kept five of the nine labels)."""
     from fnftsm.figures import studies
-    from fnftsm.report.figures import plot as report_plot
+    from fnftsm.report.page import figure
 
     items = [(f"param{k}", 1.0 - 0.1 * k, "|rho|") for k in range(9)]
-    plot = report_plot("imp", studies.importances(items, "rmse"))
-    assert plot is not None
-    assert all(f"param{k} (|rho|)" in html.unescape(plot.svg) for k in range(9))
+    block = figure("imp", studies.importances(items, "rmse"))
+    assert block.startswith('<figure id="fig-imp">')
+    assert all(f"param{k} (|rho|)" in html.unescape(block) for k in range(9))
 
 
 def test_a_joint_name_with_dollars_is_drawn_literally(tmp_path: Path) -> None:

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from fnftsm._io import atomic_group, check_writable, read_input
+from fnftsm._validation import html_target, size_limits
 from fnftsm.errors import FnftsmError, InputFileError, ParameterError, ReportSizeWarning
 from fnftsm.figures.base import require_matplotlib
 from fnftsm.report.context import (
@@ -196,16 +197,13 @@ def write_report(
     """
     if replays not in REPLAY_MODES:
         raise ParameterError(f"replays = {replays!r} is unknown; valid: {', '.join(REPLAY_MODES)}")
-    for name, value in (("fps", fps), ("max_bytes", max_bytes), ("hard_max_bytes", hard_max_bytes)):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-            raise ParameterError(f"{name} = {value!r} must be a finite number > 0")
-    if hard_max_bytes < max_bytes:
-        raise ParameterError(f"hard_max_bytes = {hard_max_bytes} must be >= max_bytes = {max_bytes}")
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not math.isfinite(fps) or fps <= 0:
+        raise ParameterError(f"fps = {fps!r} must be a finite number > 0")
+    max_bytes, hard_max_bytes = size_limits(max_bytes, hard_max_bytes)
     target = Path(out)
     if target.is_dir() or str(out).endswith(("/", os.sep)):  # DIR/ names a directory, made if missing
         target = target / "report.html"
-    if target.suffix.lower() not in {".html", ".htm"}:
-        target = target.with_name(target.name + ".html")
+    target = html_target(target)
     inputs = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
     if not inputs:
         raise ParameterError("no input given; pass at least one output directory of an fnftsm command")

@@ -10,9 +10,8 @@ from typing import Any
 
 from fnftsm.figures import runs as charts
 from fnftsm.figures.analysis import as_float
-from fnftsm.figures.base import DEFAULT_COLORS, Series
-from fnftsm.report import figures as F
-from fnftsm.report.page import Cell, callout, esc, figure, fmt
+from fnftsm.figures.base import DEFAULT_COLORS, Chart, Series
+from fnftsm.report.page import Cell, Section, callout, esc, figure, fmt
 from fnftsm.result import Result
 
 _PLACEHOLDER = "<!--fnftsm-replay-{}-->"
@@ -95,23 +94,32 @@ class _Context:
         self.anchors.add(out)
         return out
 
-    def key(self, name: str) -> str:
-        self.figures += 1
-        return f"{self.figures:02d}-{name}"
+    def figure_blocks(self, charts: dict[str, Chart | None]) -> str:
+        """The figure blocks of ``charts`` (name -> chart or None), each under a numbered key unique in the page."""
+        out = ""
+        for name, chart in charts.items():
+            self.figures += 1
+            out += figure(f"{self.figures:02d}-{name}", chart)
+        return out
 
-    def replay(self, item: _Replay) -> str:
+    def replay_sections(self, anchor: str, title: str, item: _Replay) -> list[Section]:
+        """The subsection holding the placeholder of ``item``'s replay, or none when replays are left out."""
         if self.replay_mode == "none":
-            return ""
+            return []
         self.replays.append(item)
-        return _PLACEHOLDER.format(len(self.replays) - 1)
+        return [Section(self.anchor(anchor), title, _PLACEHOLDER.format(len(self.replays) - 1), 3)]
+
+    def replay_files(self, title: str, files: Sequence[Path]) -> list[Section]:
+        """One replay subsection per replay file of a directory."""
+        return [
+            s
+            for f in files
+            for s in self.replay_sections(f"{title} {f.name}", f"Replay: {f.name}", _Replay(f"Replay {f.name}", file=f))
+        ]
 
 
 def _swatch(color: str, label: str) -> Cell:
     return Cell(f'<span class="swatch" style="background:{esc(color)}"></span>{esc(label)}', cls="name")
-
-
-def _figures(plots: Sequence[F.Plot | None]) -> str:
-    return "".join(figure(p) for p in plots if p is not None)
 
 
 def _run_label(result: Result, fallback: str) -> str:
@@ -166,29 +174,26 @@ def _series(ctx: _Context, results: dict[str, Result]) -> list[Series]:
 
 
 def _run_figures(ctx: _Context, series: list[Series], tol: float = 0.01) -> str:
-    return _figures(
-        [
-            F.plot(ctx.key("tracking"), charts.tracking(series)),
-            F.plot(ctx.key("error"), charts.error(series, tol)),
-            F.plot(ctx.key("torque"), charts.torque(series)),
-            F.plot(ctx.key("sliding"), charts.sliding(series)),
-            F.plot(ctx.key("observer"), charts.observer(series)),
-            F.plot(ctx.key("phase"), charts.phase(series)),
-            *_task_figures(ctx, series),
-        ]
+    return ctx.figure_blocks(
+        {
+            "tracking": charts.tracking(series),
+            "error": charts.error(series, tol),
+            "torque": charts.torque(series),
+            "sliding": charts.sliding(series),
+            "observer": charts.observer(series),
+            "phase": charts.phase(series),
+            **_task_charts(series),
+        }
     )
 
 
-def _task_figures(ctx: _Context, series: list[Series]) -> list[Any]:
+def _task_charts(series: list[Series]) -> dict[str, Chart | None]:
     """Tool error over time and the path from above, for runs that followed a tool path."""
     if not any((s.result.metadata.get("reference") or {}).get("type") == "TaskReference" for s in series):
-        return []
+        return {}
     from fnftsm.figures import task
 
-    return [
-        F.plot(ctx.key("task_error"), task.task_error(series)),
-        F.plot(ctx.key("task_path"), task.task_top_view(series)),
-    ]
+    return {"task_error": task.task_error(series), "task_path": task.task_top_view(series)}
 
 
 def _note_run(ctx: _Context, where: str, result: Result) -> None:

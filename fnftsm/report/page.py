@@ -9,13 +9,19 @@ a number read from an input file carry it exactly (``data-value``) with where it
 from __future__ import annotations
 
 import html
+import io
 import json
 import math
+import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["Cell", "Section", "fmt", "render_page", "table"]
+from fnftsm.figures.base import STYLE, Chart, require_matplotlib
+
+__all__ = ["Cell", "Section", "figure", "fmt", "render_page", "svg", "table"]
+
+_SVG_SIZE = re.compile(r'<svg([^>]*?)\swidth="([\d.]+)pt"\s+height="([\d.]+)pt"')
 
 
 def esc(text: Any) -> str:
@@ -139,11 +145,27 @@ class Section:
         )
 
 
-def figure(plot: Any) -> str:
-    """A figure block: the inline SVG and its caption."""
+def svg(fig: Any, key: str) -> str:
+    """``fig`` as SVG text that scales with the page (ids salted with ``key``: several figures per page)."""
+    mpl = require_matplotlib()
+    buf = io.StringIO()
+    with mpl.rc_context({**STYLE, "svg.hashsalt": f"fnftsm-report-{key}"}):
+        fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": "fnftsm report (matplotlib)"})
+    text = buf.getvalue()
+    text = text[text.index("<svg") :]
+    # Scale with the page: the drawn size comes from the viewBox and the CSS width.
+    return _SVG_SIZE.sub(
+        r'<svg\1 class="figure" data-key="' + key + r'" data-width-pt="\2" data-height-pt="\3"', text, 1
+    )
+
+
+def figure(key: str, chart: Chart | None) -> str:
+    """A figure block of a chart of the figure layer: the inline SVG and its caption ("" for no chart)."""
+    if chart is None:
+        return ""
     return (
-        f'<figure id="fig-{esc(plot.key)}"><div class="svg-wrap">{plot.svg}</div>'
-        f"<figcaption><b>{esc(plot.title)}.</b> {esc(plot.caption)}</figcaption></figure>"
+        f'<figure id="fig-{esc(key)}"><div class="svg-wrap">{svg(chart.figure, key)}</div>'
+        f"<figcaption><b>{esc(chart.title)}.</b> {esc(chart.caption)}</figcaption></figure>"
     )
 
 

@@ -86,9 +86,7 @@ def _run_section(ctx: _Context, src: RunSource) -> Section:
     children = [
         Section(ctx.anchor(title + " figures"), "Figures", _run_figures(ctx, [Series(label, color, r)]), 3),
     ]
-    rp = ctx.replay(_Replay(f"Replay of {label}", [r], [label], [color]))
-    if rp:
-        children.append(Section(ctx.anchor(title + " replay"), "Replay", rp, 3))
+    children += ctx.replay_sections(title + " replay", "Replay", _Replay(f"Replay of {label}", [r], [label], [color]))
     children.append(
         Section(ctx.anchor(title + " settings"), "Settings and assumptions", key_values(_run_settings(r)), 3)
     )
@@ -214,13 +212,10 @@ def _paper_section(ctx: _Context, src: PaperSource) -> Section:
     if src.results:
         series = _series(ctx, src.results)
         children.append(Section(ctx.anchor("paper figures"), "Figures", _run_figures(ctx, series), 3))
-        rp = ctx.replay(
-            _Replay(
-                "Replay of the three methods", list(src.results.values()), list(src.results), [s.color for s in series]
-            )
+        item = _Replay(
+            "Replay of the three methods", [*src.results.values()], [*src.results], [s.color for s in series]
         )
-        if rp:
-            children.append(Section(ctx.anchor("paper replay"), "Replay", rp, 3))
+        children += ctx.replay_sections("paper replay", "Replay", item)
         for m, r in src.results.items():
             _note_run(ctx, str(src.path / f"{m}.npz"), r)
     children.append(

@@ -332,8 +332,7 @@ def _file(path: Path) -> list[Source]:
     if path.suffix == ".npz":
         return [RunSource(path, read_result(path, "run"), None, None)]
     if path.suffix == ".json":
-        kind = {"best.json": "tune", "compare.json": "compare", "table1.json": "paper", "metrics.json": "run"}
-        if path.name in kind:
+        if path.name in {"best.json", "compare.json", "table1.json", "metrics.json"}:  # read with their directory
             return _directory(path.parent, set())
         data = read_json(path, "study")
         if is_study(data):

@@ -11,12 +11,9 @@ import numpy as np
 from fnftsm.errors import FnftsmError
 from fnftsm.figures import studies as SF
 from fnftsm.figures.analysis import as_float, param_importances, parse_trials
-from fnftsm.report import figures as F
 from fnftsm.report.context import (
     _SCORE_FIELDS,
     _Context,
-    _figures,
-    _Replay,
     _swatch,
     json_dumps,
     json_key,
@@ -159,23 +156,17 @@ def _study_section(ctx: _Context, src: StudySource) -> Section:
         values[lab] = (ctx.color(lab), vals)
         if rmse in vals and "chattering_Nm_per_s" in vals:
             points[lab] = (ctx.color(lab), _worst(vals["chattering_Nm_per_s"]), _worst(vals[rmse]))
-    plots = [
-        F.plot(ctx.key("distributions"), SF.study_distributions(values, t0)),
-        F.plot(
-            ctx.key("tradeoff"),
-            SF.tradeoff(
-                points,
-                "Tracking against chattering",
-                f"Each point is one complete run (worst joint of each metric; RMSE after {t0} s). The line is the "
-                "Pareto front over all runs: no run below and left of it.",
-            ),
+    plots = {
+        "distributions": SF.study_distributions(values, t0),
+        "tradeoff": SF.tradeoff(
+            points,
+            "Tracking against chattering",
+            f"Each point is one complete run (worst joint of each metric; RMSE after {t0} s). The line is the "
+            "Pareto front over all runs: no run below and left of it.",
         ),
-    ]
-    children.insert(0, Section(ctx.anchor(title + " figures"), "Figures", _figures(plots), 3))
-    for r in src.replays:
-        rp = ctx.replay(_Replay(f"Replay {r.name}", file=r))
-        if rp:
-            children.append(Section(ctx.anchor(title + " " + r.name), f"Replay: {r.name}", rp, 3))
+    }
+    children.insert(0, Section(ctx.anchor(title + " figures"), "Figures", ctx.figure_blocks(plots), 3))
+    children += ctx.replay_files(title, src.replays)
     design_html = ""
     for lab in labels:
         d = src.studies[lab]["design"]
@@ -252,7 +243,7 @@ def _tune_section(ctx: _Context, src: TuneSource) -> Section:
     title = f"Tuning: {best['robot']}, {method}"
     anchor = ctx.anchor(title)
     body = (
-        f'<p><span class="swatch" style="background:{esc(color)}"></span>{esc(method)} on {esc(best["robot"])}, '
+        f"<p>{_swatch(color, method).html} on {esc(best['robot'])}, "
         f"scenario {esc(best.get('scenario', '–'))}, from <code>{esc(src.path)}</code>.</p>"
     )
     heldout = best.get("heldout") or {}
@@ -310,19 +301,13 @@ def _tune_section(ctx: _Context, src: TuneSource) -> Section:
                 caption="The best complete trials on the first objective.",
             )
         imp = param_importances(trials)
-        plots = [
-            F.plot(ctx.key("history"), SF.history(trials, minimize)),
-            F.plot(
-                ctx.key("importances"),
-                SF.importances(imp, trials.objectives[0] if trials.objectives else "objective"),
-            ),
-            F.plot(ctx.key("trial-front"), SF.trial_front(trials)),
-        ]
-        children.append(Section(ctx.anchor(title + " trials"), "Trials", tb + _figures(plots), 3))
-    for r in src.replays:
-        rp = ctx.replay(_Replay(f"Replay {r.name}", file=r))
-        if rp:
-            children.append(Section(ctx.anchor(title + " " + r.name), f"Replay: {r.name}", rp, 3))
+        plots = {
+            "history": SF.history(trials, minimize),
+            "importances": SF.importances(imp, trials.objectives[0] if trials.objectives else "objective"),
+            "trial-front": SF.trial_front(trials),
+        }
+        children.append(Section(ctx.anchor(title + " trials"), "Trials", tb + ctx.figure_blocks(plots), 3))
+    children += ctx.replay_files(title, src.replays)
     settings = [(k, best[k]) for k in best if k not in {"params", "heldout", "tuning"}] + _flatten(tuning, "tuning.")
     children.append(Section(ctx.anchor(title + " settings"), "Settings", key_values(settings), 3))
     for k, v in _flatten(tuning, "tuning."):
@@ -335,8 +320,8 @@ def _tune_section(ctx: _Context, src: TuneSource) -> Section:
 # ----------------------------------------------------------------------------- compare
 
 
-def _cell_label(budget: dict[str, Any] | None) -> str:
-    return "default gains" if not budget else f"{budget['metric']} ≤ {fmt(budget['value'])}"
+def _cell_label(budget: dict[str, Any] | None, default: str = "default gains") -> str:
+    return default if not budget else f"{budget['metric']} ≤ {fmt(budget['value'])}"
 
 
 def _verdict_text(row: dict[str, Any]) -> str:
@@ -378,8 +363,7 @@ def _compare_section(ctx: _Context, src: CompareSource) -> Section:
         for i, r in enumerate(rows_all):
             if str(r["robot"]) != robot:
                 continue
-            budget = r.get("budget")
-            label = "default" if not budget else f"{budget['metric']} ≤ {fmt(budget['value'])}"
+            label = _cell_label(r.get("budget"), "default")
             cells: list[Cell | str] = [_swatch(ctx.color(str(r["method"])), str(r["method"])), text(label)]
             cells.append(text(_verdict_text(r)))
             for f in fields:
@@ -403,12 +387,9 @@ def _compare_section(ctx: _Context, src: CompareSource) -> Section:
     from fnftsm.tuning.comparison import fronts_chart
 
     metric = str(settings.get("budget", "chattering=auto")).partition("=")[0]
-    plots = [F.plot(ctx.key("compare"), fronts_chart(rows_all, ctx.colors, data.get("budgets") or {}, metric))]
-    children.append(Section(ctx.anchor(title + " figures"), "Figures", _figures(plots), 3))
-    for file in src.replays:
-        rp = ctx.replay(_Replay(f"Replay {file.name}", file=file))
-        if rp:
-            children.append(Section(ctx.anchor(title + " " + file.name), f"Replay: {file.name}", rp, 3))
+    plots = {"compare": fronts_chart(rows_all, ctx.colors, data.get("budgets") or {}, metric)}
+    children.append(Section(ctx.anchor(title + " figures"), "Figures", ctx.figure_blocks(plots), 3))
+    children += ctx.replay_files(title, src.replays)
     extra = [(k, v) for k, v in data.items() if k != "rows"]
     children.append(Section(ctx.anchor(title + " settings"), "Settings", key_values(extra), 3))
     ctx.inputs.append(src.path / "compare.json")
