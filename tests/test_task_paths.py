@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fnftsm.errors import FnftsmError, ParameterError
+from fnftsm.errors import ParameterError, ShapeError
 from fnftsm.task import CirclePath, LinePath, LissajousPath, SampledPath, ToolPose, path_from_dict
 from fnftsm.task.paths import plane_basis
 
@@ -120,12 +120,12 @@ def test_bad_descriptions_name_the_rule() -> None:
             r"sample times must .* \(row 2: t = 1 s, next 1 s\); sort the rows and drop duplicates",
         ),
         (lambda: SampledPath([-1.0, 1.0], np.zeros((2, 3))), r"\(row 1: t = -1 s, next 1 s\)"),
-        (lambda: SampledPath([0.0, float("nan")], np.zeros((2, 3))), "sample times contains NaN or inf"),
+        (lambda: SampledPath([0.0, float("nan")], np.zeros((2, 3))), "sample times hold NaN or inf"),
         (lambda: SampledPath([0.0, 1.0], [[0, 0, 0], [0, np.inf, 0]]), "holds NaN or inf"),
     ],
 )
 def test_bad_path_arguments_name_the_value_and_the_rule(make: object, match: str) -> None:
     """Each bad path argument is refused with its name, its value (a number, never a numpy repr) and the rule."""
-    with pytest.raises(FnftsmError, match=match) as info:
+    with pytest.raises((ParameterError, ShapeError), match=match) as info:
         make()  # type: ignore[operator]
     assert "np.float64" not in str(info.value)

@@ -71,7 +71,7 @@ def _increasing_times(name: str, value: ArrayLike, row: str, fix: str) -> FloatA
     """Times [s] (K,): finite, from >= 0 and strictly increasing; else an error naming the first bad ``row``."""
     tm = sample_times(value)
     if not np.all(np.isfinite(tm)):
-        raise NonFiniteError(name, tm)
+        raise ParameterError(f"{name} hold NaN or inf; every time [s] must be finite")
     bad = np.flatnonzero(np.diff(tm) <= 0)
     if tm.size and (tm[0] < 0 or bad.size):
         k = int(bad[0]) if bad.size else 0
