@@ -306,6 +306,11 @@ class Result:
         """Time span ``t[-1] - t[0]`` [s] (0 for a single sample)."""
         return float(self.t[-1] - self.t[0])
 
+    @property
+    def follows_tool_path(self) -> bool:
+        """Whether the run tracked a task-space tool path (its reference was a ``TaskReference``)."""
+        return bool((self.metadata.get("reference") or {}).get("type") == "TaskReference")
+
     # --------------------------------------------------------------------------- slicing
 
     def _take(self: _R, index: slice | NDArray[np.intp]) -> _R:

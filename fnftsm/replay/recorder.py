@@ -402,8 +402,7 @@ def record_replay(
 
     window.info_json = scene.info_json(used_fps, n_frames)
     window.legend = [
-        (e.label, _hex(e.color), _legend_detail(e.robot.name, e.result.metadata, e.reference_kind))
-        for e in scene.entries
+        (e.label, _hex(e.color), _legend_detail(e.robot.name, e.result, e.reference_kind)) for e in scene.entries
     ]
     window.camera_target = scene.camera_target()
     page = vis.static_html().encode("utf-8")
@@ -426,7 +425,8 @@ def record_replay(
     return out
 
 
-def _legend_detail(robot: str, metadata: dict[str, Any], reference_kind: str) -> str:
+def _legend_detail(robot: str, result: Result, reference_kind: str) -> str:
+    metadata = result.metadata
     parts = [robot]
     if metadata.get("controller"):
         parts.append(str(metadata["controller"]))
@@ -438,6 +438,6 @@ def _legend_detail(robot: str, metadata: dict[str, Any], reference_kind: str) ->
         parts.append("sphere: reference end effector")
     if reference_kind:
         parts.append("line: reference path")
-    if (metadata.get("reference") or {}).get("type") == "TaskReference":
+    if result.follows_tool_path:
         parts.append("dark line: target tool path, coloured line: the tool's trace")
     return " · ".join(parts)

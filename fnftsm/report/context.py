@@ -189,7 +189,7 @@ def _run_figures(ctx: _Context, series: list[Series], tol: float = 0.01) -> str:
 
 def _task_charts(series: list[Series]) -> dict[str, Chart | None]:
     """Tool error over time and the path from above, for runs that followed a tool path."""
-    if not any((s.result.metadata.get("reference") or {}).get("type") == "TaskReference" for s in series):
+    if not any(s.result.follows_tool_path for s in series):
         return {}
     from fnftsm.figures import task
 

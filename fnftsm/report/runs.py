@@ -76,7 +76,7 @@ def _run_section(ctx: _Context, src: RunSource) -> Section:
         t0 = float(r.t[0]) + metrics.default_metric_t0(float(r.t[-1] - r.t[0]))  # never the last sample alone
         if r.n_samples >= 2:
             computed = metrics.summary(r, t0=t0)
-            if (r.metadata.get("reference") or {}).get("type") == "TaskReference":
+            if r.follows_tool_path:
                 from fnftsm.dynamics import rebuild_robot
                 from fnftsm.task.metrics import task_summary
 

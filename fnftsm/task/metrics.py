@@ -31,9 +31,9 @@ def task_path(result: Result) -> tuple[Path, str, bool] | None:
     Returns:
         None when the run did not follow a tool path.
     """
-    ref = result.metadata.get("reference") or {}
-    if ref.get("type") != "TaskReference":
+    if not result.follows_tool_path:
         return None
+    ref = result.metadata["reference"]
     return path_from_dict(ref["path"]), str(ref["frame"]), bool(ref.get("orientation_tracked", True))
 
 
