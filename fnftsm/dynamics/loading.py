@@ -139,13 +139,19 @@ def _urdfdom_errors(err: list[str]) -> str:
     return " ".join(keep) if any(line.startswith("Error") for line in lines) else ""
 
 
-def _geometry(model: Any, path: Path, kind: Any, package_dirs: Sequence[str]) -> Any:
-    try:
-        with _capture_stderr():
-            return pin.buildGeomFromUrdf(model, str(path), kind, package_dirs=list(package_dirs))
-    except (ValueError, RuntimeError, OSError):
-        # Missing meshes: the dynamics do not need them; replays fall back with a warning.
-        return None
+def _geometries(model: Any, path: Path, package_dirs: Sequence[str], load: bool) -> tuple[Any, Any]:
+    """The visual and collision geometry of a URDF model; None for each one not ``load``-ed or not loadable."""
+    if not load:
+        return None, None
+    out = []
+    for kind in (pin.GeometryType.VISUAL, pin.GeometryType.COLLISION):
+        try:
+            with _capture_stderr():
+                out.append(pin.buildGeomFromUrdf(model, str(path), kind, package_dirs=list(package_dirs)))
+        except (ValueError, RuntimeError, OSError):
+            # Missing meshes: the dynamics do not need them; replays fall back with a warning.
+            out.append(None)
+    return out[0], out[1]
 
 
 def _example_loader(name: str) -> Any:
@@ -262,8 +268,7 @@ def load_robot(
         fname, default_g = BUILTIN_ROBOTS[text]
         path = robots_dir() / fname
         model, scan = _parse_urdf(path)
-        visual = _geometry(model, path, pin.GeometryType.VISUAL, package_dirs) if geometry else None
-        collision = _geometry(model, path, pin.GeometryType.COLLISION, package_dirs) if geometry else None
+        visual, collision = _geometries(model, path, package_dirs, geometry)
         name, source = text, text
     elif text in example_robot_names():
         if robot_catalog().get(text) == "floating":
@@ -275,9 +280,7 @@ def load_robot(
         model0, erd_path, scan, erd_dirs = _load_example_robot(text)
         check_model_structure(model0, f"example-robot-data robot {text!r}")
         model = pin.Model(model0)
-        dirs = [*package_dirs, *erd_dirs]
-        visual = _geometry(model, Path(erd_path), pin.GeometryType.VISUAL, dirs) if geometry else None
-        collision = _geometry(model, Path(erd_path), pin.GeometryType.COLLISION, dirs) if geometry else None
+        visual, collision = _geometries(model, Path(erd_path), [*package_dirs, *erd_dirs], geometry)
         refs = {str(e.key()): np.array(e.data(), dtype=float) for e in model.referenceConfigurations}
         posture = getattr(_example_loader(text), "ref_posture", None)
         ref_q = refs.get(str(posture), refs.get("default", refs.get("standing")))
@@ -287,8 +290,7 @@ def load_robot(
         if not path.exists() and path.suffix.lower() not in {".urdf", ".xml"}:
             raise RobotNotFoundError(text, available_robots())
         model, scan = _parse_urdf(path)
-        visual = _geometry(model, path, pin.GeometryType.VISUAL, package_dirs) if geometry else None
-        collision = _geometry(model, path, pin.GeometryType.COLLISION, package_dirs) if geometry else None
+        visual, collision = _geometries(model, path, package_dirs, geometry)
         name, source = model.name or path.stem, str(path.resolve())
 
     g = default_g if gravity is None else gravity

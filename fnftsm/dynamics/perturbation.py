@@ -11,7 +11,6 @@ carries it and a scale applies to that whole body.
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -212,20 +211,9 @@ def perturb(
             raise ParameterError(f"coulomb_velocity = {coulomb_velocity!r} [rad/s] must be > 0")
         record["coulomb_velocity"] = float(coulomb_velocity)
 
-    history = [*copy.deepcopy(robot.perturbation), record]
-    spec = copy.deepcopy(robot.spec)
-    spec["perturbation"] = history
-    return RobotModel(
-        model,
-        name=robot.name,
-        source=robot.source,
-        visual_model=robot.visual_model,
-        collision_model=robot.collision_model,
-        coulomb=robot.coulomb + coul,
-        coulomb_velocity=robot.coulomb_velocity if coulomb_velocity is None else float(coulomb_velocity),
-        perturbation=history,
-        spec=spec,
-    )
+    history = [*robot.perturbation, record]
+    velocity = robot.coulomb_velocity if coulomb_velocity is None else float(coulomb_velocity)
+    return robot._derived(model, robot.coulomb + coul, velocity, history, robot.spec | {"perturbation": history})
 
 
 def perturb_from_record(robot: RobotModel, history: Sequence[Mapping[str, Any]]) -> RobotModel:

@@ -547,16 +547,20 @@ class RobotModel:
     # ------------------------------------------------------------------ derived models
     def copy(self) -> RobotModel:
         """An independent copy (own ``pin.Model`` and ``pin.Data``)."""
+        return self._derived(self._model, self.coulomb, self.coulomb_velocity, self.perturbation, self.spec)
+
+    def _derived(self, model: Any, coulomb: Any, coulomb_velocity: float, perturbation: Any, spec: Any) -> RobotModel:
+        """This robot (name, source, geometry) with another model, friction and record (all copied)."""
         return RobotModel(
-            self._model,
+            model,
             name=self.name,
             source=self.source,
             visual_model=self.visual_model,
             collision_model=self.collision_model,
-            coulomb=self.coulomb.copy(),
-            coulomb_velocity=self.coulomb_velocity,
-            perturbation=copy.deepcopy(self.perturbation),
-            spec=copy.deepcopy(self.spec),
+            coulomb=coulomb,
+            coulomb_velocity=coulomb_velocity,
+            perturbation=copy.deepcopy(perturbation),
+            spec=copy.deepcopy(spec),
         )
 
     def joint_index(self, joint: str) -> int:
