@@ -290,14 +290,9 @@ class Controller(ABC):
 
     def _cont_batch(self, x: FloatArray, q: FloatArray, v: FloatArray, ref: Ref) -> tuple[FloatArray, FloatArray]:
         q_ref, v_ref, a_ref = ref
-        robot = self.robot
-        if robot.is_euclidean:
-            e = q_ref - q
-        else:
-            qr = np.broadcast_to(q_ref, q.shape)
-            e = np.array([robot.difference_unchecked(q[j], qr[j]) for j in range(q.shape[0])])
+        e = self.robot.differences_unchecked(q, np.broadcast_to(q_ref, q.shape))
         de = v_ref - v
-        M0, C0, G0 = nominal_dynamics(robot, q, v)
+        M0, C0, G0 = nominal_dynamics(self.robot, q, v)
         tau, dx, self.signals = self.cont_law(x, e, de, a_ref, v, M0, C0, G0)
         return tau, dx
 

@@ -544,6 +544,15 @@ class RobotModel:
             return q1 - q0
         return pin.difference(self._model, q0, q1)
 
+    def differences_unchecked(self, q0: FloatArray, q1: FloatArray) -> FloatArray:
+        """:meth:`difference_unchecked` of each row pair (shapes (n, nq)), shape (n, nv); no input checks."""
+        if self._euclidean:
+            return q1 - q0
+        out = np.empty((q0.shape[0], self.nv))
+        for i in range(q0.shape[0]):
+            out[i] = pin.difference(self._model, q0[i], q1[i])
+        return out
+
     # ------------------------------------------------------------------ derived models
     def copy(self) -> RobotModel:
         """An independent copy (own ``pin.Model`` and ``pin.Data``)."""

@@ -17,10 +17,10 @@ from numpy.typing import NDArray
 
 from fnftsm._interrupts import STOP
 from fnftsm._progress import Progress
-from fnftsm.errors import ParameterError, SimulationInterrupted
+from fnftsm.errors import ParameterError
 from fnftsm.result import Result
-from fnftsm.simulation.diagnosis import diverged_error, first_divergence
-from fnftsm.simulation.run import Run, split_signals
+from fnftsm.simulation.diagnosis import first_divergence
+from fnftsm.simulation.run import Run, end_run, run_result
 
 __all__ = ["batched_rhs", "log_batched", "log_single", "simulate_continuous", "single_rhs"]
 
@@ -147,41 +147,18 @@ def simulate_continuous(run: Run, log_dt: float, method: str, rtol: float, atol:
     with np.errstate(over="ignore", invalid="ignore"):  # samples past a divergence may overflow
         log = (log_batched if batched else log_single)(run, T, Y, ref_at)
     m = T.size
-    Q, TAU, QR, VR, AR, E, TD = (log[k_] for k_ in _LOG_KEYS)
-    TAUC, TH, S, extra = split_signals(log["signals"], TAU)
     V = Y[:, nv : 2 * nv].copy() if m else np.zeros((0, nv))
     if failure is None:
-        k_bad = first_divergence(Q, V, TAU, max_speed, plant)
+        k_bad = first_divergence(log["q"], V, log["tau"], max_speed, plant)
         if k_bad is not None:
             failure, m, t_fail, y_fail = k_bad[1], k_bad[0] + 1, float(T[k_bad[0]]), Y[k_bad[0]]
-    cut = slice(0, m)
-    result = Result(
-        t=T[cut],
-        q=Q[cut],
-        v=V[cut],
-        tau=TAU[cut],
-        tau_cmd=TAUC[cut],
-        q_ref=QR[cut],
-        v_ref=VR[cut],
-        a_ref=AR[cut],
-        e=E[cut],
-        tau_dist=TD[cut],
-        tau_hat=TH[cut],
-        s=S[cut],
-        signals={k_: a_[cut] for k_, a_ in extra.items()},
-        metadata=meta,
-    )
-    if was_interrupted and failure is None:
-        t_stop = float(result.t[-1]) if m else t0
-        result.metadata.update(status="interrupted", interrupted_at_s=t_stop)
-        raise SimulationInterrupted(t_stop, stop_flag.signal or "SIGINT", result)
+    fields = {k_: log[k_][:m] for k_ in _LOG_KEYS}
+    result = run_result(run, {k_: a_[:m] for k_, a_ in log["signals"].items()}, t=T[:m], v=V[:m], **fields)
+    failed = None
     if failure is not None:
-        result.metadata.update(status="diverged", diverged_at_s=t_fail, divergence=failure)
-        theta_f, vf_arr = y_fail[:nv], y_fail[nv : 2 * nv]
-        qf = (theta_f if euclid else cfg(theta_f)).tolist()
-        vf = vf_arr.tolist()
-        raise diverged_error(t_fail, failure, qf, vf, result)
-    return result
+        theta_f, vf = y_fail[:nv], y_fail[nv : 2 * nv]
+        failed = (t_fail, failure, (theta_f if euclid else cfg(theta_f)).tolist(), vf.tolist())
+    return end_run(result, failed, (float(result.t[-1]) if m else t0) if was_interrupted else None)
 
 
 #: The arrays a log holds besides the controller's declared signals (``"signals"``: name -> (N, nv)).
@@ -300,10 +277,7 @@ def log_batched(run: Run, T: FloatArray, Y: FloatArray, ref_at: Callable[[float]
         QR = np.array([cfg(row) for row in QR])
     tau, _ = ctrl.cont_step_many(T, np.ascontiguousarray(X), Q, V, (QR, VR, AR))
     sig = ctrl.signals
-    if euclid:
-        E = QR - Q
-    else:
-        E = np.array([plant.difference_unchecked(Q[k], QR[k]) for k in range(m)])
+    E = plant.differences_unchecked(Q, QR)
     if dist.time_only:
         TD = np.asarray(dist.evaluate_many(T), dtype=np.float64)
     else:

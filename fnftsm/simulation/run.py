@@ -9,15 +9,26 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fnftsm._interrupts import STOP
 from fnftsm._validation import per_joint
 from fnftsm.control.controller import Controller
 from fnftsm.disturbance import Disturbance, FunctionDisturbance, NoDisturbance, check_signature
 from fnftsm.dynamics import RobotModel
-from fnftsm.errors import ParameterError
+from fnftsm.errors import ParameterError, SimulationInterrupted
 from fnftsm.reference import Reference
-from fnftsm.result import package_versions
+from fnftsm.result import Result, package_versions
+from fnftsm.simulation.diagnosis import diverged_error
 
-__all__ = ["FIELD_SIGNALS", "Run", "as_disturbance", "run_metadata", "split_signals", "torque_limit_of"]
+__all__ = [
+    "FIELD_SIGNALS",
+    "Run",
+    "as_disturbance",
+    "end_run",
+    "run_metadata",
+    "run_result",
+    "split_signals",
+    "torque_limit_of",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -137,3 +148,30 @@ def split_signals(
         np.zeros_like(tau) if s is None else s,
         rest,
     )
+
+
+def run_result(run: Run, logged: dict[str, FloatArray], **fields: FloatArray) -> Result:
+    """The Result of a run: its logged ``fields`` (t, q, v, tau, q_ref, v_ref, a_ref, e, tau_dist) and signals.
+
+    The controller's ``logged`` signals are routed by :func:`split_signals`, the same in both modes.
+    """
+    tau_cmd, tau_hat, s, signals = split_signals(logged, fields["tau"])
+    return Result(**fields, tau_cmd=tau_cmd, tau_hat=tau_hat, s=s, signals=signals, metadata=run.meta)
+
+
+def end_run(result: Result, failure: tuple[float, str, Any, Any] | None, stopped_at: float | None) -> Result:
+    """``result`` of a complete run, or raise with it, its status recorded in its metadata.
+
+    Args:
+        result: what was computed.
+        failure: (time [s], the check that failed, q, v) of a divergence, or None.
+        stopped_at: time [s] at which SIGINT/SIGTERM stopped the run, or None.
+    """
+    if failure is not None:
+        t_fail, check, q, v = failure
+        result.metadata.update(status="diverged", diverged_at_s=t_fail, divergence=check)
+        raise diverged_error(t_fail, check, q, v, result)
+    if stopped_at is not None:
+        result.metadata.update(status="interrupted", interrupted_at_s=stopped_at)
+        raise SimulationInterrupted(stopped_at, STOP.signal or "SIGINT", result)
+    return result

@@ -17,10 +17,10 @@ from numpy.typing import NDArray
 from fnftsm._interrupts import STOP
 from fnftsm._progress import Progress
 from fnftsm.disturbance import MeasurementNoise
-from fnftsm.errors import ParameterError, SimulationInterrupted
+from fnftsm.errors import ParameterError
 from fnftsm.result import Result
-from fnftsm.simulation.diagnosis import MAX_COORDINATE, diverged, diverged_error
-from fnftsm.simulation.run import Run, split_signals
+from fnftsm.simulation.diagnosis import MAX_COORDINATE, diverged
+from fnftsm.simulation.run import Run, end_run, run_result
 
 if TYPE_CHECKING:  # the integrator compiles with numba: imported when a sampled run starts, not by `import fnftsm`
     from fnftsm.dynamics.integrator import PlantIntegrator
@@ -141,15 +141,9 @@ def simulate_sampled(
     if plant_step.implicit:
         meta["friction_newton_iterations"] = plant_step.newton_iterations
     result = sampled_result(run, T, LOG, QR, VR, AR, names, k_done, substeps, plant_step)
-    if interrupted:
-        t_stop = float(T[k_done - 1]) if k_done else t0
-        result.metadata.update(status="interrupted", interrupted_at_s=t_stop)
-        raise SimulationInterrupted(t_stop, STOP.signal or "SIGINT", result)
-    if failure is not None:
-        t_fail = float(T[k_done - 1])
-        result.metadata.update(status="diverged", diverged_at_s=t_fail, divergence=failure)
-        raise diverged_error(t_fail, failure, result.q[-1].tolist(), result.v[-1].tolist(), result)
-    return result
+    t_last = float(T[k_done - 1]) if k_done else t0
+    failed = None if failure is None else (t_last, failure, result.q[-1].tolist(), result.v[-1].tolist())
+    return end_run(result, failed, t_last if interrupted else None)
 
 
 def sampled_result(
@@ -173,28 +167,11 @@ def sampled_result(
     TAU = np.ascontiguousarray(rows[:, nq + nv : nq + 2 * nv])
     base = nq + 2 * nv
     sig = {name: np.ascontiguousarray(rows[:, base + i * nv : base + (i + 1) * nv]) for i, name in enumerate(names)}
-    if plant.is_euclidean:
-        E = QR[:kd] - Q
-    else:
-        E = np.array([plant.difference_unchecked(Q[i], QR[i]) for i in range(kd)]).reshape(kd, nv)
+    E = plant.differences_unchecked(Q, QR[:kd])
     if plant_step.grid is not None:
         TD = plant_step.grid[0][: (kd - 1) * substeps + 1 : substeps].copy() if kd else np.zeros((0, nv))
     else:
         TD = np.array([dist(T[i], Q[i], V[i]) for i in range(kd)]).reshape(kd, nv)
-    tau_cmd, tau_hat, s, signals = split_signals(sig, TAU)
-    return Result(
-        t=T[:kd],
-        q=Q,
-        v=V,
-        tau=TAU,
-        tau_cmd=tau_cmd,
-        q_ref=QR[:kd],
-        v_ref=VR[:kd],
-        a_ref=AR[:kd],
-        e=E,
-        tau_dist=TD,
-        tau_hat=tau_hat,
-        s=s,
-        signals=signals,
-        metadata=run.meta,
+    return run_result(
+        run, sig, t=T[:kd], q=Q, v=V, tau=TAU, q_ref=QR[:kd], v_ref=VR[:kd], a_ref=AR[:kd], e=E, tau_dist=TD
     )
