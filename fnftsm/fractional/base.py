@@ -22,6 +22,11 @@ FloatArray = NDArray[np.float64]
 
 SEMANTICS = ("caputo", "rl")
 
+#: Recursive operators zero their states below ``SUBNORMAL`` every ``FLUSH_EVERY`` samples: a decaying
+#: state reaches the subnormal range, where arithmetic is 10-50x slower, and contributes nothing there.
+FLUSH_EVERY = 4096
+SUBNORMAL = 1e-290
+
 
 def check_order(order: Any, scheme: str) -> float:
     """Return ``order`` as a float in (0, 1), or raise a :class:`ParameterError` naming the scheme."""
@@ -44,6 +49,21 @@ def check_channels(channels: Any) -> int:
             f"channels = {channels!r} must be a positive integer (one channel per signal, e.g. per joint)"
         )
     return int(channels)
+
+
+def check_capacity(capacity: Any) -> int:
+    """Return the initial history length of a full-memory operator as a positive int, or raise."""
+    if isinstance(capacity, bool) or not isinstance(capacity, (int, np.integer)) or capacity < 1:
+        raise ParameterError(f"capacity = {capacity!r} must be a positive integer (initial history length)")
+    return int(capacity)
+
+
+def grown_capacity(capacity: int, need: int) -> int:
+    """The smallest ``capacity * 2^k`` (k >= 0) that holds ``need`` samples: how full-memory histories grow."""
+    cap = max(capacity, 1)
+    while cap < need:
+        cap *= 2
+    return cap
 
 
 def check_semantics(semantics: Any) -> str:

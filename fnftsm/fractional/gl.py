@@ -6,8 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from fnftsm.errors import ParameterError
-from fnftsm.fractional.base import FloatArray, FractionalOperator
+from fnftsm.fractional.base import FloatArray, FractionalOperator, check_capacity, grown_capacity
 
 
 def gl_weights(order: float, n: int) -> FloatArray:
@@ -58,14 +57,13 @@ class GrunwaldLetnikov(FractionalOperator):
         self, order: float, dt: float, *, channels: int = 1, semantics: str = "caputo", capacity: int = 1024
     ) -> None:
         super().__init__(order, dt, channels=channels, semantics=semantics)
-        if isinstance(capacity, bool) or not isinstance(capacity, (int, np.integer)) or capacity < 1:
-            raise ParameterError(f"capacity = {capacity!r} must be a positive integer (initial history length)")
+        cap = check_capacity(capacity)
         self._scale = self._dt**-self._order
         self._x0 = np.zeros(self._channels)
         self._cap = 0
         self._hist = np.zeros((0, self._channels))
         self._wrev = np.zeros(0)
-        self._resize(int(capacity))
+        self._resize(cap)
 
     @property
     def gain(self) -> float:
@@ -109,9 +107,7 @@ class GrunwaldLetnikov(FractionalOperator):
         n = hist.shape[0]
         self._hist[: self._n] = 0.0
         self._n = 0
-        cap = max(self._cap, 1)
-        while cap < n:
-            cap *= 2
+        cap = grown_capacity(self._cap, n)
         if cap != self._cap:
             self._resize(cap)
         self._hist[:n] = hist

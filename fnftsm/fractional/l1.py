@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from fnftsm.errors import ParameterError
-from fnftsm.fractional.base import FloatArray, FractionalOperator, rl_correction
+from fnftsm.fractional.base import FloatArray, FractionalOperator, check_capacity, grown_capacity, rl_correction
 
 VARIANTS = ("linear", "quadratic")
 
@@ -116,8 +116,7 @@ class L1Caputo(FractionalOperator):
     ) -> None:
         super().__init__(order, dt, channels=channels, semantics=semantics)
         self._variant = check_variant(variant)
-        if isinstance(capacity, bool) or not isinstance(capacity, (int, np.integer)) or capacity < 1:
-            raise ParameterError(f"capacity = {capacity!r} must be a positive integer (initial history length)")
+        cap = check_capacity(capacity)
         a = self._order
         self._scale = self._dt**-a / math.gamma(1.0 - a)
         self._quad = self._variant == "quadratic"
@@ -132,7 +131,7 @@ class L1Caputo(FractionalOperator):
         self._cap = 0
         self._hist = np.zeros((0, self._channels))
         self._wrev = np.zeros(0)
-        self._resize(int(capacity))
+        self._resize(cap)
 
     @property
     def variant(self) -> str:
@@ -218,9 +217,7 @@ class L1Caputo(FractionalOperator):
         need = hist.shape[0] // self._rows
         self._hist[:] = 0.0
         self._n = 0
-        cap = max(self._cap, 1)
-        while cap < need:
-            cap *= 2
+        cap = grown_capacity(self._cap, need)
         if cap != self._cap:
             self._resize(cap)
         self._hist[: hist.shape[0]] = hist

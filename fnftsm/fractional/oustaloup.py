@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from fnftsm._compiled import CompiledPart, behaviour_unchanged, kernel
 from fnftsm.errors import ParameterError
-from fnftsm.fractional.base import FloatArray, FractionalOperator, check_order
+from fnftsm.fractional.base import FLUSH_EVERY, SUBNORMAL, FloatArray, FractionalOperator, check_order
 
 DEFAULT_BAND = (1e-3, 1e3)
 """FOMCON's default band (w_b, w_h) [rad/s]."""
@@ -39,8 +39,6 @@ DEFAULT_BAND = (1e-3, 1e3)
 DEFAULT_N = 5
 """FOMCON's default approximation order (2N + 1 zeros and poles)."""
 
-_FLUSH_EVERY = 4096  # samples between zeroing of subnormal states
-_TINY = 1e-290
 _REFINED_B = 10.0
 _REFINED_D = 9.0
 
@@ -335,10 +333,10 @@ class OustaloupOperator(FractionalOperator):
         if n > 0:
             np.multiply(self._z_flat, self._decay_flat, self._z_flat)
             np.add(self._z, self._urow, self._z)
-            if n % _FLUSH_EVERY == 0:
+            if n % FLUSH_EVERY == 0:
                 # A zero input lets the states decay into the subnormal range, where numpy
                 # arithmetic is 10-50x slower; such values contribute nothing and are zeroed.
-                np.copyto(self._z_flat, 0.0, where=np.abs(self._z_flat) < _TINY)
+                np.copyto(self._z_flat, 0.0, where=np.abs(self._z_flat) < SUBNORMAL)
         if self._rl:
             np.copyto(self._urow, x)
         else:
@@ -402,10 +400,10 @@ def oustaloup_step(op: Any, x: Any, y: Any) -> None:  # pragma: no cover
             d = coef[0, i]
             for j in range(ch):
                 buf[i, j] = buf[i, j] * d + buf[ns, j]
-        if n % _FLUSH_EVERY == 0:
+        if n % FLUSH_EVERY == 0:
             for i in range(ns):
                 for j in range(ch):
-                    if abs(buf[i, j]) < _TINY:
+                    if abs(buf[i, j]) < SUBNORMAL:
                         buf[i, j] = 0.0
     rl = coef[2, 0] != 0.0
     for j in range(ch):

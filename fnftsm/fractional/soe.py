@@ -19,7 +19,7 @@ import numpy as np
 
 from fnftsm._validation import positive_scalar
 from fnftsm.errors import HorizonWarning, ParameterError
-from fnftsm.fractional.base import FloatArray, FractionalOperator, check_dt, check_order
+from fnftsm.fractional.base import FLUSH_EVERY, SUBNORMAL, FloatArray, FractionalOperator, check_dt, check_order
 from fnftsm.fractional.l1 import check_variant
 
 DEFAULT_HORIZON_STEPS = 10**6
@@ -32,8 +32,6 @@ DEFAULT_TOL = 1e-10
 # a few Gauss nodes. 0.1 keeps the kernel within 0.3-5 % of exact at 100 R (measured, orders
 # 0.1..0.9, tol 1e-10) for 5 more terms than a cut at 1 / R, whose kernel is 13-70 % low there.
 _TAIL_CUT = 0.1
-_FLUSH_EVERY = 4096  # samples between zeroing of subnormal states (they make numpy 10-50x slower)
-_TINY = 1e-290
 
 
 @dataclass(frozen=True)
@@ -342,7 +340,7 @@ class SOECaputo(FractionalOperator):
                 self._weights[-1] = (n * self._dt) ** self._neg_order * self._rl_coef
             if n == self._warn_at:
                 self._warn_horizon()
-            if n % _FLUSH_EVERY == 0:
+            if n % FLUSH_EVERY == 0:
                 self._flush_subnormals()
         if self._quad:
             np.copyto(self._drow, self._tmp)
@@ -372,7 +370,7 @@ class SOECaputo(FractionalOperator):
         # States of a constant input decay geometrically into the subnormal range, where every
         # arithmetic operation costs ~100 cycles; such values contribute < 1e-280 and are zeroed.
         s = self._states_flat
-        np.copyto(s, 0.0, where=np.abs(s) < _TINY)
+        np.copyto(s, 0.0, where=np.abs(s) < SUBNORMAL)
 
     def reset(self) -> None:
         """Forget all samples and re-arm the horizon warning."""
