@@ -61,6 +61,24 @@ def behaviour_unchanged(obj: Any, owner: type, methods: tuple[str, ...]) -> bool
     return isinstance(obj, owner) and all(getattr(cls, m) is getattr(owner, m) for m in methods)
 
 
+def compiled_part(
+    obj: Any,
+    owner: type,
+    params: FloatArray,
+    state_rows: int = 0,
+    arrays: tuple[Any, ...] = (),
+    extra: tuple[str, ...] = (),
+) -> CompiledPart | None:
+    """``CompiledPart(owner, params, state_rows, arrays)``, or None when ``type(obj)`` overrides a replaced method.
+
+    The compiled functions of ``owner`` replace its family's ``compiled_methods`` (a class attribute of the
+    family's base: e.g. ``value``, ``advance``, ``reset`` for a reaching law) and ``extra`` (its own helpers).
+    """
+    if not behaviour_unchanged(obj, owner, (*obj.compiled_methods, *extra)):
+        return None
+    return CompiledPart(owner, params, state_rows, arrays)
+
+
 F = TypeVar("F", bound=Callable[..., Any])
 _pending: list[Callable[..., Any]] = []
 _njit: Any = None  # numba.njit(cache=True), once compile_kernels() ran

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fnftsm._compiled import CompiledPart, behaviour_unchanged, kernel, rows
+from fnftsm._compiled import CompiledPart, compiled_part, kernel, rows
 from fnftsm._validation import per_joint
 from fnftsm.control._continuous import matvec, solve, tmatvec
 from fnftsm.errors import ParameterError
@@ -40,6 +40,8 @@ class DisturbanceObserver(ABC):
     """
 
     n_states: int = 0
+    #: the methods an observer's compiled functions replace (:func:`~fnftsm._compiled.compiled_part`)
+    compiled_methods: tuple[str, ...] = ("estimate", "applied", "reset")
 
     def __init__(self, nv: int) -> None:
         self.nv = int(nv)
@@ -96,9 +98,7 @@ class NullObserver(DisturbanceObserver):
 
     def compiled_form(self, dt: float) -> CompiledPart | None:
         """No rows, no state (tau_hat = 0)."""
-        if not behaviour_unchanged(self, NullObserver, ("estimate", "applied", "reset")):
-            return None
-        return CompiledPart(NullObserver, rows(self.nv))
+        return compiled_part(self, NullObserver, rows(self.nv))
 
 
 class MomentumObserver(DisturbanceObserver):
@@ -184,10 +184,8 @@ class MomentumObserver(DisturbanceObserver):
         State rows: tau_hat, p and C0^T v - G0 of the last applied sample, its torque, a flag (a sample
         was applied), p and C0^T v - G0 of this sample (pending until applied).
         """
-        if not behaviour_unchanged(self, MomentumObserver, ("estimate", "applied", "reset")):
-            return None
         ed = np.exp(-self.c * dt)
-        return CompiledPart(MomentumObserver, rows(self.nv, ed, (1.0 - ed) / dt, 0.5 * (1.0 - ed)), state_rows=7)
+        return compiled_part(self, MomentumObserver, rows(self.nv, ed, (1.0 - ed) / dt, 0.5 * (1.0 - ed)), state_rows=7)
 
 
 @kernel

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fnftsm._compiled import CompiledPart, behaviour_unchanged, kernel, rows
+from fnftsm._compiled import CompiledPart, compiled_part, kernel, rows
 from fnftsm._validation import per_joint, positive_scalar
 from fnftsm.errors import ParameterError
 
@@ -25,6 +25,8 @@ class ReachingLaw(ABC):
     """Abstract reaching law for ``nv`` joints."""
 
     n_states: int = 0
+    #: the methods a law's compiled functions replace (:func:`~fnftsm._compiled.compiled_part`)
+    compiled_methods: tuple[str, ...] = ("value", "advance", "reset")
 
     def __init__(self, nv: int) -> None:
         self.nv = int(nv)
@@ -150,10 +152,8 @@ class SuperTwisting(ReachingLaw):
 
     def compiled_form(self, dt: float) -> CompiledPart | None:
         """Rows k1, k2, k3, eps, smooth; two state rows (the integral, phi(s)) for the ``super_twisting_*`` kernels."""
-        if not behaviour_unchanged(self, SuperTwisting, ("value", "advance", "reset", "_phi", "_term")):
-            return None
         params = rows(self.nv, self.k1, self.k2, self.k3, self.eps, float(self.smooth))
-        return CompiledPart(SuperTwisting, params, state_rows=2)
+        return compiled_part(self, SuperTwisting, params, state_rows=2, extra=("_phi", "_term"))
 
     def params(self) -> dict[str, Any]:
         """Parameters."""
@@ -233,9 +233,7 @@ class BoundaryLayer(ReachingLaw):
 
     def compiled_form(self, dt: float) -> CompiledPart | None:
         """Rows k, phi, eta for :func:`boundary_layer_value`; stateless."""
-        if not behaviour_unchanged(self, BoundaryLayer, ("value", "advance", "reset")):
-            return None
-        return CompiledPart(BoundaryLayer, rows(self.nv, self.k, self.phi, self.eta))
+        return compiled_part(self, BoundaryLayer, rows(self.nv, self.k, self.phi, self.eta))
 
 
 @kernel
@@ -284,9 +282,7 @@ class PowerRate(ReachingLaw):
 
     def compiled_form(self, dt: float) -> CompiledPart | None:
         """Rows k, rho, eta for :func:`power_rate_value`; stateless."""
-        if not behaviour_unchanged(self, PowerRate, ("value", "advance", "reset")):
-            return None
-        return CompiledPart(PowerRate, rows(self.nv, self.k, self.rho, self.eta))
+        return compiled_part(self, PowerRate, rows(self.nv, self.k, self.rho, self.eta))
 
 
 @kernel
@@ -311,6 +307,4 @@ class NullReaching(ReachingLaw):
 
     def compiled_form(self, dt: float) -> CompiledPart | None:
         """No rows, no state."""
-        if not behaviour_unchanged(self, NullReaching, ("value", "advance", "reset")):
-            return None
-        return CompiledPart(NullReaching, rows(self.nv))
+        return compiled_part(self, NullReaching, rows(self.nv))

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fnftsm._compiled import CompiledPart, behaviour_unchanged, kernel, rows
+from fnftsm._compiled import CompiledPart, compiled_part, kernel, rows
 from fnftsm._validation import per_joint
 from fnftsm.errors import ParameterError
 from fnftsm.fractional.oustaloup import oustaloup_step
@@ -35,6 +35,8 @@ class SlidingSurface(ABC):
     n_states: int = 0
     #: internal signals (each shape (nv,)) of the last step that :meth:`extra_signals` returns
     signal_names: tuple[str, ...] = ()
+    #: the methods a surface's compiled functions replace (:func:`~fnftsm._compiled.compiled_part`)
+    compiled_methods: tuple[str, ...] = ("value", "control", "reset", "advance")
 
     def __init__(self, nv: int) -> None:
         self.nv = int(nv)
@@ -135,9 +137,7 @@ class LinearSurface(SlidingSurface):
 
     def compiled_form(self, dt: float) -> CompiledPart | None:
         """Rows lam for :func:`linear_surface_value` and :func:`linear_surface_control`."""
-        if not behaviour_unchanged(self, LinearSurface, ("value", "control", "reset", "advance")):
-            return None
-        return CompiledPart(LinearSurface, rows(self.nv, self.lam))
+        return compiled_part(self, LinearSurface, rows(self.nv, self.lam))
 
 
 @kernel
@@ -193,9 +193,7 @@ class NFTSMSurface(SlidingSurface):
 
     def compiled_form(self, dt: float) -> CompiledPart | None:
         """Rows lam, gamma for :func:`nftsm_surface_value` and :func:`nftsm_surface_control`."""
-        if not behaviour_unchanged(self, NFTSMSurface, ("value", "control", "reset", "advance")):
-            return None
-        return CompiledPart(NFTSMSurface, rows(self.nv, self.lam, self.gamma))
+        return compiled_part(self, NFTSMSurface, rows(self.nv, self.lam, self.gamma))
 
 
 @kernel
@@ -334,12 +332,10 @@ class FractionalNFTSMSurface(SlidingSurface):
         subclass changes how s, u or the bracket are computed; an operator without a compiled form
         appears as None in ``arrays`` (the controller then runs the composed parts).
         """
-        methods = ("value", "control", "reset", "advance", "_power", "_bracket_of", "_terminal")
-        if not behaviour_unchanged(self, FractionalNFTSMSurface, methods):
-            return None
         forms = tuple(getattr(op, "compiled_form", lambda: None)() for op in (self.d_alpha, self.d_1ma))
         params = rows(self.nv, self.a, self.b, self.ratio, float(self.paper_literal))
-        return CompiledPart(FractionalNFTSMSurface, params, state_rows=1, arrays=forms)
+        extra = ("_power", "_bracket_of", "_terminal")
+        return compiled_part(self, FractionalNFTSMSurface, params, state_rows=1, arrays=forms, extra=extra)
 
     # -- sampled data
     def reset(self, e0: FloatArray, de0: FloatArray) -> None:
@@ -515,9 +511,7 @@ class PDSurface(SlidingSurface):
 
     def compiled_form(self, dt: float) -> CompiledPart | None:
         """Rows kp, kd, ki and one state row (the integral) for the ``pd_surface_*`` kernels."""
-        if not behaviour_unchanged(self, PDSurface, ("value", "control", "reset", "advance")):
-            return None
-        return CompiledPart(PDSurface, rows(self.nv, self.kp, self.kd, self.ki), state_rows=1)
+        return compiled_part(self, PDSurface, rows(self.nv, self.kp, self.kd, self.ki), state_rows=1)
 
 
 @kernel

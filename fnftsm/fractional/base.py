@@ -103,6 +103,8 @@ class FractionalOperator(abc.ABC):
     """
 
     scheme: ClassVar[str] = ""
+    #: the methods an operator's compiled function replaces (:func:`~fnftsm._compiled.compiled_part`)
+    compiled_methods: ClassVar[tuple[str, ...]] = ("step_unchecked", "reset")
 
     def __init__(self, order: float, dt: float, *, channels: int = 1, semantics: str = "caputo") -> None:
         self._order = check_order(order, self.scheme)

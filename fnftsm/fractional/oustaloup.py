@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fnftsm._compiled import CompiledPart, behaviour_unchanged, kernel
+from fnftsm._compiled import CompiledPart, compiled_part, kernel
 from fnftsm.errors import ParameterError
 from fnftsm.fractional.base import FLUSH_EVERY, SUBNORMAL, FloatArray, FractionalOperator, check_order
 
@@ -354,10 +354,8 @@ class OustaloupOperator(FractionalOperator):
         its Caputo offset x0 (channels,); its sample count (1,), advanced in place). None for a
         subclass that changes :meth:`step_unchecked` or :meth:`reset`.
         """
-        if not behaviour_unchanged(self, OustaloupOperator, ("step_unchecked", "reset")):
-            return None
         arrays = (self._coef, self._buf, self._x0, self._count)
-        return CompiledPart(OustaloupOperator, np.zeros((0, self._channels)), arrays=arrays)
+        return compiled_part(self, OustaloupOperator, np.zeros((0, self._channels)), arrays=arrays)
 
     # The sample count lives in a one-element array that a compiled step advances in place.
     @property
