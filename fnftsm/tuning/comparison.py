@@ -356,7 +356,7 @@ def _compare_robot(
     scen = base[methods[0]].scenario
     assert isinstance(scen, Scenario)
     t0 = scen.metric_t0
-    defaults = {m: base[m].spec.defaults(_nominal(robot), scen.dt) for m in methods}
+    defaults = {m: base[m].default_gains() for m in methods}
     # -- tuning, and each method's default level of the budget metric on the tuning plants
     default_level: dict[str, float | None] = {}
     studies: dict[str, Any] = {}
@@ -519,12 +519,6 @@ def _row(
         median_case=entry.get("median_case"),
     )
     return row
-
-
-def _nominal(robot: str) -> Any:
-    from fnftsm.tuning.study import _nominal as nominal
-
-    return nominal(robot)
 
 
 def agreement(a: Mapping[str, Any], b: Mapping[str, Any]) -> dict[str, Any]:

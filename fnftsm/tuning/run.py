@@ -63,7 +63,7 @@ def _tune(
     params = dict(best.user_attrs["params"])
     assert isinstance(tuner.scenario, Scenario)
     n_held = int(heldout) if (tuner.scenario.randomized or tuner.scenario.noisy) else 1
-    defaults = tuner.spec.defaults(_nominal_for(tuner.robot), tuner.scenario.dt)
+    defaults = tuner.default_gains()
     default_score, default_records = tuner.evaluate({**defaults}, n_held, evaluator)
     tuned_score, tuned_records = tuner.evaluate(params, n_held, evaluator)
     all_trials = sorted(study.get_trials(deepcopy=False), key=lambda t: t.number)
@@ -111,9 +111,3 @@ def _tune(
             result["tuning"]["figures"] = write_figures(out, tuner.objective_spec, param_names, text, group)
         group.write_json("best.json", result)
     return result, {"default": default_records, "tuned": tuned_records}
-
-
-def _nominal_for(robot: str) -> Any:
-    from fnftsm.tuning.study import _nominal
-
-    return _nominal(robot)

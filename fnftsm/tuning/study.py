@@ -348,6 +348,11 @@ class Tuner:
         assert isinstance(self.scenario, Scenario)
         return self.scenario.cases(self.robot, self.method, {**self.fixed, **params}, list(seeds))
 
+    def default_gains(self) -> dict[str, Any]:
+        """The controller's default gains on the nominal robot at the scenario's control period."""
+        assert isinstance(self.scenario, Scenario)
+        return self.spec.defaults(_nominal(self.robot), self.scenario.dt)
+
     def finished(self, study: Any) -> list[Any]:
         """The trials that count: complete, pruned and infeasible ones (the last two with their reason)."""
         optuna = _optuna()
@@ -586,7 +591,7 @@ class Tuner:
         assert self.space is not None
         if not any(self._default_pending_or_done(t) for t in study.get_trials(deepcopy=False)):
             # first run, or the default gains' trial was interrupted: they are trial 0's or the next trial's
-            point = default_point(self.spec, self.space, self.spec.defaults(_nominal(self.robot), self.scenario.dt))  # type: ignore[union-attr]
+            point = default_point(self.spec, self.space, self.default_gains())
             if point is not None:
                 study.enqueue_trial(point, user_attrs={"default_gains": True})
         bar = Progress(int(trials), progress, f"{self.robot} {self.method}", "trial", initial=min(done, int(trials)))
