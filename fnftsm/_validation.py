@@ -31,17 +31,21 @@ def _floats(name: str, value: Any) -> NDArray[np.float64]:
         raise ParameterError(f"{name} = {value!r} must be a number or a sequence of numbers ({exc})") from exc
 
 
+def is_number(value: Any) -> bool:
+    """Whether ``value`` is a real number: a Python or numpy int or float, not a bool."""
+    return not isinstance(value, bool) and isinstance(value, int | float | np.integer | np.floating)
+
+
 def positive_int(name: str, value: Any, rule: str = "") -> int:
     """Return ``value`` as an int >= 1, or raise a named error (bools and fractional numbers refused)."""
-    ok = not isinstance(value, bool) and isinstance(value, int | np.integer | float | np.floating)
-    if not ok or not float(value).is_integer() or value < 1:
+    if not is_number(value) or not float(value).is_integer() or value < 1:
         raise ParameterError(f"{name} = {value!r} must be a whole number >= 1{' (' + rule + ')' if rule else ''}")
     return int(value)
 
 
 def finite_scalar(name: str, value: Any, unit: str = "") -> float:
     """Return ``value`` as a finite float, or raise a named error."""
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+    if not is_number(value):
         raise ParameterError(f"{name} = {value!r} must be a number{' ' + unit if unit else ''}")
     x = float(value)
     if not np.isfinite(x):

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fnftsm._validation import finite_scalar, per_joint, positive_int
+from fnftsm._validation import finite_scalar, is_number, per_joint, positive_int
 from fnftsm.errors import ParameterError
 
 FloatArray = NDArray[np.float64]
@@ -191,7 +191,7 @@ class MeasurementNoise:
     def __post_init__(self) -> None:
         for name in ("q_std", "v_std"):
             val = getattr(self, name)
-            if isinstance(val, bool) or not isinstance(val, (int, float, np.integer, np.floating)):
+            if not is_number(val):
                 raise ParameterError(f"MeasurementNoise.{name} = {val!r} must be a number >= 0")
             if not np.isfinite(val) or val < 0:
                 raise ParameterError(f"MeasurementNoise.{name} = {val!r} must be >= 0")

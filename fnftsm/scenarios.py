@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from fnftsm._io import read_input_text
+from fnftsm._validation import is_number
 from fnftsm.disturbance import MeasurementNoise
 from fnftsm.dynamics import Payload, RandomPerturbation
 from fnftsm.errors import FnftsmError, ParameterError
@@ -145,11 +146,11 @@ class Scenario:
             raise ParameterError(f"{where}: reference = {self.reference!r} is unknown; valid: {', '.join(_REFERENCES)}")
         for name in ("amplitude", "frequency", "payload", "mass", "inertia", "com", "noise_q", "noise_v", "metric_t0"):
             value = getattr(self, name)
-            if not (_is_number(value) and math.isfinite(value) and value >= 0):
+            if not (is_number(value) and math.isfinite(value) and value >= 0):
                 raise ParameterError(f"{where}: {name} = {value!r} must be a finite number >= 0")
         for name in ("dt", "duration"):
             value = getattr(self, name)
-            if not (_is_number(value) and math.isfinite(value) and value > 0):
+            if not (is_number(value) and math.isfinite(value) and value > 0):
                 raise ParameterError(f"{where}: {name} = {value!r} must be a positive number")
         if not self.metric_t0 < self.duration:
             raise ParameterError(
@@ -283,15 +284,11 @@ class Scenario:
         return out
 
 
-def _is_number(value: Any) -> bool:
-    return not isinstance(value, bool) and isinstance(value, int | float | np.integer | np.floating)
-
-
 def _check_torque_limit(where: str, value: Any) -> None:
     if value is None or value == "urdf":
         return
     values = value if isinstance(value, list | tuple) else [value]
-    if isinstance(value, str) or not values or not all(_is_number(x) and math.isfinite(x) and x > 0 for x in values):
+    if isinstance(value, str) or not values or not all(is_number(x) and math.isfinite(x) and x > 0 for x in values):
         raise ParameterError(
             f'{where}: torque_limit = {value!r} must be "urdf" (the URDF\'s effort limits), a positive number or '
             "a list of them [N m], or left out (no limit)"

@@ -19,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from fnftsm._validation import as_vector, per_joint
+from fnftsm._validation import as_vector, is_number, per_joint
 from fnftsm.dynamics.robot import RobotModel
 from fnftsm.errors import ParameterError
 
@@ -71,7 +71,7 @@ class RandomPerturbation:
     def __post_init__(self) -> None:
         for fname in ("mass", "inertia"):
             bound = getattr(self, fname)
-            if isinstance(bound, bool) or not isinstance(bound, (int, float, np.floating, np.integer)):
+            if not is_number(bound):
                 raise ParameterError(f"RandomPerturbation.{fname} = {bound!r} must be a number in [0, 1)")
             if not 0.0 <= float(bound) < 1.0:  # NaN fails this comparison too
                 raise ParameterError(
@@ -79,11 +79,7 @@ class RandomPerturbation:
                     "1 would allow a zero mass or inertia)"
                 )
         com = self.com
-        if (
-            isinstance(com, bool)
-            or not isinstance(com, (int, float, np.floating, np.integer))
-            or not (np.isfinite(com) and com >= 0)
-        ):
+        if not (is_number(com) and np.isfinite(com) and com >= 0):
             raise ParameterError(f"RandomPerturbation.com = {com!r} [m] must be a finite number >= 0")
         seed = self.seed
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from fnftsm._limits import estimate_run_bytes, memory_limit
+from fnftsm._validation import is_number
 from fnftsm.errors import ParameterError, ResourceLimitError, StabilityError, TimeGridWarning
 
 __all__ = ["MAX_SUBSTEPS", "TIME_SCALE_FACTOR", "check_run", "plant_rate", "warn_time_scale"]
@@ -77,20 +78,20 @@ def check_run(
         ResourceLimitError: the run would need more memory than the limit; the message gives the
             estimate and the fix.
     """
-    if isinstance(t0, bool) or not isinstance(t0, (int, float, np.integer, np.floating)) or not math.isfinite(t0):
+    if not (is_number(t0) and math.isfinite(t0)):
         raise ParameterError(f"t0 = {t0!r} must be a finite start time [s], e.g. t0=0.0")
-    if isinstance(duration, bool) or not isinstance(duration, (int, float, np.integer, np.floating)):
+    if not is_number(duration):
         return  # simulate's own check names the rule
     duration_f = float(duration)
     if not (math.isfinite(duration_f) and duration_f > 0):
         return
-    if not isinstance(max_speed, (int, float, np.integer, np.floating)) or not float(max_speed) > 0:
+    if not is_number(max_speed) or not float(max_speed) > 0:
         raise ParameterError(f"max_speed = {max_speed!r} must be a positive number [rad/s]")
     nq, nv = int(plant.nq), int(plant.nv)
     time_only = bool(getattr(disturbance, "time_only", False))
     if mode == "sampled":
         h = controller.dt if dt is None else dt
-        if h is None or not isinstance(h, (int, float, np.integer, np.floating)) or not float(h) > 0:
+        if h is None or not is_number(h) or not float(h) > 0:
             return  # simulate names the missing or bad period
         h = float(h)
         if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
@@ -125,14 +126,10 @@ def check_run(
             )
     elif mode == "continuous":
         for name, tol in (("rtol", rtol), ("atol", atol)):
-            if (
-                isinstance(tol, bool)
-                or not isinstance(tol, (int, float, np.integer, np.floating))
-                or not (math.isfinite(float(tol)) and float(tol) > 0)
-            ):
+            if not (is_number(tol) and math.isfinite(float(tol)) and float(tol) > 0):
                 raise ParameterError(f"{name} = {tol!r} must be a finite number > 0 (e.g. {name}=1e-6)")
         ld = 1e-3 if log_dt is None else log_dt
-        if not isinstance(ld, (int, float, np.integer, np.floating)) or not float(ld) > 0:
+        if not is_number(ld) or not float(ld) > 0:
             return  # simulate names the rule
         n = _whole_periods("log_dt", duration_f, float(ld), "logging periods") + 1
         # the solver's output holds the plant and the controller states (filters: a few per joint)
