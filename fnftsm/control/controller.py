@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fnftsm._compiled import behaviour_unchanged, compile_kernels
-from fnftsm._validation import as_vector, per_joint
+from fnftsm._validation import as_vector, per_joint, positive_scalar
 from fnftsm.control._continuous import batch_ready, nominal_dynamics
 from fnftsm.control.law import known_friction_terms, torque_law
 from fnftsm.control.observers import DisturbanceObserver, NullObserver
@@ -79,11 +79,7 @@ class Controller(ABC):
         compile_kernels()  # the law and the parts run compiled functions on every path
         self.robot = robot
         self.nv = robot.nv
-        if dt is not None:
-            dt = float(dt)
-            if not np.isfinite(dt) or dt <= 0:
-                raise ParameterError(f"dt = {dt!r} [s] must be a positive control period, or None (continuous)")
-        self.dt = dt
+        self.dt = None if dt is None else positive_scalar("dt", dt, "[s] (the control period; None: continuous time)")
         self.torque_limit: FloatArray | None = None
         self.set_torque_limit(torque_limit)
         self.signals: dict[str, FloatArray] = {}

@@ -310,8 +310,6 @@ def method2(
         friction_feedback: share in [0, 1] of the nominal friction fed back from the measured velocity.
     """
     nv = robot.nv
-    if dt is not None:
-        dt = positive_scalar("dt", dt, "[s]")
     return SlidingModeController(
         robot,
         NFTSMSurface(nv, lam, gamma),
