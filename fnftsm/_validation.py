@@ -63,6 +63,14 @@ def as_vector(name: str, value: Any, size: int, *, finite: bool = True, hint: st
     return arr
 
 
+def joint_vector(name: str, value: Any) -> NDArray[np.float64]:
+    """Return a copy of ``value`` as a finite float64 vector with one entry per joint (any nv >= 1), or raise."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim != 1 or arr.size == 0:
+        raise ShapeError(name, (-1,), arr.shape, "pass one coordinate per joint, shape (nv,)")
+    return as_vector(name, arr, arr.size).copy()
+
+
 def per_joint(
     name: str,
     value: Any,

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fnftsm._validation import per_joint, sample_times
+from fnftsm._validation import joint_vector, per_joint, sample_times
 from fnftsm.errors import NonFiniteError, ParameterError, ShapeError
 
 __all__ = [
@@ -171,13 +171,8 @@ class SinusoidReference(Reference):
     """
 
     def __init__(self, home: ArrayLike, amplitude: ArrayLike, frequency: ArrayLike, phase: ArrayLike = 0.0):
-        home_arr = np.asarray(home, dtype=np.float64)
-        if home_arr.ndim != 1 or home_arr.size == 0:
-            raise ShapeError("home", (-1,), home_arr.shape, "pass one coordinate per joint, shape (nv,)")
-        if not np.all(np.isfinite(home_arr)):
-            raise NonFiniteError("home", home_arr)
-        self.nv = int(home_arr.size)
-        self.home = home_arr.copy()
+        self.home = joint_vector("home", home)
+        self.nv = int(self.home.size)
         self.amplitude = per_joint("amplitude", amplitude, self.nv)
         self.frequency = per_joint("frequency", frequency, self.nv, nonnegative=True, rule="a frequency in Hz")
         self.phase = per_joint("phase", phase, self.nv)
@@ -317,13 +312,8 @@ class ConstantReference(Reference):
     """
 
     def __init__(self, q: ArrayLike):
-        arr = np.asarray(q, dtype=np.float64)
-        if arr.ndim != 1 or arr.size == 0:
-            raise ShapeError("q", (-1,), arr.shape, "pass one coordinate per joint, shape (nv,)")
-        if not np.all(np.isfinite(arr)):
-            raise NonFiniteError("q", arr)
-        self.nv = int(arr.size)
-        self.q = arr.copy()
+        self.q = joint_vector("q", q)
+        self.nv = int(self.q.size)
         self._zero = np.zeros(self.nv)
 
     def evaluate(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
