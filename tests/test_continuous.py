@@ -311,3 +311,31 @@ def test_table1_batched_equals_reference_within_integration_error(two_link):
         assert rows[True]["first_reach_s"] == rows[False]["first_reach_s"]
         assert rows[True]["settling_s"] == rows[False]["settling_s"]
         np.testing.assert_allclose(rows[True]["rmse_after_2s_rad"], rows[False]["rmse_after_2s_rad"], rtol=2e-3)
+
+
+def test_solver_step_bound_stops_a_run_too_fast_for_the_solver(two_link):
+    """A continuous run past ``max_steps`` solver steps stops as diverged, keeping the part computed.
+
+    Gains of 1e9 on the double pendulum make the closed loop so fast that BDF creeps at steps of ~1e-8 s
+    (0.03 s of the run took 300 s before the bound); a normal run takes a few hundred steps per second.
+    """
+    from fnftsm.errors import SimulationDiverged
+
+    ok = simulate(two_link, method1(two_link, None), PaperReference(), duration=0.1, mode="continuous")
+    assert ok.metadata["max_steps"] == 10_000  # the floor: 20,000 per second would give 2,000
+    assert 0 < ok.metadata["solver_steps"] < 1_000
+    robot = fnftsm.load_robot("double_pendulum_continuous")
+    fast = method1(robot, None, k1=1e9, k2=1e9, k3=1e9, c=1e6)
+    ref = SinusoidReference(np.zeros(2), amplitude=1.0, frequency=5.0)
+    with pytest.raises(SimulationDiverged, match=r"more than max_steps = 300 steps .* lower the gains") as info:
+        simulate(robot, fast, ref, duration=0.5, mode="continuous", max_steps=300)
+    res = info.value.result
+    assert res.metadata["status"] == "diverged" and res.metadata["solver_steps"] == 300
+    assert 0 < res.metadata["diverged_at_s"] < 0.5 and res.n_samples >= 1
+    assert "gains far too high" in str(info.value)  # continuous time: feedback acts at once, gains may be the cause
+
+
+@pytest.mark.parametrize("bad", [0, -3, 2.5, True, "100", float("nan")])
+def test_solver_step_bound_must_be_a_whole_number(two_link, bad):
+    with pytest.raises(fnftsm.errors.ParameterError, match=r"max_steps = .* must be a whole number >= 1"):
+        simulate(two_link, method1(two_link, None), PaperReference(), duration=0.1, mode="continuous", max_steps=bad)

@@ -65,6 +65,7 @@ def check_run(
     reference: Any = None,
     q0: Any = None,
     time_scale: bool = True,
+    max_steps: Any = None,
 ) -> None:
     """Validate a run's numbers and refuse it when its memory estimate is past :func:`memory_limit`.
 
@@ -125,6 +126,11 @@ def check_run(
                 + fix[1:]
             )
     elif mode == "continuous":
+        whole = is_number(max_steps) and math.isfinite(max_steps) and int(max_steps) == max_steps >= 1
+        if max_steps is not None and not whole:
+            raise ParameterError(
+                f"max_steps = {max_steps!r} must be a whole number >= 1 of solver steps (None: the default bound)"
+            )
         for name, tol in (("rtol", rtol), ("atol", atol)):
             if not (is_number(tol) and math.isfinite(float(tol)) and float(tol) > 0):
                 raise ParameterError(f"{name} = {tol!r} must be a finite number > 0 (e.g. {name}=1e-6)")

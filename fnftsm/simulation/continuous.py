@@ -35,8 +35,11 @@ class _Stop(Exception):
         self.t, self.y, self.reason = t, y, reason
 
 
-def simulate_continuous(run: Run, log_dt: float, method: str, rtol: float, atol: float) -> Result:
-    """Integrate the plant and the controller's states together with ``solve_ivp``; log every ``log_dt``."""
+def simulate_continuous(run: Run, log_dt: float, method: str, rtol: float, atol: float, max_steps: int) -> Result:
+    """Integrate the plant and the controller's states together with ``solve_ivp``; log every ``log_dt``.
+
+    The run stops as diverged after ``max_steps`` solver steps (a terminal event counts them).
+    """
     plant, ctrl, reference = run.plant, run.ctrl, run.reference
     duration, t0, q_init, v_init = run.duration, run.t0, run.q0, run.v0
     max_speed, progress, meta = run.max_speed, run.progress, run.meta
@@ -86,12 +89,26 @@ def simulate_continuous(run: Run, log_dt: float, method: str, rtol: float, atol:
         return t_seen[0] - t
 
     interrupted.terminal = True  # type: ignore[attr-defined]
+    # The solver evaluates each event once per accepted step (and again only in a root search, which for
+    # this event starts at the bound): a count of the calls is a count of the steps.
+    steps, t_over = [0], [math.inf]
+
+    def too_many_steps(t: float, y: FloatArray) -> float:
+        steps[0] += 1
+        if steps[0] <= max_steps:
+            return 1.0
+        if t_over[0] == math.inf:
+            t_over[0] = t
+        return t_over[0] - t
+
+    too_many_steps.terminal = True  # type: ignore[attr-defined]
     n_log = round(duration / log_dt) + 1
     t_eval = np.minimum(t0 + log_dt * np.arange(n_log), t_end)
     failure: str | None = None
     t_fail, y_fail = t0, y0
 
     def integrate(t_stop: float, te: FloatArray) -> Any:
+        steps[0], t_over[0] = 0, math.inf
         with np.errstate(over="ignore", invalid="ignore"):
             return solve_ivp(
                 rhs,
@@ -101,7 +118,7 @@ def simulate_continuous(run: Run, log_dt: float, method: str, rtol: float, atol:
                 t_eval=te,
                 rtol=rtol,
                 atol=atol,
-                events=(too_fast, interrupted),
+                events=(too_fast, interrupted, too_many_steps),
                 vectorized=batched,
             )
 
@@ -131,8 +148,14 @@ def simulate_continuous(run: Run, log_dt: float, method: str, rtol: float, atol:
         if failure is None and sol.status == 1 and sol.t_events[1].size:
             was_interrupted = True
         elif failure is None and sol.status == 1:
-            failure = f"|v| exceeded max_speed = {max_speed:g}"
-            t_fail, y_fail = float(sol.t_events[0][0]), np.asarray(sol.y_events[0][0], dtype=np.float64)
+            hit = 0 if sol.t_events[0].size else 2
+            failure = (
+                f"|v| exceeded max_speed = {max_speed:g}"
+                if hit == 0
+                else f"the ODE solver needed more than max_steps = {max_steps:,} steps (the closed loop is too fast "
+                "for it: lower the gains, or raise max_steps)"
+            )
+            t_fail, y_fail = float(sol.t_events[hit][0]), np.asarray(sol.y_events[hit][0], dtype=np.float64)
         elif failure is None and sol.status < 0:
             failure = f"the ODE solver failed: {sol.message}"
             t_fail = float(sol.t[-1]) if sol.t.size else t0
@@ -140,6 +163,7 @@ def simulate_continuous(run: Run, log_dt: float, method: str, rtol: float, atol:
     bar.set(round(100 * (float(times[-1][-1]) - t0) / duration))  # the time integrated: all of it, or to the stop
     bar.close()
     meta["wall_time_s"] = _time.perf_counter() - wall
+    meta["solver_steps"] = min(steps[0], max_steps)
     meta["rhs_calls"] = calls[0]
     meta["rhs_batches"] = calls[1]
     T = np.concatenate(times)

@@ -20,6 +20,7 @@ from fnftsm.errors import SimulationDiverged
 __all__ = [
     "MAX_COORDINATE",
     "MAX_SPEED",
+    "MAX_STEPS_PER_S",
     "diverged",
     "diverged_error",
     "divergence_advice",
@@ -31,6 +32,10 @@ FloatArray = NDArray[np.float64]
 #: Default divergence bounds: joint speed [rad/s] and joint coordinate [rad] beyond which a run is stopped.
 MAX_SPEED = 1e3
 MAX_COORDINATE = 1e3
+#: Default bound on the ODE solver's steps per simulated second (continuous mode). The paper's case and the
+#: UR5, Panda, Kinova and Z1 take fewer than 350 (docs/simulation.md); a closed loop too fast for the solver
+#: (gains far too high) creeps at tiny steps past it.
+MAX_STEPS_PER_S = 20_000
 
 
 def diverged(q: FloatArray, v: FloatArray, tau: FloatArray, max_speed: float, robot: RobotModel) -> str | None:
@@ -79,6 +84,13 @@ def divergence_advice(result: Any, check: str) -> tuple[str, str]:
         return "unknown", SimulationDiverged.UNKNOWN_ADVICE
     n = int(result.n_samples)
     meta = getattr(result, "metadata", {}) or {}
+    if n <= 2 and meta.get("mode") == "continuous":
+        return (
+            "input",
+            "it failed before the second logged sample; in continuous time feedback acts at once, so check the "
+            "initial state (q0, v0), the disturbance, the torque limit and the model (masses and inertias finite "
+            "and positive), and gains far too high for the robot",
+        )
     if n <= 2:
         return (
             "input",

@@ -7,6 +7,7 @@ admissible region raises :class:`~fnftsm.errors.SimulationDiverged` carrying the
 from __future__ import annotations
 
 import contextlib
+import math
 import warnings
 from collections.abc import Callable
 from typing import Any
@@ -24,7 +25,7 @@ from fnftsm.reference import Reference
 from fnftsm.result import Result
 from fnftsm.simulation.checks import check_run
 from fnftsm.simulation.continuous import simulate_continuous
-from fnftsm.simulation.diagnosis import MAX_SPEED
+from fnftsm.simulation.diagnosis import MAX_SPEED, MAX_STEPS_PER_S
 from fnftsm.simulation.run import Run, as_disturbance, run_metadata, torque_limit_of
 from fnftsm.simulation.sampled import plant_integrator, simulate_sampled
 
@@ -92,6 +93,7 @@ def simulate(
     rtol: float = 1e-6,
     atol: float = 1e-8,
     max_speed: float = MAX_SPEED,
+    max_steps: int | None = None,
     progress: bool = False,
     metadata: dict[str, Any] | None = None,
 ) -> Result:
@@ -126,6 +128,9 @@ def simulate(
         rtol: relative tolerance (continuous mode).
         atol: absolute tolerance (continuous mode).
         max_speed: divergence bound on |v| [rad/s].
+        max_steps: the most steps the ODE solver may take (continuous mode); default
+            :data:`~fnftsm.simulation.diagnosis.MAX_STEPS_PER_S` per simulated second (at least 10,000).
+            A run that needs more stops as diverged: its closed loop is too fast for the solver.
         progress: show progress (tqdm when installed).
         metadata: extra metadata merged into the result's.
 
@@ -133,7 +138,8 @@ def simulate(
         The :class:`Result`, time-major, one row per control period (sampled) or per ``log_dt``.
 
     Raises:
-        SimulationDiverged: non-finite values, |v| > max_speed or |coordinate| > 1e3; its
+        SimulationDiverged: non-finite values, |v| > max_speed, |coordinate| > 1e3 or (continuous
+            mode) more than ``max_steps`` solver steps; its
             ``result`` holds the run up to that time.
         SimulationInterrupted: KeyboardInterrupt (SIGINT) during a sampled run: it stops at the
             current step; ``result`` holds the completed periods (metadata status "interrupted").
@@ -154,7 +160,7 @@ def simulate(
     check_run(
         plant=plant, controller=controller, disturbance=disturbance, duration=duration, mode=mode, dt=dt,
         substeps=substeps, delay=delay, log_dt=log_dt, rtol=rtol, atol=atol, max_speed=max_speed, t0=t0,
-        reference=reference, q0=q0,
+        reference=reference, q0=q0, max_steps=max_steps,
     )  # fmt: skip
     if plant.nv != controller.nv or plant.nq != controller.robot.nq:
         raise ParameterError(
@@ -223,9 +229,10 @@ def simulate(
                 raise ParameterError("noise and delay are sampled-data effects; use mode='sampled' for them")
             ld = 1e-3 if log_dt is None else positive_scalar("log_dt", log_dt, "[s]")
             controller.torque_limit = lim  # continuous time saturates to the controller's own limit
-            meta.update(log_dt_s=ld, integrator=method, rtol=rtol, atol=atol, **(metadata or {}))
+            steps = max(10_000, math.ceil(MAX_STEPS_PER_S * duration)) if max_steps is None else int(max_steps)
+            meta.update(log_dt_s=ld, integrator=method, rtol=rtol, atol=atol, max_steps=steps, **(metadata or {}))
             stop.callback(STOP.install().restore)  # SIGINT/SIGTERM end the integration at the current step
-            return simulate_continuous(run, ld, method, rtol, atol)
+            return simulate_continuous(run, ld, method, rtol, atol, steps)
         raise ParameterError(f"mode = {mode!r} must be 'sampled' or 'continuous'")
     finally:
         stop.close()
