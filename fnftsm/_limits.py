@@ -13,9 +13,17 @@ import math
 import os
 import re
 
+from fnftsm._validation import is_number
 from fnftsm.errors import ParameterError, ResourceLimitError
 
-__all__ = ["check_study", "estimate_run_bytes", "memory_limit"]
+__all__ = ["MAX_CASES", "MAX_TRIALS", "check_count", "check_study", "estimate_run_bytes", "memory_limit"]
+
+#: Most cases one study runs: tuning plants per trial, held-out cases, Monte Carlo samples. Each case is a
+#: whole simulation kept as a record (and its seeds are drawn up front), so a mistyped count (``--heldout
+#: 100000000``) would fill the memory for minutes before the first run, deaf to Ctrl-C.
+MAX_CASES = 100_000
+#: Most trials one tuning study runs to (each a K-case evaluation, stored in the study).
+MAX_TRIALS = 100_000
 
 #: Bytes a Python tuple of two array references costs in the delay line (deque slot + tuple), and per
 #: delayed sample the two measured arrays (headers + data).
@@ -94,6 +102,25 @@ def estimate_run_bytes(
     if delay:
         total += (delay + 1) * (_DELAY_SLOT_BYTES + 2 * _ARRAY_HEADER_BYTES + 8.0 * (nq + nv))
     return total
+
+
+def check_count(name: str, value: int, limit: int, what: str) -> int:
+    """Return ``value`` when it is a whole number in [1, ``limit``]; else a ParameterError naming it and the bound.
+
+    Args:
+        name: the argument (``"heldout"``, ``"plants"``, ...), as the message names it.
+        value: the count the user gave.
+        limit: :data:`MAX_CASES` or :data:`MAX_TRIALS`.
+        what: what one unit is (``"held-out cases"``), for the message.
+    """
+    if not is_number(value) or int(value) != value or value < 1:
+        raise ParameterError(f"{name} = {value!r} must be a positive whole number of {what}")
+    if value > limit:
+        raise ParameterError(
+            f"{name} = {int(value):,} {what} is over the bound of {limit:,} (each one is run and kept); "
+            f"give {limit:,} or fewer, or split the work into several studies"
+        )
+    return int(value)
 
 
 def check_study(n_cases: int, run_bytes: float, workers: int, keep_results: bool) -> None:

@@ -21,6 +21,8 @@ def _real(name: str, value: Any) -> None:
 def _floats(name: str, value: Any) -> NDArray[np.float64]:
     """``value`` as a float64 array; a string or a non-number is a ParameterError naming it."""
     _real(name, value)
+    if isinstance(value, bool | np.bool_):
+        raise ParameterError(f"{name} = {value!r} is a bool; pass a number")
     if isinstance(value, str | bytes):
         raise ParameterError(
             f"{name} = {value!r} is a string; pass numbers, e.g. {name}=[0.0, 1.0] (or np.array([...]))"
@@ -34,6 +36,17 @@ def _floats(name: str, value: Any) -> NDArray[np.float64]:
 def is_number(value: Any) -> bool:
     """Whether ``value`` is a real number: a Python or numpy int or float, not a bool."""
     return not isinstance(value, bool) and isinstance(value, int | float | np.integer | np.floating)
+
+
+def flag(name: str, value: Any) -> bool:
+    """Return ``value`` as a bool when it is one (Python or numpy), or raise a named error.
+
+    ``bool("no")`` is True: a switch read from a JSON parameter file or a scenario must be a real
+    true/false, never a string or a number that happens to be truthy.
+    """
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    raise ParameterError(f"{name} = {value!r} must be True or False (true/false in a JSON or TOML file)")
 
 
 def positive_int(name: str, value: Any, rule: str = "") -> int:

@@ -199,6 +199,23 @@ def settling_time(result: Result, tol: float = 0.01, *, interpolate: bool = Fals
     return out
 
 
+def _rms(x: FloatArray) -> FloatArray:
+    """Root mean square over time (axis 0), ``sqrt(mean(x * x))``, shape (nv,).
+
+    A diverged run's finite values past 1e154 overflow ``x * x``: those columns are computed again
+    scaled by their largest magnitude, so they get a finite RMS instead of inf and numpy's
+    RuntimeWarning on the user's screen; a column holding inf still gives inf, one holding NaN NaN.
+    """
+    with np.errstate(over="ignore"):
+        out: FloatArray = np.sqrt(np.mean(x * x, axis=0))
+    redo = np.isinf(out) & np.all(np.isfinite(x), axis=0)
+    if np.any(redo):
+        col = x[:, redo]
+        scale = np.max(np.abs(col), axis=0)
+        out[redo] = scale * np.sqrt(np.mean((col / scale) ** 2, axis=0))
+    return out
+
+
 def rmse(result: Result, t0: float = 2.0) -> FloatArray:
     """Root-mean-square tracking error over the samples with ``t >= t0``.
 
@@ -209,9 +226,7 @@ def rmse(result: Result, t0: float = 2.0) -> FloatArray:
     Returns:
         RMSE [rad], shape (nv,).
     """
-    e = result.e[_window(result, t0)]
-    out: FloatArray = np.sqrt(np.mean(e * e, axis=0))
-    return out
+    return _rms(result.e[_window(result, t0)])
 
 
 def max_abs_error(result: Result, t0: float | None = None) -> FloatArray:
@@ -257,9 +272,7 @@ def torque_rms(result: Result, t0: float | None = None) -> FloatArray:
     Returns:
         RMS torque [N·m], shape (nv,).
     """
-    tau = result.tau[_window(result, t0)]
-    out: FloatArray = np.sqrt(np.mean(tau * tau, axis=0))
-    return out
+    return _rms(result.tau[_window(result, t0)])
 
 
 def torque_peak(result: Result, t0: float | None = None) -> FloatArray:
@@ -319,9 +332,7 @@ def observer_rmse(result: Result, t0: float | None = None) -> FloatArray:
         RMS estimation error [N·m], shape (nv,).
     """
     mask = _window(result, t0)
-    d = result.tau_hat[mask] - result.tau_dist[mask]
-    out: FloatArray = np.sqrt(np.mean(d * d, axis=0))
-    return out
+    return _rms(result.tau_hat[mask] - result.tau_dist[mask])
 
 
 def saturation_fraction(result: Result, atol: float = 0.0) -> FloatArray:

@@ -713,3 +713,124 @@ def test_the_readme_panda_example_is_physical(tmp_path: Path) -> None:
     assert panda.limit_violation(np.array([panda.coordinates(q) for q in run.q])) is None
     assert np.all(np.abs(run.tau) <= panda.effort_limit + 1e-9)  # peak 733 N m against 87 before
     np.testing.assert_array_equal(run.metadata["torque_limit_Nm"], panda.effort_limit)  # applied by default
+
+
+# ----------------------------------------------------------------------------- the attack review's cases
+
+
+def _attack_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
+    """CLI inputs the attack review found unbounded, silently accepted or ending in a traceback."""
+    (tmp / "short.toml").write_text(SHORT)
+    fnftsm.simulate(
+        fnftsm.load_robot("two_link"),
+        fnftsm.control.method1(fnftsm.load_robot("two_link"), 1e-3),
+        fnftsm.reference.PaperReference(),
+        duration=0.05,
+    ).save(tmp / "run.npz")
+    (tmp / "unstable.json").write_text('{"kp": 1e300, "allow_unstable": "no"}')
+    (tmp / "bool.json").write_text('{"kp": true}')
+    swapped = chain_urdf(1).replace("lower='-1' upper='1'", "lower='1' upper='-1'")
+    (tmp / "swapped.urdf").write_text(swapped)
+    out = ["--out", str(tmp / "o")]
+
+    def tune(trials: str = "1", plants: str = "1", heldout: str = "1") -> list[str]:
+        return [
+            *("tune", "--robot", "two_link", "--method", "ctc_pd", "--scenario", str(tmp / "short.toml")),
+            *("--trials", trials, "--plants", plants, "--heldout", heldout, "--no-progress", "--out", str(tmp / "t")),
+        ]
+
+    return {
+        "tune --heldout 1e8": (tune(heldout="100000000"), r"heldout = 100,000,000 held-out cases is over"),
+        "tune --plants 1e8": (tune(plants="100000000"), r"plants = 100,000,000 cases per trial is over"),
+        "tune --trials 1e10": (tune(trials="10000000000"), r"trials = 10,000,000,000 finished trials is over"),
+        "compare --heldout 1e8": (
+            ["compare", "--robots", "two_link", "--methods", "ctc_pd", "--trials", "1", "--heldout", "100000000", *out],
+            r"heldout = 100,000,000 held-out cases is over the bound of 100,000",
+        ),
+        "replay --force at 1e9 fps": (
+            ["replay", str(tmp / "run.npz"), "--fps", "1e9", "--force", "--out", str(tmp / "r.html")],
+            r"a forced replay .* would need about .* over the limit",
+        ),
+        "--live-seconds 1e300": (
+            ["replay", str(tmp / "run.npz"), "--live", "--live-seconds", "1e300"],
+            r"--live-seconds 1e\+300 must be a number of seconds in \(0, 86400\]",
+        ),
+        "--live-seconds nan": (["replay", str(tmp / "run.npz"), "--live", "--live-seconds", "nan"], r"nan must be"),
+        "--out ''": (["simulate", "--duration", "0.2", "--out", ""], r"argument --out: '' is empty"),
+        "replay --out ''": (["replay", str(tmp / "run.npz"), "--out", ""], r"argument --out/-o: '' is empty"),
+        "allow_unstable 'no'": (
+            ["simulate", "--method", "ctc_pd", "--params", str(tmp / "unstable.json"), *out],
+            r"allow_unstable = 'no' must be True or False",
+        ),
+        "kp true": (
+            ["simulate", "--method", "ctc_pd", "--params", str(tmp / "bool.json"), *out],
+            r"kp = True is a bool",
+        ),
+        "swapped limits": (
+            ["simulate", "--robot", str(tmp / "swapped.urdf"), *out],
+            r"joint 'j0' has lower limit 1 > upper limit -1; swap them",
+        ),
+    }
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        "tune --heldout 1e8",
+        "tune --plants 1e8",
+        "tune --trials 1e10",
+        "compare --heldout 1e8",
+        "replay --force at 1e9 fps",
+        "--live-seconds 1e300",
+        "--live-seconds nan",
+        "--out ''",
+        "replay --out ''",
+        "allow_unstable 'no'",
+        "kp true",
+        "swapped limits",
+    ],
+)
+def test_attack_inputs_are_one_line_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str) -> None:
+    """Each input the attack review found is one 'error: ' line, exit 2, before any work.
+
+    Counts past their bound, a forced replay past memory, bad --live-seconds, an empty --out, truthy strings
+    for switches, bools for gains and swapped URDF limits (the counts used to fill 6 GB deaf to Ctrl-C, the
+    replay and 1e300 s ended in tracebacks, the rest ran).
+    """
+    argv, match = _attack_cases(tmp_path)[case]
+    capsys.readouterr()
+    start = time.perf_counter()
+    status, _, err = cli(argv, capsys)
+    line = one_error_line(err)
+    assert status == 2, (status, err)
+    assert re.search(match, line), line
+    assert time.perf_counter() - start < 60, "refused before the work, not after it"
+    assert not (tmp_path / "o" / "run.npz").exists()
+
+
+def test_seed_lists_are_bounded_at_their_source() -> None:
+    """scenario_seeds and sample_seeds refuse a count past MAX_CASES at once (they used to loop, deaf to Ctrl-C)."""
+    from fnftsm._limits import MAX_CASES
+    from fnftsm.scenarios import scenario_seeds
+    from fnftsm.studies import sample_seeds
+
+    for call in (lambda: scenario_seeds(0, 10**8, "heldout"), lambda: sample_seeds(0, 10**8)):
+        with pytest.raises(fnftsm.errors.ParameterError, match=rf"n = 100,000,000 .* bound of {MAX_CASES:,}"):
+            call()
+    assert len(scenario_seeds(0, 3)) == 3
+
+
+def test_a_diverged_run_prints_no_numpy_overflow(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A run that diverges to torques past 1e154 writes finite RMS metrics and no numpy RuntimeWarning lines.
+
+    ``sqrt(mean(tau * tau))`` overflowed: the user read two 'RuntimeWarning: overflow encountered in multiply'
+    lines with numpy's source, and metrics.json an RMS of inf for a finite torque.
+    """
+    out = tmp_path / "o"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        status, _, err = cli(["simulate", "--duration", "0.2", "--disturbance", "1e30", "--out", str(out)], capsys)
+    assert status == 3, err
+    assert "RuntimeWarning" not in err and "overflow" not in err, err
+    rms = json.loads((out / "metrics.json").read_text())["torque_rms_Nm"]
+    assert all(isinstance(x, float) and np.isfinite(x) and x > 1e154 for x in rms), rms

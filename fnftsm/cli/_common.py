@@ -17,6 +17,8 @@ __all__ = [
     "add_replay_option",
     "interrupt_status",
     "one_line_warnings",
+    "output_path",
+    "output_text",
     "print_error",
     "replay_option_help",
     "write_report",
@@ -32,6 +34,21 @@ class OneLineParser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         """Print one line naming the command, the option and the rule, then exit with status 2."""
         self.exit(2, f"error: {self.prog}: {' '.join(message.split())}; see {self.prog} --help\n")
+
+
+def output_text(text: str) -> str:
+    """The ``--out`` of a command as given (a trailing ``/`` kept: DIR/ means a directory); an empty one is refused.
+
+    ``Path("")`` is the current directory: ``--out "$OUT"`` with ``OUT`` unset would write there.
+    """
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"{text!r} is empty; name the output, e.g. --out out/run (--out . for here)")
+    return text
+
+
+def output_path(text: str) -> Path:
+    """The ``--out`` directory of a command as a path (see :func:`output_text`)."""
+    return Path(output_text(text))
 
 
 def add_progress_option(parser: argparse.ArgumentParser, what: str = "progress") -> None:

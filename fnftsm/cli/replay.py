@@ -9,6 +9,7 @@ This module imports neither meshcat nor Pinocchio until a replay actually runs.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -16,12 +17,16 @@ import warnings
 from pathlib import Path
 from typing import Any, TextIO
 
+from fnftsm.cli._common import output_text
+
 __all__ = ["add_replay_arguments", "run_replay"]
 
 #: Exit codes of :func:`run_replay`.
 EXIT_OK = 0
 EXIT_ERROR = 1
 EXIT_USAGE = 2
+#: Longest ``--live-seconds`` [s]: a day (``time.sleep`` refuses what the platform's time_t cannot hold).
+_MAX_LIVE_SECONDS = 86400.0
 
 
 def add_replay_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -38,7 +43,7 @@ def add_replay_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
     parser.add_argument(
         "--out",
         "-o",
-        type=str,
+        type=output_text,
         default=None,
         metavar="PATH",
         help="HTML file to write, or a directory (or DIR/) to write it in (default: the first run's name with .html; "
@@ -83,7 +88,7 @@ def run_replay(args: argparse.Namespace, *, stdout: TextIO | None = None, stderr
     Returns:
         0 on success, 1 when the replay failed, 2 for bad input (missing file, bad argument).
     """
-    from fnftsm.errors import FnftsmError, ParameterError
+    from fnftsm.errors import FnftsmError, ParameterError, ResourceLimitError
     from fnftsm.result import Result
 
     out = sys.stdout if stdout is None else stdout
@@ -100,6 +105,14 @@ def run_replay(args: argparse.Namespace, *, stdout: TextIO | None = None, stderr
         "spacing": args.spacing,
         "autoplay": not args.no_autoplay,
     }
+    seconds = args.live_seconds
+    if seconds is not None and not (math.isfinite(seconds) and 0 < seconds <= _MAX_LIVE_SECONDS):
+        print(
+            f"error: --live-seconds {seconds:g} must be a number of seconds in (0, {_MAX_LIVE_SECONDS:g}] "
+            "(one day); drop it to serve until Ctrl-C",
+            file=err,
+        )
+        return EXIT_USAGE
     status = EXIT_OK
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -108,7 +121,7 @@ def run_replay(args: argparse.Namespace, *, stdout: TextIO | None = None, stderr
                 status = _record(args, results, options, out)
             if args.live and status == EXIT_OK:
                 status = _live(args, results, options, out)
-        except ParameterError as exc:
+        except (ParameterError, ResourceLimitError) as exc:
             status = EXIT_USAGE
             print(f"error: {exc}", file=err)
         except FnftsmError as exc:
@@ -143,7 +156,7 @@ def _live(args: argparse.Namespace, results: list[Any], options: dict[str, Any],
         print(f"Meshcat server at {live.url} (Ctrl-C to stop)", file=out, flush=True)
         try:
             if args.live_seconds is not None:
-                time.sleep(max(0.0, float(args.live_seconds)))
+                time.sleep(float(args.live_seconds))
             else:  # pragma: no cover - interactive
                 while True:
                     time.sleep(3600)

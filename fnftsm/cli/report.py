@@ -14,6 +14,8 @@ import warnings
 from pathlib import Path
 from typing import TextIO
 
+from fnftsm.cli._common import output_text
+
 __all__ = ["add_report_arguments", "run_report"]
 
 #: Exit codes of :func:`run_report`.
@@ -37,7 +39,11 @@ def add_report_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPa
         help="output directories (or files: run .npz, StudyResult JSON, table1.json, best.json, compare.json)",
     )
     parser.add_argument(
-        "--out", "-o", type=str, required=True, help="HTML file to write (a directory, or DIR/: DIR/report.html)"
+        "--out",
+        "-o",
+        type=output_text,
+        required=True,
+        help="HTML file to write (a directory, or DIR/: DIR/report.html)",
     )
     parser.add_argument("--title", default=None, help="page title (default: from the inputs)")
     parser.add_argument(

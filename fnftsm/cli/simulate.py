@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from fnftsm._io import jsonable
-from fnftsm.cli._common import EXIT_SIGNAL, add_progress_option, add_replay_option
+from fnftsm.cli._common import EXIT_SIGNAL, add_progress_option, add_replay_option, output_path
 from fnftsm.control.registry import controller_names
 
 __all__ = ["CONTROLLERS", "INTERRUPTED_NAMES", "add_simulate_arguments", "run_simulate"]
@@ -170,7 +170,7 @@ def add_simulate_arguments(parser: argparse.ArgumentParser) -> argparse.Argument
         default=None,
         help="logging period [s] of --mode continuous (default: 1e-3); a longer one logs fewer samples",
     )
-    parser.add_argument("--out", type=Path, required=True, help="output directory (metrics.json, run.npz)")
+    parser.add_argument("--out", type=output_path, required=True, help="output directory (metrics.json, run.npz)")
     add_replay_option(parser)
     add_progress_option(parser, "progress of the run")
     return parser

@@ -8,10 +8,9 @@ from __future__ import annotations
 
 import argparse
 import os
-from pathlib import Path
 
 from fnftsm._io import check_writable
-from fnftsm.cli._common import add_progress_option, add_replay_option, write_report
+from fnftsm.cli._common import add_progress_option, add_replay_option, output_path, write_report
 from fnftsm.paper import INITIAL_STATE_READINGS, ranking_holds, report, run_tables, save_table1_outputs
 
 __all__ = ["add_table1_arguments", "run_table1_command"]
@@ -19,7 +18,7 @@ __all__ = ["add_table1_arguments", "run_table1_command"]
 
 def add_table1_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add the options of the paper reproduction (``examples/two_link.py``, ``python -m fnftsm table1``)."""
-    parser.add_argument("--out", type=Path, default=None, help="directory for table1.json/.md, figures and runs")
+    parser.add_argument("--out", type=output_path, default=None, help="directory for table1.json/.md, figures and runs")
     parser.add_argument(
         "--mode",
         choices=["continuous", "sampled"],

@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from fnftsm.cli._common import add_progress_option, interrupt_status, write_report
+from fnftsm.cli._common import add_progress_option, interrupt_status, output_path, write_report
 from fnftsm.errors import ParameterError
 
 __all__ = ["add_study_options", "add_tune_arguments", "narrowed_space", "run_tune"]
@@ -135,7 +135,7 @@ def add_study_options(parser: argparse.ArgumentParser, compare: bool = False) ->
         help="run a trial's plants one after the other and stop it early: at a diverged case, and (one objective) "
         "when Optuna's median pruner finds it worse than the earlier trials (default off)",
     )
-    parser.add_argument("--out", type=Path, required=True, help="output directory")
+    parser.add_argument("--out", type=output_path, required=True, help="output directory")
     add_progress_option(parser, "a progress bar (tqdm)")
 
 

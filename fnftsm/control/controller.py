@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fnftsm._compiled import behaviour_unchanged, compile_kernels
-from fnftsm._validation import as_vector, per_joint, positive_scalar
+from fnftsm._validation import as_vector, flag, per_joint, positive_scalar
 from fnftsm.control._continuous import batch_ready, nominal_dynamics
 from fnftsm.control.law import known_friction_terms, torque_law
 from fnftsm.control.observers import DisturbanceObserver, NullObserver
@@ -86,7 +86,9 @@ class Controller(ABC):
         self._signal_buffer: FloatArray | None = None
         # Known joint friction of the nominal model, compensated as a feedforward (on by default when declared).
         self.friction_compensation = (
-            robot.has_friction if friction_compensation is None else bool(friction_compensation)
+            robot.has_friction
+            if friction_compensation is None
+            else flag("friction_compensation", friction_compensation)
         )
         self._friction_parameters = robot.friction_parameters()
         beta = float(friction_feedback)
@@ -403,12 +405,13 @@ class SlidingModeController(Controller):
             if part.nv != robot.nv:
                 raise ParameterError(f"the {what} is built for {part.nv} joints; the robot has nv = {robot.nv}")
         self.name = name
-        self.allow_unstable = bool(allow_unstable)
+        self.allow_unstable = flag("allow_unstable", allow_unstable)
         self.signal_names = ("tau_cmd", "tau_hat", "s", "u", *surface.signal_names)
         self.check_stability()
         # The compiled step, assembled from the parts' compiled forms (None: a part has none).
         self._compiled: Any = None
         self._zero = np.zeros(robot.nv)  # read-only: the "x" of the compiled step on non-euclidean robots
+        fast = flag("fast", fast)
         self.path_reason = "fast=False"
         if fast and not behaviour_unchanged(self, SlidingModeController, ("_step", "_reset", "signal_values")):
             self.path_reason = f"{type(self).__name__} overrides the sampled step (_step, _reset or signal_values)"
@@ -416,7 +419,7 @@ class SlidingModeController(Controller):
             from fnftsm.control._kernels import compiled_law_for  # imports numba
 
             self._compiled, self.path_reason = compiled_law_for(self)
-        self.cont_fast = bool(fast)  # continuous time: batched evaluations (False: state by state, the reference)
+        self.cont_fast = fast  # continuous time: batched evaluations (False: state by state, the reference)
 
     @property
     def path(self) -> str:

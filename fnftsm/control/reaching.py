@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fnftsm._compiled import CompiledPart, compiled_part, kernel, rows
-from fnftsm._validation import per_joint, positive_scalar
+from fnftsm._validation import flag, per_joint, positive_scalar
 from fnftsm.errors import ParameterError
 
 FloatArray = NDArray[np.float64]
@@ -100,7 +100,7 @@ class SuperTwisting(ReachingLaw):
         self.k2 = per_joint("k2", k2, nv, positive=True, rule="super-twisting gains are positive (eq. 16)")
         self.k3 = per_joint("k3", k3, nv, nonnegative=True, rule="k3 = 0 is method 3's law")
         self.eps = positive_scalar("eps", eps)
-        self.smooth = bool(smooth)
+        self.smooth = flag("smooth", smooth)
         self.n_states = 1
         self._integral = np.zeros(nv)
         self._phi_s: FloatArray | None = None

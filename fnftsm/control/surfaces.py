@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fnftsm._compiled import CompiledPart, compiled_part, kernel, rows
-from fnftsm._validation import per_joint
+from fnftsm._validation import flag, per_joint
 from fnftsm.errors import ParameterError
 from fnftsm.fractional.oustaloup import oustaloup_step
 
@@ -279,10 +279,10 @@ class FractionalNFTSMSurface(SlidingSurface):
                 raise ParameterError(f"{name} has {op.channels} channels; it needs one per joint ({nv})")
         self.d_alpha = d_alpha
         self.d_1ma = d_one_minus_alpha
-        self.paper_literal = bool(paper_literal)
+        self.paper_literal = flag("paper_literal", paper_literal)
         self.cont_alpha = cont_alpha
         self.cont_1ma = cont_one_minus_alpha
-        self.caputo = bool(caputo)
+        self.caputo = flag("caputo", caputo)
         self._na = 0 if cont_alpha is None else int(cont_alpha.n_states)
         self._nb = 0 if cont_one_minus_alpha is None else int(cont_one_minus_alpha.n_states)
         self.n_states = self._na + self._nb

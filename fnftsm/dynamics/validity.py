@@ -8,7 +8,8 @@ so it is refused with :class:`~fnftsm.errors.PhysicalModelError` naming the valu
 - every rotational inertia (about the c.o.m.) is finite, symmetric, positive semi-definite and its
   principal moments satisfy the triangle inequalities ``I1 + I2 >= I3`` (a rigid body's moments do),
   to a relative tolerance :data:`INERTIA_RTOL` of the trace (URDFs print rounded values);
-- every joint axis is finite and non-zero;
+- every joint axis is finite and non-zero; a revolute or prismatic joint's lower position limit is at most
+  its upper one (urdfdom keeps swapped limits, which would otherwise read as no limit at all);
 - joint damping, Coulomb friction and armature are finite and >= 0; gravity is finite;
 - the joint-space mass matrix at the neutral configuration is positive definite with a condition
   number below :data:`CONDITION_LIMIT`. A moving joint whose subtree carries no inertia about its
@@ -148,6 +149,14 @@ def check_model_physics(model: Any, data: Any, source: str, coulomb: Any = None)
                 "correct those links' <inertial> values (or the perturbation that produced them), or lock the joint",
             )
         joint = model.joints[jid]
+        if joint.nq == 1:  # revolute or prismatic; a continuous joint (nq = 2) has no position limit
+            lo, hi = float(model.lowerPositionLimit[joint.idx_q]), float(model.upperPositionLimit[joint.idx_q])
+            if lo > hi:  # urdfdom keeps them; the limits would then be read as undeclared, silently
+                raise PhysicalModelError(
+                    source,
+                    f"joint {model.names[jid]!r} has lower limit {lo:g} > upper limit {hi:g}",
+                    f"swap them: <limit lower='{hi:g}' upper='{lo:g}' .../> (or type='continuous' for no limit)",
+                )
         if joint.shortname() in _UNALIGNED:
             axis = joint_axis(joint, neutral)
             if not np.all(np.isfinite(axis)) or float(np.linalg.norm(axis)) == 0.0:

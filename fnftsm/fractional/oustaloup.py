@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fnftsm._compiled import CompiledPart, compiled_part, kernel
+from fnftsm._validation import flag
 from fnftsm.errors import ParameterError
 from fnftsm.fractional.base import FLUSH_EVERY, SUBNORMAL, FloatArray, FractionalOperator, check_order
 
@@ -143,7 +144,7 @@ class OustaloupFilter:
         self.order = check_order(order, "oustaloup")
         self.band = _check_band(band)
         self.N = _check_n(N)
-        self.refined = bool(refined)
+        self.refined = flag("refined", refined)
         self.zeros, self.poles, self.zpk_gain = oustaloup_zpk(self.order, self.band, self.N, self.refined)
         p = -self.poles  # corner frequencies, > 0
         z = -self.zeros

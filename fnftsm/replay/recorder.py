@@ -27,10 +27,11 @@ from pathlib import Path
 from typing import Any
 
 from fnftsm._io import atomic_write
+from fnftsm._limits import memory_limit
 from fnftsm._validation import html_target, size_limits
 from fnftsm.dynamics import RobotModel
 from fnftsm.dynamics import visual as vz
-from fnftsm.errors import FnftsmError, ParameterError
+from fnftsm.errors import FnftsmError, ParameterError, ResourceLimitError
 from fnftsm.replay.resample import frame_count
 from fnftsm.replay.scene import BYTES_PER_NODE_FRAME, ReplayScene, ReplaySizeWarning, _hex
 from fnftsm.result import Result
@@ -39,6 +40,9 @@ __all__ = ["DEFAULT_HARD_MAX_BYTES", "DEFAULT_MAX_BYTES", "RecordingWindow", "re
 
 #: Soft size limit of a replay file [bytes]: past it the animation is decimated (fewer frames).
 DEFAULT_MAX_BYTES = 64 * 2**20
+#: Memory of the poses of one animated node at one frame while they are computed [bytes]: a position (3
+#: float64), a rotation matrix (9) and its quaternion twice (4 + 4), as ``visual.geometry_poses`` builds them.
+_POSE_BYTES_PER_NODE_FRAME = 8 * 20
 #: Hard size limit [bytes]: past it recording is refused unless ``force=True``. Browsers cannot
 #: load pages much larger (V8's longest string is about 512 MiB).
 DEFAULT_HARD_MAX_BYTES = 256 * 2**20
@@ -385,6 +389,18 @@ def record_replay(
     estimate = static_bytes + per_frame * n_frames
     used_fps = fps
     what = f"{len(scene.entries)} result(s) × {scene.duration:.6g} s at {fps:g} fps"
+    if force:  # no size limit, but the memory bound holds: the poses, the packed keys and the page sit in memory
+        need = static_bytes + n_frames * scene.animated_nodes * (_POSE_BYTES_PER_NODE_FRAME + 4 * BYTES_PER_NODE_FRAME)
+        limit = memory_limit()
+        if need > limit:
+            raise ResourceLimitError(
+                f"a forced replay of {len(scene.entries)} result(s) × {scene.duration:.6g} s at {fps:g} fps "
+                f"({n_frames:,} frames)",
+                need,
+                limit,
+                "Pass a lower fps (e.g. 30), a shorter time window (Result.slice_time), or drop force "
+                "to let the replay be decimated.",
+            )
     if estimate > max_bytes and not force:
         budget = max_bytes - static_bytes
         fit = int(budget // per_frame) if per_frame and budget > 0 else 0

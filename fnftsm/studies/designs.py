@@ -134,7 +134,7 @@ def sample_seeds(seed: int, n: int) -> list[tuple[int, int]]:
     if int(seed) != seed or seed < 0:
         raise ParameterError(f"seed = {seed!r} must be a non-negative integer")
     out = []
-    for i in range(n):
+    for i in range(_limits.check_count("n", n, _limits.MAX_CASES, "samples")):
         state = np.random.SeedSequence(int(seed), spawn_key=(i,)).generate_state(2, dtype=np.uint64)
         out.append((int(state[0]), int(state[1])))
     return out
@@ -187,8 +187,7 @@ def monte_carlo(
     """
     if not isinstance(base_case, Case):
         raise ParameterError(f"base_case = {base_case!r} must be a fnftsm.studies.Case")
-    if int(n) != n or n < 1:
-        raise ParameterError(f"n = {n!r} must be a positive integer number of samples")
+    _limits.check_count("n", n, _limits.MAX_CASES, "samples")
     bounds = perturbation if perturbation is not None else base_case.perturbation.get("random")
     if not isinstance(bounds, RandomPerturbation):
         raise ParameterError(

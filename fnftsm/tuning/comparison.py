@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from fnftsm import _limits
 from fnftsm._interrupts import STOP
 from fnftsm._io import atomic_write, atomic_write_json, check_writable, confined, jsonable, safe_name
 from fnftsm.errors import ParameterError
@@ -196,6 +197,7 @@ def _check(
         raise ParameterError(f"search = {search!r} is unknown; valid searches: {', '.join(SEARCHES)}")
     if int(heldout) != heldout or heldout < 2:
         raise ParameterError(f"heldout = {heldout!r}: paired statistics need at least 2 held-out cases (16 by default)")
+    _limits.check_count("heldout", heldout, _limits.MAX_CASES, "held-out cases")
     if isinstance(confidence, bool) or not isinstance(confidence, int | float) or not 0.0 < confidence < 1.0:
         raise ParameterError(f"confidence = {confidence!r} must lie in (0, 1), e.g. 0.95 (not 95)")
 

@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from fnftsm import _limits
 from fnftsm._interrupts import STOP
 from fnftsm._io import check_writable, jsonable, pid_alive
 from fnftsm._progress import Progress
@@ -245,8 +246,7 @@ class Tuner:
         self.objective = self.objective_spec.text()
         if self.aggregate not in AGGREGATES:
             raise ParameterError(f"aggregate = {self.aggregate!r} is unknown; valid: {', '.join(AGGREGATES)}")
-        if int(self.plants) != self.plants or self.plants < 1:
-            raise ParameterError(f"plants = {self.plants!r} must be a positive integer")
+        self.plants = _limits.check_count("plants", self.plants, _limits.MAX_CASES, "cases per trial")
         if not (self.scenario.randomized or self.scenario.noisy):
             self.plants = 1  # every case would be the same run
         if self.space is None:
@@ -573,8 +573,7 @@ class Tuner:
         finished first, so the same seed and window give the same trials.
         """
         optuna = _optuna()
-        if int(trials) != trials or trials < 1:
-            raise ParameterError(f"trials = {trials!r} must be a positive integer (>= 1)")
+        trials = _limits.check_count("trials", trials, _limits.MAX_TRIALS, "finished trials")
         study = self.open_study()
         ownerless: dict[int, float] = {}  # RUNNING trials seen without an owner: when first seen (_fail_stale)
         self._fail_stale(study, ownerless)
