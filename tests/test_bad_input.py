@@ -616,6 +616,18 @@ def _cli_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
             r"2 of 2 trials were refused with: ResourceLimitError: a sampled run of 10,000,000,001 samples",
         ),
         "floating base": (["simulate", "--robot", "anymal", *out], r"`python -m fnftsm robots` lists them"),
+        "sinusoid options on the paper reference": (
+            ["simulate", "--amplitude", "nan", "--duration", "0.01", *out],
+            r"--amplitude nan shape the sinusoid reference, which --reference paper does not use: drop them",
+        ),
+        "negative amplitude": (
+            ["simulate", "--robot", "ur5", "--amplitude", "-1", "--duration", "0.01", *out],
+            r"--amplitude -1 must be a finite number >= 0",
+        ),
+        "zero frequency": (
+            ["simulate", "--robot", "ur5", "--frequency", "0", "--duration", "0.01", *out],
+            r"--frequency 0 must be a finite number > 0 \[Hz\]",
+        ),
         "replay of a missing run": (["replay", str(tmp / "none.npz"), "--out", str(tmp / "r.html")], r"no result file"),
         "report of nothing": (["report", str(tmp), "--out", str(tmp / "r.html")], r"^error: '.*' holds nothing"),
     }
@@ -633,6 +645,9 @@ CLI_CASES = [
     "read-only storage",
     "every trial refused",
     "floating base",
+    "sinusoid options on the paper reference",
+    "negative amplitude",
+    "zero frequency",
     "replay of a missing run",
     "report of nothing",
 ]

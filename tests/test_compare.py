@@ -242,3 +242,20 @@ def test_agreement_of_two_runs_cell_by_cell():
     res = agreement(cells(["a"], ["a", "b"], ["b"]), cells(["a"], ["b", "a"], ["a", "b"]))
     assert (res["cells"], res["same"]) == (3, 2) and res["fraction"] == pytest.approx(2 / 3)
     assert [d["same"] for d in res["details"]] == [True, True, False]
+
+
+def test_refusals_that_differ_only_in_numbers_count_as_one_reason():
+    """A memory refusal names the memory available at that moment: two trials refused by it are one reason.
+
+    The bug: the refusals were grouped by their exact text, so under a changing memory load "2 of 2 trials
+    were refused" became "1 of 2 trials ... (1 other reasons)" (a one-in-ten failure of the CLI test).
+    """
+    tuner = Tuner("two_link", "ctc_pd", SHORT, plants=1, storage="sqlite://")
+    study = optuna.create_study()
+    for avail, kind in (("11.2", "memory"), ("10.7", "memory"), ("9.1", "memory"), ("3", "other")):
+        trial = study.ask()
+        trial.set_user_attr("infeasible", f"ResourceLimitError: needs 74.5 GiB; the limit is {avail} GiB ({kind})")
+        study.tell(trial, state=optuna.trial.TrialState.FAIL)
+    text = tuner._no_complete_trial(study)
+    assert "3 of 4 trials were refused with: ResourceLimitError: needs 74.5 GiB; the limit is 11.2 GiB (memory)" in text
+    assert "(1 other reasons)" in text

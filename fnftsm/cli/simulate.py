@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import warnings
 from pathlib import Path
@@ -19,6 +20,8 @@ __all__ = ["CONTROLLERS", "INTERRUPTED_NAMES", "add_simulate_arguments", "run_si
 
 #: Every accepted ``--method`` name: the registry's names and aliases (fnftsm.control.registry).
 CONTROLLERS = tuple(controller_names(aliases=True))
+#: Default sinusoid frequency [Hz].
+DEFAULT_FREQUENCY = 0.25
 #: Default sinusoid amplitude [rad] (reduced per joint to stay inside the position and velocity limits).
 DEFAULT_AMPLITUDE = 0.3
 #: Files of an interrupted run (beside run.npz and metrics.json, which keep the last complete or diverged run).
@@ -116,7 +119,7 @@ def add_simulate_arguments(parser: argparse.ArgumentParser) -> argparse.Argument
     parser.add_argument(
         "--ik-dt", type=float, default=None, help="IK period of --path [s] (default: the control period, or 1e-3)"
     )
-    parser.add_argument("--frequency", type=float, default=0.25, help="sinusoid frequency [Hz] (default 0.25)")
+    parser.add_argument("--frequency", type=float, default=None, help="sinusoid frequency [Hz] (default 0.25)")
     parser.add_argument(
         "--q0",
         type=_floats,
@@ -178,8 +181,25 @@ def add_simulate_arguments(parser: argparse.ArgumentParser) -> argparse.Argument
 
 def _reference(args: argparse.Namespace, robot: Any) -> tuple[Any, Any]:
     """The reference and, for the paper's reference, the paper's case (:func:`fnftsm.paper.paper_case`), else None."""
+    from fnftsm.errors import ParameterError
     from fnftsm.reference import ConstantReference, SinusoidReference, amplitude_within
 
+    kind = args.reference
+    if kind == "auto":
+        kind = "paper" if robot.nv == 2 and robot.name == "two_link" else "sinusoid"
+    given = (("amplitude", args.amplitude), ("frequency", args.frequency))
+    shaping = [f"--{k} {v:g}" for k, v in given if v is not None]
+    if shaping and (kind != "sinusoid" or getattr(args, "path", None) is not None):
+        what = "--path" if getattr(args, "path", None) is not None else f"--reference {kind}"
+        raise ParameterError(
+            f"{' and '.join(shaping)} shape the sinusoid reference, which {what} does not use: drop them, or "
+            "pass --reference sinusoid"
+        )
+    if args.amplitude is not None and not (math.isfinite(args.amplitude) and args.amplitude >= 0):
+        raise ParameterError(f"--amplitude {args.amplitude:g} must be a finite number >= 0 [rad]")
+    if args.frequency is not None and not (math.isfinite(args.frequency) and args.frequency > 0):
+        raise ParameterError(f"--frequency {args.frequency:g} must be a finite number > 0 [Hz]")
+    frequency = DEFAULT_FREQUENCY if args.frequency is None else args.frequency
     if getattr(args, "path", None) is not None:
         from fnftsm.task import IKOptions, solve_path
         from fnftsm.task.spec import parse_path
@@ -196,18 +216,11 @@ def _reference(args: argparse.Namespace, robot: Any) -> tuple[Any, Any]:
         )
         return ref, None
     if getattr(args, "frame", None) is not None:
-        from fnftsm.errors import ParameterError
-
         raise ParameterError(
             f"--frame {args.frame} is the tool frame of a path: pass --path too (e.g. circle:radius=0.1,period=4)"
         )
-    kind = args.reference
-    if kind == "auto":
-        kind = "paper" if robot.nv == 2 and robot.name == "two_link" else "sinusoid"
     if kind == "paper":
         if robot.nv != 2:
-            from fnftsm.errors import ParameterError
-
             raise ParameterError(
                 f"--reference paper needs a two-joint robot; {robot.name} has nv = {robot.nv}: use --reference "
                 "sinusoid or hold"
@@ -224,7 +237,7 @@ def _reference(args: argparse.Namespace, robot: Any) -> tuple[Any, Any]:
     if args.amplitude is None:
         lo, hi = robot.coordinate_limits()
         amplitude: Any = amplitude_within(
-            home, lo, hi, DEFAULT_AMPLITUDE, velocity_limit=robot.velocity_limit, frequency=args.frequency
+            home, lo, hi, DEFAULT_AMPLITUDE, velocity_limit=robot.velocity_limit, frequency=frequency
         )
         pairs = list(zip(robot.joint_names, amplitude, strict=True))
         reduced = [n for n, a in pairs if 0 < a < DEFAULT_AMPLITUDE]
@@ -241,9 +254,9 @@ def _reference(args: argparse.Namespace, robot: Any) -> tuple[Any, Any]:
     shown = DEFAULT_AMPLITUDE if args.amplitude is None else args.amplitude
     _note(
         args,
-        f"reference: sinusoid {shown:g} {unit} at {args.frequency:g} Hz about {where} of {robot.name}{note}",
+        f"reference: sinusoid {shown:g} {unit} at {frequency:g} Hz about {where} of {robot.name}{note}",
     )
-    return SinusoidReference(home, amplitude, args.frequency), None
+    return SinusoidReference(home, amplitude, frequency), None
 
 
 def _note(args: argparse.Namespace, text: str) -> None:

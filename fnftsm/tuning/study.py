@@ -26,6 +26,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import re
 import socket
 import threading
 import time
@@ -702,16 +703,19 @@ class Tuner:
         from collections import Counter
 
         trials = study.get_trials(deepcopy=False)
-        reasons = Counter(
-            " ".join(str(t.user_attrs["infeasible"]).split()) for t in trials if "infeasible" in t.user_attrs
-        )
+        texts = [" ".join(str(t.user_attrs["infeasible"]).split()) for t in trials if "infeasible" in t.user_attrs]
+        # reasons that differ only in their numbers are one reason (a memory refusal names the memory
+        # available at that moment, which changes from trial to trial)
+        shapes = {re.sub(r"\d[\d.,]*", "#", text): text for text in reversed(texts)}
+        reasons = Counter(re.sub(r"\d[\d.,]*", "#", text) for text in texts)
         head = f"study {self.study_name!r} has no complete trial"
         if not reasons:
             return (
                 f"{head} ({len(trials)} trials): every sample diverged or was interrupted; narrow the space or "
                 "check the scenario"
             )
-        reason, count = reasons.most_common(1)[0]
+        shape, count = reasons.most_common(1)[0]
+        reason = shapes[shape]
         short = reason if len(reason) <= 500 else reason[:497] + "..."
         others = f" ({len(reasons) - 1} other reasons)" if len(reasons) > 1 else ""
         return (
