@@ -10,10 +10,10 @@
 from __future__ import annotations
 
 import math
+import numbers
 import os
 import re
 
-from fnftsm._validation import is_number
 from fnftsm.errors import ParameterError, ResourceLimitError
 
 __all__ = ["MAX_CASES", "MAX_TRIALS", "check_count", "check_study", "estimate_run_bytes", "memory_limit"]
@@ -113,7 +113,8 @@ def check_count(name: str, value: int, limit: int, what: str) -> int:
         limit: :data:`MAX_CASES` or :data:`MAX_TRIALS`.
         what: what one unit is (``"held-out cases"``), for the message.
     """
-    if not is_number(value) or int(value) != value or value < 1:
+    whole = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+    if not whole or value < 1 or int(value) != value:
         raise ParameterError(f"{name} = {value!r} must be a positive whole number of {what}")
     if value > limit:
         raise ParameterError(

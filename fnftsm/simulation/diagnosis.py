@@ -95,8 +95,8 @@ def divergence_advice(result: Any, check: str) -> tuple[str, str]:
         return (
             "input",
             "it failed at the first step, before feedback could act: check the initial state (q0, v0), the "
-            "disturbance, the measurement noise, the torque limit and the model (masses and inertias finite and positive, no joint "
-            "without inertia); the gains are not the cause",
+            "disturbance, the measurement noise, the torque limit and the model (masses and inertias finite and "
+            "positive, no joint without inertia); the gains are not the cause",
         )
     e = np.asarray(result.e, dtype=float)
     tau = np.asarray(result.tau, dtype=float)
