@@ -10,13 +10,12 @@
 from __future__ import annotations
 
 import math
-import numbers
 import os
 import re
 
 from fnftsm.errors import ParameterError, ResourceLimitError
 
-__all__ = ["MAX_CASES", "MAX_TRIALS", "check_count", "check_study", "estimate_run_bytes", "memory_limit"]
+__all__ = ["MAX_CASES", "MAX_TRIALS", "check_study", "estimate_run_bytes", "memory_limit"]
 
 #: Most cases one study runs: tuning plants per trial, held-out cases, Monte Carlo samples. Each case is a
 #: whole simulation kept as a record (and its seeds are drawn up front), so a mistyped count (``--heldout
@@ -102,26 +101,6 @@ def estimate_run_bytes(
     if delay:
         total += (delay + 1) * (_DELAY_SLOT_BYTES + 2 * _ARRAY_HEADER_BYTES + 8.0 * (nq + nv))
     return total
-
-
-def check_count(name: str, value: int, limit: int, what: str) -> int:
-    """Return ``value`` when it is a whole number in [1, ``limit``]; else a ParameterError naming it and the bound.
-
-    Args:
-        name: the argument (``"heldout"``, ``"plants"``, ...), as the message names it.
-        value: the count the user gave.
-        limit: :data:`MAX_CASES` or :data:`MAX_TRIALS`.
-        what: what one unit is (``"held-out cases"``), for the message.
-    """
-    whole = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
-    if not whole or value < 1 or int(value) != value:
-        raise ParameterError(f"{name} = {value!r} must be a positive whole number of {what}")
-    if value > limit:
-        raise ParameterError(
-            f"{name} = {int(value):,} {what} is over the bound of {limit:,} (each one is run and kept); "
-            f"give {limit:,} or fewer, or split the work into several studies"
-        )
-    return int(value)
 
 
 def check_study(n_cases: int, run_bytes: float, workers: int, keep_results: bool) -> None:

@@ -56,6 +56,21 @@ def positive_int(name: str, value: Any, rule: str = "") -> int:
     return int(value)
 
 
+def bounded_count(name: str, value: Any, limit: int, what: str) -> int:
+    """Return ``value`` as a whole number of ``what`` in [1, ``limit``], or raise a named error.
+
+    For counts that each cost a run and a record (held-out cases, plants, trials, samples): the bound is
+    one of :mod:`fnftsm._limits`' (``MAX_CASES``, ``MAX_TRIALS``).
+    """
+    n = positive_int(name, value, what)
+    if n > limit:
+        raise ParameterError(
+            f"{name} = {n:,} {what} is over the bound of {limit:,} (each one is run and kept); "
+            f"give {limit:,} or fewer, or split the work into several studies"
+        )
+    return n
+
+
 def finite_scalar(name: str, value: Any, unit: str = "") -> float:
     """Return ``value`` as a finite float, or raise a named error."""
     if not is_number(value):
@@ -78,10 +93,12 @@ def as_vector(name: str, value: Any, size: int, *, finite: bool = True, hint: st
 
 def joint_vector(name: str, value: Any) -> NDArray[np.float64]:
     """Return a copy of ``value`` as a finite float64 vector with one entry per joint (any nv >= 1), or raise."""
-    arr = np.asarray(value, dtype=np.float64)
+    arr = _floats(name, value)
     if arr.ndim != 1 or arr.size == 0:
         raise ShapeError(name, (-1,), arr.shape, "pass one coordinate per joint, shape (nv,)")
-    return as_vector(name, arr, arr.size).copy()
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteError(name, arr)
+    return arr.copy()
 
 
 def per_joint(

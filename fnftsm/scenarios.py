@@ -33,7 +33,7 @@ import numpy as np
 
 from fnftsm import _limits
 from fnftsm._io import read_input_text
-from fnftsm._validation import is_number
+from fnftsm._validation import bounded_count, is_number
 from fnftsm.disturbance import MeasurementNoise
 from fnftsm.dynamics import Payload, RandomPerturbation
 from fnftsm.errors import FnftsmError, ParameterError
@@ -77,7 +77,7 @@ def scenario_seeds(seed: int, n: int, stream: str = "tuning") -> list[tuple[int,
     if stream not in STREAMS:
         raise ParameterError(f"stream = {stream!r} is unknown; valid streams: {', '.join(STREAMS)}")
     out = []
-    for i in range(_limits.check_count("n", n, _limits.MAX_CASES, f"{stream} cases")):
+    for i in range(bounded_count("n", n, _limits.MAX_CASES, f"{stream} cases")):
         ss = np.random.SeedSequence(int(seed), spawn_key=(STREAMS[stream], i))
         state = ss.generate_state(2, dtype=np.uint64)
         out.append((int(state[0]), int(state[1])))

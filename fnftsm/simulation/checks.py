@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from fnftsm._limits import estimate_run_bytes, memory_limit
-from fnftsm._validation import is_number
+from fnftsm._validation import is_number, positive_int
 from fnftsm.errors import ParameterError, ResourceLimitError, StabilityError, TimeGridWarning
 
 __all__ = ["MAX_SUBSTEPS", "TIME_SCALE_FACTOR", "check_run", "plant_rate", "warn_time_scale"]
@@ -126,11 +126,8 @@ def check_run(
                 + fix[1:]
             )
     elif mode == "continuous":
-        whole = is_number(max_steps) and math.isfinite(max_steps) and int(max_steps) == max_steps >= 1
-        if max_steps is not None and not whole:
-            raise ParameterError(
-                f"max_steps = {max_steps!r} must be a whole number >= 1 of solver steps (None: the default bound)"
-            )
+        if max_steps is not None:
+            positive_int("max_steps", max_steps, "solver steps; None: the default bound")
         for name, tol in (("rtol", rtol), ("atol", atol)):
             if not (is_number(tol) and math.isfinite(float(tol)) and float(tol) > 0):
                 raise ParameterError(f"{name} = {tol!r} must be a finite number > 0 (e.g. {name}=1e-6)")

@@ -35,6 +35,25 @@ class _Stop(Exception):
         self.t, self.y, self.reason = t, y, reason
 
 
+def _latch(fired: Callable[[], bool]) -> Callable[[float, FloatArray], float]:
+    """A terminal ``solve_ivp`` event that turns at the first solver step where ``fired()`` holds.
+
+    From then on it is ``t_seen - t``, continuous in t, so that the solver's root search lands on that
+    step's end (``fired`` is not asked again).
+    """
+    t_seen = [math.inf]
+
+    def event(t: float, y: FloatArray) -> float:
+        if t_seen[0] == math.inf:
+            if not fired():
+                return 1.0
+            t_seen[0] = t
+        return t_seen[0] - t
+
+    event.terminal = True  # type: ignore[attr-defined]
+    return event
+
+
 def simulate_continuous(run: Run, log_dt: float, method: str, rtol: float, atol: float, max_steps: int) -> Result:
     """Integrate the plant and the controller's states together with ``solve_ivp``; log every ``log_dt``.
 
@@ -77,38 +96,22 @@ def simulate_continuous(run: Run, log_dt: float, method: str, rtol: float, atol:
         return max_speed - float(np.max(np.abs(y[nv : 2 * nv])))
 
     too_fast.terminal = True  # type: ignore[attr-defined]
-    # SIGINT/SIGTERM (the flag of STOP): a terminal event at the first solver step that sees it.
-    # It is continuous in t (t_seen - t) so that the solver's root search lands on that step's end.
-    stop_flag, t_seen = STOP, [math.inf]
+    interrupted = _latch(lambda: STOP.signal is not None)  # SIGINT/SIGTERM: the flag of STOP
+    # The solver evaluates each event once per accepted step (and in a root search only once it has
+    # turned): a count of the calls is a count of the steps.
+    steps = [0]
 
-    def interrupted(t: float, y: FloatArray) -> float:
-        if stop_flag.signal is None:
-            return 1.0
-        if t_seen[0] == math.inf:
-            t_seen[0] = t
-        return t_seen[0] - t
-
-    interrupted.terminal = True  # type: ignore[attr-defined]
-    # The solver evaluates each event once per accepted step (and again only in a root search, which for
-    # this event starts at the bound): a count of the calls is a count of the steps.
-    steps, t_over = [0], [math.inf]
-
-    def too_many_steps(t: float, y: FloatArray) -> float:
+    def over_budget() -> bool:
         steps[0] += 1
-        if steps[0] <= max_steps:
-            return 1.0
-        if t_over[0] == math.inf:
-            t_over[0] = t
-        return t_over[0] - t
+        return steps[0] > max_steps
 
-    too_many_steps.terminal = True  # type: ignore[attr-defined]
     n_log = round(duration / log_dt) + 1
     t_eval = np.minimum(t0 + log_dt * np.arange(n_log), t_end)
     failure: str | None = None
     t_fail, y_fail = t0, y0
 
     def integrate(t_stop: float, te: FloatArray) -> Any:
-        steps[0], t_over[0] = 0, math.inf
+        steps[0] = 0
         with np.errstate(over="ignore", invalid="ignore"):
             return solve_ivp(
                 rhs,
@@ -118,7 +121,7 @@ def simulate_continuous(run: Run, log_dt: float, method: str, rtol: float, atol:
                 t_eval=te,
                 rtol=rtol,
                 atol=atol,
-                events=(too_fast, interrupted, too_many_steps),
+                events=(too_fast, interrupted, _latch(over_budget)),
                 vectorized=batched,
             )
 

@@ -20,6 +20,7 @@ import numpy as np
 
 from fnftsm import _limits
 from fnftsm._io import jsonable
+from fnftsm._validation import bounded_count
 from fnftsm.dynamics import RandomPerturbation
 from fnftsm.errors import CaseFailedError, ParameterError
 from fnftsm.studies.case import Case, controller_parameters
@@ -134,7 +135,7 @@ def sample_seeds(seed: int, n: int) -> list[tuple[int, int]]:
     if int(seed) != seed or seed < 0:
         raise ParameterError(f"seed = {seed!r} must be a non-negative integer")
     out = []
-    for i in range(_limits.check_count("n", n, _limits.MAX_CASES, "samples")):
+    for i in range(bounded_count("n", n, _limits.MAX_CASES, "samples")):
         state = np.random.SeedSequence(int(seed), spawn_key=(i,)).generate_state(2, dtype=np.uint64)
         out.append((int(state[0]), int(state[1])))
     return out
@@ -187,7 +188,7 @@ def monte_carlo(
     """
     if not isinstance(base_case, Case):
         raise ParameterError(f"base_case = {base_case!r} must be a fnftsm.studies.Case")
-    _limits.check_count("n", n, _limits.MAX_CASES, "samples")
+    n = bounded_count("n", n, _limits.MAX_CASES, "samples")
     bounds = perturbation if perturbation is not None else base_case.perturbation.get("random")
     if not isinstance(bounds, RandomPerturbation):
         raise ParameterError(
@@ -197,7 +198,7 @@ def monte_carlo(
     if vary_noise and base_case.noise is None:
         raise ParameterError("vary_noise=True needs a base case with noise (e.g. MeasurementNoise(1e-4, 1e-2))")
     cases, varied = [], []
-    for i, (p_seed, n_seed) in enumerate(sample_seeds(seed, int(n))):
+    for i, (p_seed, n_seed) in enumerate(sample_seeds(seed, n)):
         pert = {**base_case.perturbation, "random": replace(bounds, seed=p_seed)}
         noise = replace(base_case.noise, seed=n_seed) if vary_noise and base_case.noise is not None else base_case.noise
         cases.append(replace(base_case, perturbation=pert, noise=noise))

@@ -36,6 +36,7 @@ import numpy as np
 from fnftsm import _limits
 from fnftsm._interrupts import STOP
 from fnftsm._io import atomic_write, atomic_write_json, check_writable, confined, jsonable, safe_name
+from fnftsm._validation import bounded_count
 from fnftsm.errors import ParameterError
 from fnftsm.figures.base import Chart, figure, hide_unused, legend
 from fnftsm.scenarios import Scenario, get_scenario, scenario_seeds
@@ -195,9 +196,8 @@ def _check(
         raise ParameterError(f"objective {objective!r} is also the budget metric; budget another metric")
     if search not in SEARCHES:
         raise ParameterError(f"search = {search!r} is unknown; valid searches: {', '.join(SEARCHES)}")
-    if int(heldout) != heldout or heldout < 2:
+    if bounded_count("heldout", heldout, _limits.MAX_CASES, "held-out cases") < 2:
         raise ParameterError(f"heldout = {heldout!r}: paired statistics need at least 2 held-out cases (16 by default)")
-    _limits.check_count("heldout", heldout, _limits.MAX_CASES, "held-out cases")
     if isinstance(confidence, bool) or not isinstance(confidence, int | float) or not 0.0 < confidence < 1.0:
         raise ParameterError(f"confidence = {confidence!r} must lie in (0, 1), e.g. 0.95 (not 95)")
 

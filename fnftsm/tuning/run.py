@@ -14,6 +14,7 @@ from typing import Any
 from fnftsm import _limits
 from fnftsm._interrupts import STOP
 from fnftsm._io import atomic_group, check_writable, jsonable
+from fnftsm._validation import bounded_count
 from fnftsm.scenarios import Scenario
 from fnftsm.studies.executor import Evaluator
 from fnftsm.tuning.outputs import trial_state, trials_csv, write_figures
@@ -46,8 +47,8 @@ def tune(
     Returns:
         ``(best, records)``: the ``best.json`` content and the held-out records (``"default"``, ``"tuned"``).
     """
-    _limits.check_count("heldout", heldout, _limits.MAX_CASES, "held-out cases")
-    _limits.check_count("trials", trials, _limits.MAX_TRIALS, "finished trials")
+    bounded_count("heldout", heldout, _limits.MAX_CASES, "held-out cases")
+    bounded_count("trials", trials, _limits.MAX_TRIALS, "finished trials")
     out = check_writable(out)
     with STOP:  # SIGINT/SIGTERM stop at a check point, never inside a storage call or between the files
         return _tune(tuner, trials, evaluator, out, int(heldout), progress, figures)

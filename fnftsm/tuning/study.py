@@ -43,6 +43,7 @@ from fnftsm import _limits
 from fnftsm._interrupts import STOP
 from fnftsm._io import check_writable, jsonable, pid_alive
 from fnftsm._progress import Progress
+from fnftsm._validation import bounded_count
 from fnftsm.control.registry import ControllerSpec, ParameterSpace, get_controller
 from fnftsm.errors import (
     FnftsmError,
@@ -247,7 +248,7 @@ class Tuner:
         self.objective = self.objective_spec.text()
         if self.aggregate not in AGGREGATES:
             raise ParameterError(f"aggregate = {self.aggregate!r} is unknown; valid: {', '.join(AGGREGATES)}")
-        self.plants = _limits.check_count("plants", self.plants, _limits.MAX_CASES, "cases per trial")
+        self.plants = bounded_count("plants", self.plants, _limits.MAX_CASES, "cases per trial")
         if not (self.scenario.randomized or self.scenario.noisy):
             self.plants = 1  # every case would be the same run
         if self.space is None:
@@ -574,7 +575,7 @@ class Tuner:
         finished first, so the same seed and window give the same trials.
         """
         optuna = _optuna()
-        trials = _limits.check_count("trials", trials, _limits.MAX_TRIALS, "finished trials")
+        trials = bounded_count("trials", trials, _limits.MAX_TRIALS, "finished trials")
         study = self.open_study()
         ownerless: dict[int, float] = {}  # RUNNING trials seen without an owner: when first seen (_fail_stale)
         self._fail_stale(study, ownerless)
